@@ -1,0 +1,81 @@
+"""The corpus schema (one `datasets.DatasetDict`, splits train/val/test) and atomic saving/loading."""
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from motiongen.errors import MotionGenError
+from motiongen.skeleton import NUM_KEYPOINTS
+
+SPLITS = ("train", "val", "test")
+COLUMNS = ("id", "texts", "category", "fps", "length", "keypoints", "joint_pos", "root_pos", "root_quat")
+
+
+def features():
+    import datasets as hfd
+
+    f32 = hfd.Value("float32")
+    return hfd.Features({
+        "id": hfd.Value("string"),
+        "texts": hfd.List(hfd.Value("string")),
+        "category": hfd.Value("string"),
+        "fps": hfd.Value("int32"),
+        "length": hfd.Value("int32"),
+        "keypoints": hfd.Array3D(shape=(None, NUM_KEYPOINTS, 3), dtype="float32"),
+        "joint_pos": hfd.List(hfd.List(f32)),
+        "root_pos": hfd.List(hfd.List(f32)),
+        "root_quat": hfd.List(hfd.List(f32)),
+    })
+
+
+def save_corpus_atomic(splits: dict, out: str | os.PathLike) -> Path:
+    """Write a DatasetDict to `out` via a temporary sibling folder and a rename, so a reader never sees a
+    half-written corpus. `splits` maps split name -> dict of columns (lists)."""
+    import datasets as hfd
+
+    out = Path(out)
+    for name in SPLITS:
+        if name not in splits or len(splits[name]["id"]) == 0:
+            raise MotionGenError(f"{out}: split {name!r} is empty")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        dd = hfd.DatasetDict({k: hfd.Dataset.from_dict(splits[k], features=features()) for k in SPLITS})
+        dd.save_to_disk(str(tmp / "corpus"))
+        if out.exists():
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            out.rename(old)
+            (tmp / "corpus").rename(out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            (tmp / "corpus").rename(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def load_corpus(path: str | os.PathLike):
+    """Load a corpus folder written by `motiongen data build` or `import-humanml3d` (numpy format)."""
+    import datasets as hfd
+
+    path = Path(path)
+    if not path.exists():
+        raise MotionGenError(f"{path}: corpus folder not found (build one with `motiongen data build --out {path}`)")
+    try:
+        dd = hfd.load_from_disk(str(path))
+    except Exception as exc:  # datasets raises several types for a malformed folder
+        raise MotionGenError(f"{path}: not a corpus saved by motiongen ({type(exc).__name__}: {exc})") from None
+    if not isinstance(dd, hfd.DatasetDict) or any(s not in dd for s in SPLITS):
+        raise MotionGenError(f"{path}: expected splits {', '.join(SPLITS)}")
+    missing = [c for c in COLUMNS if c not in dd["train"].column_names]
+    if missing:
+        raise MotionGenError(f"{path}: missing columns {', '.join(missing)}")
+    return dd.with_format("numpy")
+
+
+def clip_keypoints(split, index: int) -> np.ndarray:
+    return np.asarray(split[int(index)]["keypoints"], dtype=np.float32)
