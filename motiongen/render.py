@@ -104,9 +104,7 @@ def render_stick_figures(
         accordingly, so the animation keeps real-time speed.
     Written atomically (temporary file in the same folder, then os.replace). Returns the output path.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)  # no-op if a backend is already chosen; we draw on our own canvas
+    # Our own Figure + Agg canvas (not pyplot): no global backend switch, no GUI, nothing left open.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
