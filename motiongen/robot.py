@@ -21,18 +21,19 @@ from motiongen.skeleton import KEYPOINT_NAMES, NUM_KEYPOINTS, SEGMENT_INDEX
 NUM_JOINTS = 29
 ROOT_BODY = "pelvis"
 
-# Keypoint -> (body it is fixed to, offset in that body's frame). Origins of the named links, except the toe
-# (front of the sole, at the height of the bottom of the contact spheres) and the hand (centre of the rubber
-# hand below the wrist, on the wrist-roll axis so the elbow-hand segment stays rigid under wrist roll).
+# Keypoint -> (body it is fixed to, offset in that body's frame). Origins of the named links, except: the ankle
+# sits on the ankle-pitch axis (ankle_pitch_link origin, 1.8 cm above ankle_roll_link's) so that knee-ankle is
+# one rigid segment; the toe is the front of the sole at the bottom of the contact spheres; the hand is the
+# centre of the rubber hand below the wrist, on the wrist-roll axis so elbow-hand stays rigid under wrist roll.
 KEYPOINT_BODIES: dict[str, tuple[str, tuple[float, float, float]]] = {
     "pelvis": ("pelvis", (0.0, 0.0, 0.0)),
     "left_hip": ("left_hip_pitch_link", (0.0, 0.0, 0.0)),
     "left_knee": ("left_knee_link", (0.0, 0.0, 0.0)),
-    "left_ankle": ("left_ankle_roll_link", (0.0, 0.0, 0.0)),
+    "left_ankle": ("left_ankle_pitch_link", (0.0, 0.0, 0.0)),
     "left_toe": ("left_ankle_roll_link", (0.125, 0.0, -0.035)),
     "right_hip": ("right_hip_pitch_link", (0.0, 0.0, 0.0)),
     "right_knee": ("right_knee_link", (0.0, 0.0, 0.0)),
-    "right_ankle": ("right_ankle_roll_link", (0.0, 0.0, 0.0)),
+    "right_ankle": ("right_ankle_pitch_link", (0.0, 0.0, 0.0)),
     "right_toe": ("right_ankle_roll_link", (0.125, 0.0, -0.035)),
     "left_shoulder": ("left_shoulder_pitch_link", (0.0, 0.0, 0.0)),
     "left_elbow": ("left_elbow_link", (0.0, 0.0, 0.0)),
@@ -231,3 +232,69 @@ def stand_keypoints() -> np.ndarray:
     q, p, r = kin.stand_joint_pos[None], kin.stand_root_pos[None].copy(), kin.stand_root_quat[None]
     p[:, 2] -= kin.sole_points(q, p, r)[..., 2].min()
     return kin.keypoints(q, p, r)[0]
+
+
+LEG_BODIES = {
+    side: tuple(f"{side}_{b}_link" for b in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll"))
+    for side in ("left", "right")
+}
+
+
+class LegIK:
+    """Damped least-squares inverse kinematics of one G1 leg (6 hinges), vectorised over frames:
+    the pose of ankle_roll_link in the pelvis frame -> the six leg joint angles (actuator order).
+    Analytic Jacobian (hinge axes), joint limits enforced by clipping after each step."""
+
+    def __init__(self, kin: G1Kinematics, side: str):
+        m = kin.model
+        self.side = side
+        self.bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in LEG_BODIES[side]]
+        self.offsets = m.body_pos[self.bodies].copy()
+        self.R0 = kin._body_R0[self.bodies]
+        self.axes = np.array([m.jnt_axis[kin.joint_ids[kin._body_joint[b]]] for b in self.bodies])
+        self.act = np.array([kin._body_joint[b] for b in self.bodies])
+        self.lower, self.upper = kin.lower[self.act], kin.upper[self.act]
+
+    def fk(self, q: np.ndarray):
+        """(N, 6) -> foot position (N,3), rotation (N,3,3), joint world axes (N,6,3) and positions (N,6,3)."""
+        n = q.shape[0]
+        p = np.zeros((n, 3))
+        R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+        axes = np.zeros((n, 6, 3))
+        pts = np.zeros((n, 6, 3))
+        for i in range(6):
+            p = p + R @ self.offsets[i]
+            R = R @ self.R0[i]
+            axes[:, i] = R @ self.axes[i]
+            pts[:, i] = p
+            R = R @ _axis_angle_mat(self.axes[i], q[:, i])
+        return p, R, axes, pts
+
+    def solve(self, target_pos, target_rot, q_init=None, iters: int = 40, damping: float = 1e-6, rot_weight=None):
+        """Returns (q (N,6), position residual (N,), rotation residual (N,)). `rot_weight` (N,) < 1 lets a
+        frame trade foot orientation for position (a foot in the air need not be exactly flat)."""
+        target_pos = np.asarray(target_pos, dtype=np.float64)
+        n = target_pos.shape[0]
+        wr = np.ones(n) if rot_weight is None else np.asarray(rot_weight, dtype=np.float64)
+        q = np.tile([-0.3, 0.0, 0.0, 0.6, -0.3, 0.0], (n, 1)) if q_init is None else np.array(q_init, dtype=np.float64)
+        active = np.arange(n)
+        for _ in range(iters):
+            qa = q[active]
+            p, R, axes, pts = self.fk(qa)
+            e_pos = target_pos[active] - p
+            e_rot = 0.5 * np.cross(R.transpose(0, 2, 1), target_rot[active].transpose(0, 2, 1)).sum(axis=1)
+            e = np.concatenate([e_pos, e_rot * wr[active, None]], axis=1)
+            moving = np.abs(e).max(axis=1) > 1e-8  # converged frames drop out of the active set
+            if not moving.any():
+                break
+            active, qa, e = active[moving], qa[moving], e[moving]
+            axes, pts, p = axes[moving], pts[moving], p[moving]
+            J = np.concatenate([np.cross(axes, p[:, None, :] - pts), axes * wr[active, None, None]], axis=2)
+            J = J.transpose(0, 2, 1)  # (N,6,6)
+            A = J @ J.transpose(0, 2, 1) + damping * np.eye(6)
+            dq = (J.transpose(0, 2, 1) @ np.linalg.solve(A, e[..., None]))[..., 0]
+            q[active] = np.clip(qa + dq, self.lower, self.upper)
+        p, R, _, _ = self.fk(q)
+        pos_res = np.linalg.norm(target_pos - p, axis=1)
+        rot_res = np.linalg.norm(0.5 * np.cross(R.transpose(0, 2, 1), target_rot.transpose(0, 2, 1)).sum(axis=1), axis=1)
+        return q, pos_res, rot_res

@@ -1,0 +1,266 @@
+"""The embedded text-motion corpus, generated on the G1 itself.
+
+A clip is one category (or a composition of two or three) scripted by `motiongen.data.motions`, its legs solved
+by inverse kinematics, turned into keypoints by the G1's forward kinematics, checked (joint limits, joint
+velocity limits, IK residual, length 40-200 frames) and described by several texts (`motiongen.data.texts`).
+The same seed gives byte-identical clips: every clip draws from its own generator seeded by (seed, index).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from motiongen.data import motions as M
+from motiongen.data.schema import SPLITS, save_corpus_atomic
+from motiongen.data.texts import describe, describe_sequence
+from motiongen.robot import LegIK, g1_kinematics
+from motiongen.skeleton import FPS
+
+MIN_FRAMES, MAX_FRAMES = 40, 200
+DEFAULT_CLIPS = 6400
+COMPOSITION_RATE = 0.28
+MAX_POS_RESIDUAL = 1e-3  # m: a planted foot must be where the script put it
+MAX_ROT_RESIDUAL = 3e-2  # rad: a planted foot may tilt up to ~5 mm at its toe where the ankle runs out of range
+# A foot in the air only follows its scripted path approximately: its residual counts 1/30 (3 cm allowed).
+SWING_TOLERANCE_SCALE = 1 / 30
+
+
+@dataclass
+class Clip:
+    id: str
+    category: str
+    texts: list[str]
+    keypoints: np.ndarray  # (T,15,3) float32
+    joint_pos: np.ndarray  # (T,29)
+    root_pos: np.ndarray  # (T,3)
+    root_quat: np.ndarray  # (T,4) wxyz
+    contact: np.ndarray  # (T,2) scripted foot contacts (kept for validation, not saved)
+    parts: list[str]
+
+
+def _rot(rpy: np.ndarray) -> Rotation:
+    # intrinsic yaw-pitch-roll: R = Rz(yaw) Ry(pitch) Rx(roll)
+    return Rotation.from_euler("ZYX", rpy[..., ::-1])
+
+
+def _wxyz(r: Rotation) -> np.ndarray:
+    q = r.as_quat()  # xyzw
+    q = q[..., [3, 0, 1, 2]]
+    return q * np.where(q[..., :1] < 0, -1.0, 1.0)  # keep w >= 0 for a continuous, canonical sign
+
+
+class Solver:
+    """Turns a scripted segment into joint angles (legs by IK), root pose and keypoints."""
+
+    def __init__(self):
+        self.kin = g1_kinematics()
+        self.legs = [LegIK(self.kin, "left"), LegIK(self.kin, "right")]
+        self.upper_idx = np.array([self.kin.joint_index(n) for n in M.UPPER])
+
+    def solve(self, seg: M.Segment):
+        T = seg.length
+        Rp = _rot(seg.pelvis_rpy)
+        Rp_inv = Rp.inv()
+        q = np.zeros((T, 29))
+        pos_res = np.zeros((T, 2))
+        rot_res = np.zeros((T, 2))
+        for i, leg in enumerate(self.legs):
+            # foot target in the pelvis frame
+            p = Rp_inv.apply(seg.feet_pos[:, i] - seg.pelvis_pos)
+            R = (Rp_inv * _rot(seg.feet_rpy[:, i])).as_matrix()
+            wr = np.where(seg.contact[:, i], 1.0, 0.05)  # a foot in the air may tilt
+            qi, pr, rr = leg.solve(p, R, rot_weight=wr)
+            rr = rr * (wr == 1.0)  # orientation only matters for planted feet
+            pr = pr * np.where(seg.contact[:, i], 1.0, SWING_TOLERANCE_SCALE)
+            bad = (pr > 1e-5) | (rr > 1e-4)
+            # frames that did not converge from the nominal guess: warm-start from a converged neighbour
+            for _ in range(4):
+                if not bad.any():
+                    break
+                good = np.flatnonzero(~bad)
+                if good.size == 0:
+                    break
+                nearest = good[np.clip(np.searchsorted(good, np.flatnonzero(bad)), 0, good.size - 1)]
+                qb, prb, rrb = leg.solve(p[bad], R[bad], q_init=qi[nearest], iters=80, rot_weight=wr[bad])
+                qi[bad], pr[bad], rr[bad] = qb, prb * np.where(seg.contact[bad, i], 1.0, SWING_TOLERANCE_SCALE), rrb * (wr[bad] == 1.0)
+                bad = (pr > 1e-5) | (rr > 1e-4)
+            q[:, leg.act] = qi
+            pos_res[:, i], rot_res[:, i] = pr, rr
+        # scripted upper-body offsets can stack past a limit (e.g. a forward lean on a leaning rest pose)
+        q[:, self.upper_idx] = np.clip(seg.upper, self.kin.lower[self.upper_idx] + 1e-4, self.kin.upper[self.upper_idx] - 1e-4)
+        root_quat = _wxyz(Rp)
+        return q, seg.pelvis_pos.copy(), root_quat, pos_res, rot_res
+
+    def check(self, q, pos_res, rot_res) -> str | None:
+        """Why a solved clip is unusable, or None."""
+        if pos_res.max() > MAX_POS_RESIDUAL or rot_res.max() > MAX_ROT_RESIDUAL:
+            return f"leg IK residual {pos_res.max() * 1000:.1f} mm / {rot_res.max():.3f} rad"
+        if not self.kin.within_limits(q).all():
+            return "joint limits"
+        vel = np.abs(np.diff(q, axis=0)) * FPS
+        if (vel > self.kin.velocity_limit).any():
+            return "joint velocity limit"
+        return None
+
+
+def concat_segments(segs: list[M.Segment]) -> M.Segment:
+    cat = lambda name: np.concatenate([getattr(s, name) for s in segs], axis=0)  # noqa: E731
+    return M.Segment(cat("pelvis_pos"), cat("pelvis_rpy"), cat("feet_pos"), cat("feet_rpy"), cat("upper"),
+                     cat("contact"), segs[-1].end)
+
+
+def crop(seg: M.Segment, start: int) -> M.Segment:
+    return M.Segment(seg.pelvis_pos[start:], seg.pelvis_rpy[start:], seg.feet_pos[start:], seg.feet_rpy[start:],
+                     seg.upper[start:], seg.contact[start:], seg.end)
+
+
+def _choose_categories(rng: np.random.Generator, names: list[str]) -> list[str]:
+    if rng.random() < COMPOSITION_RATE:
+        k = 2 if rng.random() < 0.75 else 3
+        picked = []
+        while len(picked) < k:
+            c = names[int(rng.integers(len(names)))]
+            if c != "stand" and (not picked or c != picked[-1]):
+                picked.append(c)
+        return picked
+    return [names[int(rng.integers(len(names)))]]
+
+
+def make_clip(seed: int, index: int, solver: Solver, max_tries: int = 40) -> Clip:
+    """Deterministic in (seed, index). Resamples parameters until the clip passes every check."""
+    names = list(M.CATEGORIES)
+    rng = np.random.default_rng([seed, index])
+    cats = _choose_categories(rng, names)
+    last_reason = None
+    for _ in range(max_tries):
+        rest = M.Rest.sample(rng)
+        state = M.State(0.0, 0.0, 0.0)
+        segs, parts = [], []
+        short = len(cats) > 1
+        for c in cats:
+            sc, params = M.CATEGORIES[c](rng, rest, state, short)
+            seg = sc.build()
+            segs.append(seg)
+            parts.append((c, params))
+            state = seg.end
+        seg = concat_segments(segs)
+        # some single clips begin mid-motion, so start poses are not always the rest pose
+        if len(cats) == 1 and rng.random() < 0.25 and seg.length > MIN_FRAMES + 10:
+            seg = crop(seg, int(rng.integers(0, min(20, seg.length - MIN_FRAMES))))
+        if not (MIN_FRAMES <= seg.length <= MAX_FRAMES):
+            last_reason = f"length {seg.length}"
+            continue
+        # place the clip anywhere on the floor, facing any way
+        yaw = rng.uniform(-np.pi, np.pi)
+        off = rng.uniform(-2.0, 2.0, size=2)
+        seg = _place(seg, yaw, off)
+        q, root_pos, root_quat, pos_res, rot_res = solver.solve(seg)
+        reason = solver.check(q, pos_res, rot_res)
+        if reason is not None:
+            last_reason = reason
+            continue
+        kp = solver.kin.keypoints(q, root_pos, root_quat)
+        texts = describe(cats[0], parts[0][1], rng) if len(cats) == 1 else describe_sequence(parts, rng)
+        return Clip(f"g1_{seed}_{index:06d}", "+".join(cats), texts, kp.astype(np.float32), q.astype(np.float32),
+                    root_pos.astype(np.float32), root_quat.astype(np.float32), seg.contact, cats)
+    raise RuntimeError(f"clip {index} ({'+'.join(cats)}) failed {max_tries} tries: {last_reason}")
+
+
+def _place(seg: M.Segment, yaw: float, off: np.ndarray) -> M.Segment:
+    c, s = np.cos(yaw), np.sin(yaw)
+    Rz = np.array([[c, -s], [s, c]])
+
+    def move(p):
+        p = p.copy()
+        p[..., :2] = p[..., :2] @ Rz.T + off
+        return p
+
+    rpy = seg.pelvis_rpy.copy()
+    rpy[:, 2] += yaw
+    frpy = seg.feet_rpy.copy()
+    frpy[..., 2] += yaw
+    return M.Segment(move(seg.pelvis_pos), rpy, move(seg.feet_pos), frpy, seg.upper, seg.contact, seg.end)
+
+
+def _make_range(args):
+    seed, start, stop = args
+    solver = Solver()
+    return [make_clip(seed, i, solver) for i in range(start, stop)]
+
+
+def generate_clips(n_clips: int, seed: int = 0, workers: int | None = None, progress: bool = True) -> list[Clip]:
+    from tqdm.auto import tqdm
+
+    workers = workers or min(os.cpu_count() or 1, 4)
+    chunk = 25
+    jobs = [(seed, s, min(s + chunk, n_clips)) for s in range(0, n_clips, chunk)]
+    clips: list[Clip] = []
+    bar = tqdm(total=n_clips, desc="generating clips", unit="clip", disable=not progress)
+    if workers <= 1:
+        for job in jobs:
+            res = _make_range(job)
+            clips += res
+            bar.update(len(res))
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for res in pool.imap(_make_range, jobs):  # imap keeps order -> deterministic output
+                clips += res
+                bar.update(len(res))
+    bar.close()
+    return clips
+
+
+def split_clips(clips: list[Clip], seed: int) -> dict[str, list[Clip]]:
+    """80/10/10 by clip, seed-deterministic."""
+    order = np.random.default_rng([seed, 7]).permutation(len(clips))
+    n_val = n_test = max(1, len(clips) // 10)
+    idx = {"test": order[:n_test], "val": order[n_test:n_test + n_val], "train": order[n_test + n_val:]}
+    return {k: [clips[i] for i in sorted(v)] for k, v in idx.items()}
+
+
+def to_columns(clips: list[Clip]) -> dict:
+    return {
+        "id": [c.id for c in clips],
+        "texts": [c.texts for c in clips],
+        "category": [c.category for c in clips],
+        "fps": [FPS] * len(clips),
+        "length": [int(c.keypoints.shape[0]) for c in clips],
+        "keypoints": [c.keypoints for c in clips],
+        "joint_pos": [c.joint_pos for c in clips],
+        "root_pos": [c.root_pos for c in clips],
+        "root_quat": [c.root_quat for c in clips],
+    }
+
+
+def build_corpus(out: str | os.PathLike, n_clips: int = DEFAULT_CLIPS, seed: int = 0, workers: int | None = None,
+                 progress: bool = True) -> Path:
+    """Generate, split and save the corpus as a `datasets.DatasetDict` at `out` (atomically)."""
+    if n_clips < 3:
+        from motiongen.errors import MotionGenError
+
+        raise MotionGenError(f"--clips must be at least 3 (one per split), got {n_clips}")
+    clips = generate_clips(n_clips, seed, workers, progress)
+    splits = split_clips(clips, seed)
+    return save_corpus_atomic({k: to_columns(v) for k, v in splits.items()}, out)
+
+
+def category_counts(categories) -> dict[str, int]:
+    """Counts per base category (a composition counts for each of its parts) plus the composition total."""
+    counts: dict[str, int] = {c: 0 for c in M.CATEGORIES}
+    comps = 0
+    for c in categories:
+        parts = str(c).split("+")
+        comps += len(parts) > 1
+        for p in parts:
+            counts[p] = counts.get(p, 0) + 1
+    counts["(compositions)"] = comps
+    return counts
+
+
+__all__ = ["build_corpus", "generate_clips", "make_clip", "Solver", "split_clips", "category_counts", "SPLITS"]
