@@ -116,13 +116,20 @@ def _quat_to_mat(q: np.ndarray) -> np.ndarray:
 def _axis_angle_mat(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotation about a fixed unit axis (3,) by angles (N,) -> (N, 3, 3) (Rodrigues)."""
     x, y, z = axis
+    angle = np.asarray(angle, dtype=np.float64)
     c, s = np.cos(angle), np.sin(angle)
     C = 1 - c
-    return np.stack([
-        np.stack([c + x * x * C, x * y * C - z * s, x * z * C + y * s], -1),
-        np.stack([y * x * C + z * s, c + y * y * C, y * z * C - x * s], -1),
-        np.stack([z * x * C - y * s, z * y * C + x * s, c + z * z * C], -1),
-    ], -2)
+    R = np.empty(angle.shape + (3, 3))
+    R[..., 0, 0] = c + x * x * C
+    R[..., 0, 1] = x * y * C - z * s
+    R[..., 0, 2] = x * z * C + y * s
+    R[..., 1, 0] = y * x * C + z * s
+    R[..., 1, 1] = c + y * y * C
+    R[..., 1, 2] = y * z * C - x * s
+    R[..., 2, 0] = z * x * C - y * s
+    R[..., 2, 1] = z * y * C + x * s
+    R[..., 2, 2] = c + z * z * C
+    return R
 
 
 class G1Kinematics:

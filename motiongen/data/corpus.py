@@ -130,44 +130,83 @@ def _choose_categories(rng: np.random.Generator, names: list[str]) -> list[str]:
     return [names[int(rng.integers(len(names)))]]
 
 
-def make_clip(seed: int, index: int, solver: Solver, max_tries: int = 40) -> Clip:
-    """Deterministic in (seed, index). Resamples parameters until the clip passes every check."""
-    names = list(M.CATEGORIES)
-    rng = np.random.default_rng([seed, index])
-    cats = _choose_categories(rng, names)
-    last_reason = None
-    for _ in range(max_tries):
-        rest = M.Rest.sample(rng)
-        state = M.State(0.0, 0.0, 0.0)
-        segs, parts = [], []
-        short = len(cats) > 1
-        for c in cats:
-            sc, params = M.CATEGORIES[c](rng, rest, state, short)
-            seg = sc.build()
-            segs.append(seg)
-            parts.append((c, params))
-            state = seg.end
-        seg = concat_segments(segs)
-        # some single clips begin mid-motion, so start poses are not always the rest pose
-        if len(cats) == 1 and rng.random() < 0.25 and seg.length > MIN_FRAMES + 10:
-            seg = crop(seg, int(rng.integers(0, min(20, seg.length - MIN_FRAMES))))
-        if not (MIN_FRAMES <= seg.length <= MAX_FRAMES):
-            last_reason = f"length {seg.length}"
-            continue
-        # place the clip anywhere on the floor, facing any way
-        yaw = rng.uniform(-np.pi, np.pi)
-        off = rng.uniform(-2.0, 2.0, size=2)
-        seg = _place(seg, yaw, off)
-        q, root_pos, root_quat, pos_res, rot_res = solver.solve(seg)
-        reason = solver.check(q, pos_res, rot_res)
-        if reason is not None:
-            last_reason = reason
-            continue
+def _script_candidate(rng: np.random.Generator, cats: list[str]):
+    """One random draw of a clip's script (or a reason it is unusable)."""
+    rest = M.Rest.sample(rng)
+    state = M.State(0.0, 0.0, 0.0)
+    segs, parts = [], []
+    short = len(cats) > 1
+    for c in cats:
+        sc, params = M.CATEGORIES[c](rng, rest, state, short)
+        seg = sc.build()
+        segs.append(seg)
+        parts.append((c, params))
+        state = seg.end
+    seg = concat_segments(segs)
+    # some single clips begin mid-motion, so start poses are not always the rest pose
+    if len(cats) == 1 and rng.random() < 0.25 and seg.length > MIN_FRAMES + 10:
+        seg = crop(seg, int(rng.integers(0, min(20, seg.length - MIN_FRAMES))))
+    if not (MIN_FRAMES <= seg.length <= MAX_FRAMES):
+        return None, parts, f"length {seg.length}"
+    # place the clip anywhere on the floor, facing any way
+    seg = _place(seg, rng.uniform(-np.pi, np.pi), rng.uniform(-2.0, 2.0, size=2))
+    return seg, parts, None
+
+
+class _ClipDraw:
+    """The per-clip random stream: deterministic in (seed, index) whatever else is generated alongside."""
+
+    def __init__(self, seed: int, index: int):
+        self.seed, self.index = seed, index
+        self.rng = np.random.default_rng([seed, index])
+        self.cats = _choose_categories(self.rng, list(M.CATEGORIES))
+        self.tries = 0
+        self.last_reason = None
+
+    def next_script(self, max_tries: int):
+        while self.tries < max_tries:
+            self.tries += 1
+            seg, parts, reason = _script_candidate(self.rng, self.cats)
+            if seg is not None:
+                return seg, parts
+            self.last_reason = reason
+            if reason.startswith("length") and len(self.cats) > 1:
+                self.cats = self.cats[:-1] if len(self.cats) == 3 else _choose_categories(self.rng, list(M.CATEGORIES))
+        raise RuntimeError(f"clip {self.index} ({'+'.join(self.cats)}) failed {max_tries} tries: {self.last_reason}")
+
+
+def make_clips(seed: int, indices, solver: Solver, max_tries: int = 60) -> list[Clip]:
+    """Generate clips for `indices`, solving all their legs' IK in one batch per round (much faster than one
+    clip at a time); clips that fail a check draw new parameters from their own stream and go again."""
+    draws = {i: _ClipDraw(seed, i) for i in indices}
+    done: dict[int, Clip] = {}
+    pending = list(indices)
+    while pending:
+        scripts = {i: draws[i].next_script(max_tries) for i in pending}
+        merged = concat_segments([scripts[i][0] for i in pending])
+        q, root_pos, root_quat, pos_res, rot_res = solver.solve(merged)
         kp = solver.kin.keypoints(q, root_pos, root_quat)
-        texts = describe(cats[0], parts[0][1], rng) if len(cats) == 1 else describe_sequence(parts, rng)
-        return Clip(f"g1_{seed}_{index:06d}", "+".join(cats), texts, kp.astype(np.float32), q.astype(np.float32),
-                    root_pos.astype(np.float32), root_quat.astype(np.float32), seg.contact, cats)
-    raise RuntimeError(f"clip {index} ({'+'.join(cats)}) failed {max_tries} tries: {last_reason}")
+        retry, start = [], 0
+        for i in pending:
+            seg, parts = scripts[i]
+            sl = slice(start, start + seg.length)
+            start += seg.length
+            reason = solver.check(q[sl], pos_res[sl], rot_res[sl])
+            if reason is not None:
+                draws[i].last_reason = reason
+                retry.append(i)
+                continue
+            d = draws[i]
+            texts = describe(d.cats[0], parts[0][1], d.rng) if len(d.cats) == 1 else describe_sequence(parts, d.rng)
+            done[i] = Clip(f"g1_{seed}_{i:06d}", "+".join(d.cats), texts, kp[sl].astype(np.float32),
+                           q[sl].astype(np.float32), root_pos[sl].astype(np.float32),
+                           root_quat[sl].astype(np.float32), seg.contact, list(d.cats))
+        pending = retry
+    return [done[i] for i in indices]
+
+
+def make_clip(seed: int, index: int, solver: Solver | None = None) -> Clip:
+    return make_clips(seed, [index], solver or Solver())[0]
 
 
 def _place(seg: M.Segment, yaw: float, off: np.ndarray) -> M.Segment:
@@ -186,17 +225,21 @@ def _place(seg: M.Segment, yaw: float, off: np.ndarray) -> M.Segment:
     return M.Segment(move(seg.pelvis_pos), rpy, move(seg.feet_pos), frpy, seg.upper, seg.contact, seg.end)
 
 
+_SOLVER: Solver | None = None
+
+
 def _make_range(args):
+    global _SOLVER
     seed, start, stop = args
-    solver = Solver()
-    return [make_clip(seed, i, solver) for i in range(start, stop)]
+    _SOLVER = _SOLVER or Solver()  # one per worker process
+    return make_clips(seed, list(range(start, stop)), _SOLVER)
 
 
 def generate_clips(n_clips: int, seed: int = 0, workers: int | None = None, progress: bool = True) -> list[Clip]:
     from tqdm.auto import tqdm
 
     workers = workers or min(os.cpu_count() or 1, 4)
-    chunk = 25
+    chunk = 50
     jobs = [(seed, s, min(s + chunk, n_clips)) for s in range(0, n_clips, chunk)]
     clips: list[Clip] = []
     bar = tqdm(total=n_clips, desc="generating clips", unit="clip", disable=not progress)
@@ -263,4 +306,4 @@ def category_counts(categories) -> dict[str, int]:
     return counts
 
 
-__all__ = ["build_corpus", "generate_clips", "make_clip", "Solver", "split_clips", "category_counts", "SPLITS"]
+__all__ = ["build_corpus", "generate_clips", "make_clip", "make_clips", "Solver", "split_clips", "category_counts", "SPLITS"]
