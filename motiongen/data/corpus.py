@@ -25,6 +25,7 @@ DEFAULT_CLIPS = 6400
 COMPOSITION_RATE = 0.28
 MAX_POS_RESIDUAL = 1e-3  # m: a planted foot must be where the script put it
 MAX_ROT_RESIDUAL = 3e-2  # rad: a planted foot may tilt up to ~5 mm at its toe where the ankle runs out of range
+MAX_PENETRATION = 5e-3  # m: no sole point may sink further than this below the floor
 # A foot in the air only follows its scripted path approximately: its residual counts 1/30 (3 cm allowed).
 SWING_TOLERANCE_SCALE = 1 / 30
 
@@ -95,8 +96,12 @@ class Solver:
         root_quat = _wxyz(Rp)
         return q, seg.pelvis_pos.copy(), root_quat, pos_res, rot_res
 
-    def check(self, q, pos_res, rot_res) -> str | None:
+    def check(self, q, pos_res, rot_res, root_pos=None, root_quat=None) -> str | None:
         """Why a solved clip is unusable, or None."""
+        if root_pos is not None:
+            low = self.kin.sole_points(q, root_pos, root_quat)[..., 2].min()
+            if low < -MAX_PENETRATION:
+                return f"foot {low * 100:.1f} cm below the floor"
         if pos_res.max() > MAX_POS_RESIDUAL or rot_res.max() > MAX_ROT_RESIDUAL:
             return f"leg IK residual {pos_res.max() * 1000:.1f} mm / {rot_res.max():.3f} rad"
         if not self.kin.within_limits(q).all():
@@ -156,10 +161,17 @@ def _script_candidate(rng: np.random.Generator, cats: list[str]):
 class _ClipDraw:
     """The per-clip random stream: deterministic in (seed, index) whatever else is generated alongside."""
 
-    def __init__(self, seed: int, index: int):
+    def __init__(self, seed: int, index: int, categories: list[str] | None = None):
         self.seed, self.index = seed, index
         self.rng = np.random.default_rng([seed, index])
         self.cats = _choose_categories(self.rng, list(M.CATEGORIES))
+        if categories is not None:  # a forced script (tests, previews)
+            unknown = [c for c in categories if c not in M.CATEGORIES]
+            if unknown:
+                from motiongen.errors import MotionGenError
+
+                raise MotionGenError(f"unknown motion categories: {', '.join(unknown)}")
+            self.cats = list(categories)
         self.tries = 0
         self.last_reason = None
 
@@ -175,10 +187,10 @@ class _ClipDraw:
         raise RuntimeError(f"clip {self.index} ({'+'.join(self.cats)}) failed {max_tries} tries: {self.last_reason}")
 
 
-def make_clips(seed: int, indices, solver: Solver, max_tries: int = 60) -> list[Clip]:
+def make_clips(seed: int, indices, solver: Solver, max_tries: int = 60, categories: list[str] | None = None) -> list[Clip]:
     """Generate clips for `indices`, solving all their legs' IK in one batch per round (much faster than one
     clip at a time); clips that fail a check draw new parameters from their own stream and go again."""
-    draws = {i: _ClipDraw(seed, i) for i in indices}
+    draws = {i: _ClipDraw(seed, i, categories) for i in indices}
     done: dict[int, Clip] = {}
     pending = list(indices)
     while pending:
@@ -191,7 +203,7 @@ def make_clips(seed: int, indices, solver: Solver, max_tries: int = 60) -> list[
             seg, parts = scripts[i]
             sl = slice(start, start + seg.length)
             start += seg.length
-            reason = solver.check(q[sl], pos_res[sl], rot_res[sl])
+            reason = solver.check(q[sl], pos_res[sl], rot_res[sl], root_pos[sl], root_quat[sl])
             if reason is not None:
                 draws[i].last_reason = reason
                 retry.append(i)
@@ -205,8 +217,8 @@ def make_clips(seed: int, indices, solver: Solver, max_tries: int = 60) -> list[
     return [done[i] for i in indices]
 
 
-def make_clip(seed: int, index: int, solver: Solver | None = None) -> Clip:
-    return make_clips(seed, [index], solver or Solver())[0]
+def make_clip(seed: int, index: int, solver: Solver | None = None, categories: list[str] | None = None) -> Clip:
+    return make_clips(seed, [index], solver or Solver(), categories=categories)[0]
 
 
 def _place(seg: M.Segment, yaw: float, off: np.ndarray) -> M.Segment:
