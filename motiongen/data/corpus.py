@@ -41,6 +41,7 @@ class Clip:
     root_quat: np.ndarray  # (T,4) wxyz
     contact: np.ndarray  # (T,2) scripted foot contacts (kept for validation, not saved)
     parts: list[str]
+    starts: list[int]  # first frame of each part
 
 
 def _rot(rpy: np.ndarray) -> Rotation:
@@ -148,11 +149,13 @@ def _script_candidate(rng: np.random.Generator, cats: list[str]):
         parts.append((c, params))
         state = seg.end
     seg = concat_segments(segs)
+    starts = list(np.cumsum([0] + [s.length for s in segs[:-1]]))
     # some single clips begin mid-motion, so start poses are not always the rest pose
     if len(cats) == 1 and rng.random() < 0.25 and seg.length > MIN_FRAMES + 10:
         seg = crop(seg, int(rng.integers(0, min(20, seg.length - MIN_FRAMES))))
     if not (MIN_FRAMES <= seg.length <= MAX_FRAMES):
         return None, parts, f"length {seg.length}"
+    parts = [(c, p, int(s)) for (c, p), s in zip(parts, starts)]
     # place the clip anywhere on the floor, facing any way
     seg = _place(seg, rng.uniform(-np.pi, np.pi), rng.uniform(-2.0, 2.0, size=2))
     return seg, parts, None
@@ -209,10 +212,12 @@ def make_clips(seed: int, indices, solver: Solver, max_tries: int = 60, categori
                 retry.append(i)
                 continue
             d = draws[i]
+            starts = [s for _, _, s in parts]
+            parts = [(c, p) for c, p, _ in parts]
             texts = describe(d.cats[0], parts[0][1], d.rng) if len(d.cats) == 1 else describe_sequence(parts, d.rng)
             done[i] = Clip(f"g1_{seed}_{i:06d}", "+".join(d.cats), texts, kp[sl].astype(np.float32),
                            q[sl].astype(np.float32), root_pos[sl].astype(np.float32),
-                           root_quat[sl].astype(np.float32), seg.contact, list(d.cats))
+                           root_quat[sl].astype(np.float32), seg.contact, list(d.cats), starts)
         pending = retry
     return [done[i] for i in indices]
 

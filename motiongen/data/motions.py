@@ -249,7 +249,7 @@ def cat_stand(rng, rest, state, short):
 def _wave(rng, rest, state, short, sides):
     f, speed = _speed(rng)
     reps = _reps(rng, 2, 5, short)
-    period = rng.uniform(0.5, 0.8) / f
+    period = rng.uniform(0.6, 0.9) / f
     up = 0.6 / f
     dur = 2 * up + reps * period + rng.uniform(0.1, 0.5)
     sc = Script(rest, state, dur)
@@ -257,10 +257,10 @@ def _wave(rng, rest, state, short, sides):
     w = envelope(t, 0.05, sc.duration - 0.05, up)
     roll = rng.uniform(1.1, 1.45)
     elbow0 = rng.uniform(-0.1, 0.25)
-    amp = rng.uniform(0.35, 0.6)
+    amp = rng.uniform(0.3, 0.5)
     osc = np.sin(2 * np.pi * (t - up) / period) * ramp(t, up * 0.6, up) * (1 - ramp(t, sc.duration - up, sc.duration - 0.6 * up))
     for side in sides:
-        sc.arm_pose(side, w, pitch=rng.uniform(-0.5, -0.1), roll=roll, yaw=-1.45, elbow=elbow0)
+        sc.arm_pose(side, w, pitch=rng.uniform(-0.5, -0.1), roll=roll, yaw=1.45, elbow=elbow0)
         sc.add_upper(f"{side}_elbow", amp * osc * w)
     return sc, {"reps": reps, "speed": speed}
 

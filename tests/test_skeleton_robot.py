@@ -1,0 +1,97 @@
+import mujoco
+import numpy as np
+import pytest
+
+from motiongen.errors import MotionGenError
+from motiongen.robot import (
+    LegIK, NUM_JOINTS, SITE_PREFIX, g1_kinematics, g1_segment_lengths, load_g1_model, menagerie_scene_path, stand_keypoints,
+)
+from motiongen.skeleton import (
+    BONE_SEGMENTS, KEYPOINT_NAMES, PARTS, check_keypoints, segment_lengths, skeleton_profile,
+)
+
+
+def test_keypoint_order_parts_and_segments():
+    assert KEYPOINT_NAMES == (
+        "pelvis", "left_hip", "left_knee", "left_ankle", "left_toe", "right_hip", "right_knee", "right_ankle",
+        "right_toe", "left_shoulder", "left_elbow", "left_hand", "right_shoulder", "right_elbow", "right_hand")
+    assert list(PARTS) == ["torso", "left_leg", "right_leg", "left_arm", "right_arm"]
+    assert sorted(i for p in PARTS.values() for i in p) == list(range(15))
+    assert [(i, j) for _, i, j in BONE_SEGMENTS] == [(10, 11), (13, 14), (3, 4), (7, 8), (2, 3), (6, 7)]
+
+
+def test_profiles():
+    g1 = skeleton_profile("g1")
+    # measured on the MJCF, not typed in: equals the FK distances of the stand pose
+    kp = stand_keypoints()
+    np.testing.assert_allclose(g1.nominal, segment_lengths(kp), atol=1e-6)
+    np.testing.assert_allclose(g1.nominal, g1_segment_lengths())
+    assert np.all(g1.hi - g1.lo > 0)
+    h = skeleton_profile("humanml3d")
+    np.testing.assert_allclose(h.lo[:2], 0.26)
+    np.testing.assert_allclose(h.hi[4:], 0.44)
+    with pytest.raises(MotionGenError, match="unknown skeleton profile"):
+        skeleton_profile("smpl")
+
+
+def test_check_keypoints_rejects_bad_input():
+    with pytest.raises(MotionGenError, match="shape"):
+        check_keypoints(np.zeros((10, 14, 3)))
+    bad = np.zeros((5, 15, 3))
+    bad[2, 3, 1] = np.nan
+    with pytest.raises(MotionGenError, match="NaN"):
+        check_keypoints(bad)
+    assert check_keypoints(np.zeros((3, 15, 3))).dtype == np.float32
+
+
+def test_model_has_sites_added_programmatically():
+    m = load_g1_model()
+    for name in KEYPOINT_NAMES:
+        assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, SITE_PREFIX + name) >= 0
+    assert SITE_PREFIX not in menagerie_scene_path().with_name("g1.xml").read_text()  # package XML untouched
+    sim = load_g1_model(sim=True)
+    assert sim.nu == NUM_JOINTS
+    assert mujoco.mj_name2id(sim, mujoco.mjtObj.mjOBJ_SITE, SITE_PREFIX + "left_toe") >= 0
+
+
+def test_batched_fk_matches_mujoco():
+    kin = g1_kinematics()
+    m = kin.model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    n = 20
+    q = rng.uniform(kin.lower, kin.upper, (n, NUM_JOINTS))
+    rp = rng.normal(size=(n, 3))
+    rq = rng.normal(size=(n, 4))
+    rq /= np.linalg.norm(rq, axis=1, keepdims=True)
+    kp = kin.keypoints(q, rp, rq)
+    assert kp.shape == (n, 15, 3) and kp.dtype == np.float32
+    for i in range(n):
+        d.qpos[:] = kin.qpos(q[i], rp[i], rq[i])[0]
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(d.site_xpos[kin.site_ids], kp[i], atol=1e-5)
+
+
+def test_joint_order_limits_and_stand():
+    kin = g1_kinematics()
+    assert len(kin.joint_names) == 29 and kin.joint_names[0] == "left_hip_pitch_joint"
+    assert kin.joint_names[-1] == "right_wrist_yaw_joint"
+    assert np.all(kin.lower < kin.upper)
+    assert kin.within_limits(kin.stand_joint_pos[None]).all()
+    # stand_keypoints puts the soles on the floor
+    kp = stand_keypoints()
+    assert abs(kp[4, 2]) < 1e-6 and abs(kp[8, 2]) < 1e-6
+
+
+def test_leg_ik_recovers_joint_angles():
+    kin = g1_kinematics()
+    ik = LegIK(kin, "right")
+    rng = np.random.default_rng(1)
+    q = np.stack([rng.uniform(-0.8, 0.2, 50), rng.uniform(-0.3, 0.1, 50), rng.uniform(-0.3, 0.3, 50),
+                  rng.uniform(0.2, 1.5, 50), rng.uniform(-0.6, 0.3, 50), rng.uniform(-0.2, 0.2, 50)], 1)
+    p, R, _, _ = ik.fk(q)
+    q2, pos_res, rot_res = ik.solve(p, R)
+    assert np.median(pos_res) < 1e-6 and np.median(rot_res) < 1e-6
+    ok = pos_res < 1e-6
+    p2, _, _, _ = ik.fk(q2[ok])
+    np.testing.assert_allclose(p2, p[ok], atol=1e-6)
