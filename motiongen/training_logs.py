@@ -1,0 +1,123 @@
+"""Reading training logs (JSONL), detecting the reward-hacking surge of Humanoid-R0 §4.3, and plotting curves.
+
+The paper observes that rewards first rise gently and then surge while KL to the reference and the completion
+length jump: the model has found a shortcut. `detect_surge` finds the first step where the total reward jumps
+far above its recent trend *and* KL or length jumps with it; `checkpoint_before` names the last checkpoint saved
+before that step.
+"""
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+def read_jsonl(path: str | Path) -> list[dict]:
+    rows = []
+    p = Path(path)
+    if not p.exists():
+        return rows
+    for line in p.read_text().splitlines():
+        line = line.strip()
+        if line:
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue  # a line cut by a crash
+    return rows
+
+
+def series(rows: list[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
+    steps = [r["step"] for r in rows if key in r and r.get(key) is not None]
+    vals = [r[key] for r in rows if key in r and r.get(key) is not None]
+    return np.asarray(steps, dtype=np.int64), np.asarray(vals, dtype=np.float64)
+
+
+@dataclass
+class Surge:
+    step: int | None
+    reason: str
+
+
+def _jump_score(x: np.ndarray, window: int) -> np.ndarray:
+    """How many robust standard deviations each value sits above the median of the preceding window."""
+    out = np.zeros(len(x))
+    for i in range(window, len(x)):
+        past = x[i - window:i]
+        med = np.median(past)
+        mad = np.median(np.abs(past - med)) * 1.4826 + 1e-8
+        out[i] = (x[i] - med) / mad
+    return out
+
+
+def detect_surge(rows: list[dict], reward_key: str = "reward", kl_key: str = "kl",
+                 length_key: str = "completions/mean_length", window: int = 10, z: float = 6.0,
+                 persist: int = 3) -> Surge:
+    """First step where the reward stays > z robust sigmas above its trailing median for `persist` logged steps
+    while KL or completion length also jumps (|z| > z/2). Returns Surge(None, ...) when there is none."""
+    s_r, r = series(rows, reward_key)
+    if len(r) < window + persist:
+        return Surge(None, f"too few logged steps ({len(r)}) to judge")
+    jr = _jump_score(r, window)
+    side = {}
+    for key in (kl_key, length_key):
+        s_k, k = series(rows, key)
+        if len(k) == len(r):
+            side[key] = np.abs(_jump_score(k, window))
+    for i in range(window, len(r) - persist + 1):
+        if np.all(jr[i:i + persist] > z):
+            partners = [key for key, js in side.items() if np.any(js[i:i + persist] > z / 2)]
+            if partners or not side:
+                return Surge(int(s_r[i]), f"reward jumped {jr[i]:.1f} sigma at step {s_r[i]} with {', '.join(partners) or 'no side metric logged'}")
+    return Surge(None, "no surge found")
+
+
+def checkpoint_before(output_dir: str | Path, step: int | None) -> Path | None:
+    """The last `checkpoint-N` folder with N < step (or the last one at all when step is None)."""
+    ckpts = []
+    for p in Path(output_dir).glob("checkpoint-*"):
+        m = re.fullmatch(r"checkpoint-(\d+)", p.name)
+        if m and p.is_dir():
+            ckpts.append((int(m.group(1)), p))
+    ckpts.sort()
+    if step is not None:
+        ckpts = [c for c in ckpts if c[0] < step]
+    return ckpts[-1][1] if ckpts else None
+
+
+def plot_curves(rows: list[dict], keys: list[str], out: str | Path, title: str = "", mark_step: int | None = None) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = [k for k in keys if len(series(rows, k)[0])]
+    n = max(len(keys), 1)
+    cols = min(n, 3)
+    rows_n = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows_n, cols, figsize=(4.2 * cols, 2.8 * rows_n), squeeze=False)
+    for ax, key in zip(axes.flat, keys):
+        s, v = series(rows, key)
+        ax.plot(s, v, lw=0.8, alpha=0.5)
+        if len(v) >= 5:
+            k = max(len(v) // 20, 1)
+            ax.plot(s, np.convolve(v, np.ones(k) / k, mode="same"), lw=1.6)
+        if mark_step is not None:
+            ax.axvline(mark_step, color="r", ls="--", lw=1)
+        ax.set_title(key, fontsize=9)
+        ax.set_xlabel("step", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    out = Path(out)
+    tmp = out.with_name(out.name + ".tmp.png")
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    tmp.replace(out)
+    return out
