@@ -1,0 +1,52 @@
+# PPO motion tracker for the G1 (motiongen train-tracker --config configs/tracker.yaml).
+# Keys not given here take the defaults in tracker/train.py (DEFAULT_CONFIG) and tracker/env.py (DEFAULT_ENV_CONFIG).
+seed: 0
+corpus: /work/data/corpus
+split: train
+max_clips: null
+run_dir: runs/tracker
+iterations: 20000          # ~hours on 2 cores; resumable, stop with Ctrl-C or --max-minutes
+keep_checkpoints: 3
+torch_threads: 1
+env:
+  num_envs: 1024
+  threads: 2               # mujoco.rollout thread pool (the 2 cores)
+  sim_dt: 0.004            # 5 substeps per 50 Hz control step; 0.005 diverges on RSI starts (measured)
+  ctrl_dt: 0.02
+  action_scale: 0.25       # q_target = q_ref + s*a, s_j = 0.25 * effort_j / kp_j capped at 1 rad (BeyondMimic)
+  action_scale_mode: effort
+  max_action_scale: 1.0
+  future_steps: [1, 2, 5, 10]
+  max_episode_s: 10.0
+  termination:
+    min_pelvis_height: 0.4
+    pelvis_height_margin: 0.15
+    max_tilt_deg: 60.0
+    ground_contact_height: 0.05
+    max_keypoint_error: 0.25
+  reward:
+    weights: {joint_pos: 0.3, joint_vel: 0.05, keypoints: 0.3, root_pos: 0.15, root_ori: 0.2,
+              stumble: -0.05, slip: -0.1, foot_orientation: -0.05, action_rate: -0.005, torque: -1.0e-5,
+              power: -2.0e-4}
+  randomization:
+    enabled: true
+    pool_size: 64
+    friction: [0.8, 1.2]
+    mass: [0.8, 1.2]
+    strength: [0.8, 1.2]
+    push_interval_s: [3.0, 8.0]
+    push_velocity: 0.5
+  sampling: {alpha: 1.0, eps: 0.1, eta: 0.99}
+ppo:
+  num_steps_per_env: 24
+  save_interval: 25        # ~every 3-5 minutes at 1024 envs on 2 cores
+  algorithm: {class_name: PPO, num_learning_epochs: 5, num_mini_batches: 4, clip_param: 0.2, gamma: 0.99,
+              lam: 0.95, value_loss_coef: 1.0, entropy_coef: 0.005, learning_rate: 1.0e-3, max_grad_norm: 1.0,
+              schedule: adaptive, desired_kl: 0.01}
+  actor:
+    class_name: MLPModel
+    hidden_dims: [512, 256, 128]
+    activation: elu
+    obs_normalization: true
+    distribution_cfg: {class_name: GaussianDistribution, init_std: 1.0, std_type: scalar}
+  critic: {class_name: MLPModel, hidden_dims: [512, 256, 128], activation: elu, obs_normalization: true}

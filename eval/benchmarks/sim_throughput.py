@@ -1,0 +1,102 @@
+"""Tracker environment throughput: environment (control) steps per second with the policy in the loop.
+
+N environments of the training config (feet-only G1, 5 physics substeps per 50 Hz step, domain randomisation on,
+automatic resets), stepped by `mujoco.rollout` on --threads cores, actions from a [512,256,128] MLP actor batched
+over all environments (a trained checkpoint with --policy, else a freshly initialised one of the same size),
+observation building, rewards and terminations included. Also reports physics-only steps/s (zero actions, no
+policy). Prints JSON. Target: >= 6,400 env steps/s on the 2-core machine.
+
+    python eval/benchmarks/sim_throughput.py [--num-envs 1024] [--threads 2] [--steps 100] [--policy DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--config", default="configs/tracker.yaml")
+    p.add_argument("--corpus", default=None)
+    p.add_argument("--num-envs", type=int, default=1024)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--max-clips", type=int, default=200)
+    p.add_argument("--policy", default=None)
+    args = p.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)  # the policy forward runs on the main thread while physics threads are idle
+    from tensordict import TensorDict
+
+    from tracker.policy import TrackerPolicy, build_models
+    from tracker.train import build_env, load_config
+
+    over = {"max_clips": args.max_clips, "env": {"num_envs": args.num_envs, "threads": args.threads}}
+    if args.corpus:
+        over["corpus"] = args.corpus
+    cfg = load_config(args.config, over)
+    env = build_env(cfg, randomize=True)
+    obs = env.reset()
+    if args.policy:
+        pol = TrackerPolicy.from_pretrained(args.policy)
+        act = pol
+        policy_desc = str(pol.path)
+    else:
+        actor, _ = build_models(cfg, {k: v.shape[1] for k, v in obs.items()}, env.action.shape[1])
+        actor.eval()
+
+        @torch.inference_mode()
+        def act(o):
+            a = torch.from_numpy(o["actor"])
+            return actor(TensorDict({"actor": a}, batch_size=[a.shape[0]]), stochastic_output=True).numpy()
+
+        policy_desc = f"untrained MLPModel {cfg['ppo']['actor']['hidden_dims']} (stochastic)"
+
+    def run(with_policy: bool, steps: int):
+        nonlocal obs
+        zeros = np.zeros((env.num_envs, env.action.shape[1]))
+        t_pol = 0.0
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            if with_policy:
+                tp = time.perf_counter()
+                a = act(obs)
+                t_pol += time.perf_counter() - tp
+            else:
+                a = zeros
+            obs, _, _, _ = env.step(a)
+        return time.perf_counter() - t0, t_pol
+
+    run(True, 5)  # warm-up
+    wall, t_pol = run(True, args.steps)
+    wall_phys, _ = run(False, args.steps)
+    n = env.num_envs * args.steps
+    out = {
+        "benchmark": "tracker_sim_throughput",
+        "env_steps_per_s_with_policy": n / wall,
+        "env_steps_per_s_no_policy": n / wall_phys,
+        "physics_steps_per_s_with_policy": n * env.n_substeps / wall,
+        "policy_share_of_time": t_pol / wall,
+        "target_env_steps_per_s": 6400,
+        "meets_target": n / wall >= 6400,
+        "num_envs": env.num_envs, "threads": args.threads, "steps": args.steps, "substeps": env.n_substeps,
+        "sim_dt": env.cfg["sim_dt"], "ctrl_dt": env.ctrl_dt, "policy": policy_desc,
+        "cpu_count": os.cpu_count(), "load_average_1min_before": os.getloadavg()[0],
+    }
+    env.close()
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

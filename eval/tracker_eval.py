@@ -1,0 +1,111 @@
+"""Tracker evaluation on a corpus split: one episode per clip from its first frame, no randomisation, for the
+policy and the PD-replay baseline side by side, per category; optionally again under the training randomisation
+ranges (robustness). Also the IK round trip (FK keypoints -> mink IK -> keypoints) on a few clips.
+
+    python eval/tracker_eval.py [--policy checkpoints/tracker] [--max-clips N] [--robustness] [--out result.json]
+
+Success = whole clip without a fall and mean keypoint error <= 0.1 m. Acceptance: >= 90% over non-jump
+categories, >= 60% over jump categories.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def ik_round_trip(split, n: int, seed: int = 0) -> dict:
+    from tracker.motion_lib import clips_from_split
+    from tracker.retarget import Retargeter
+
+    rt = Retargeter()
+    errs, joint = [], []
+    for c in clips_from_split(split, max_clips=n, seed=seed):
+        r = rt(c.keypoints, fps=c.fps)
+        errs.append(r.mean_error)
+        joint.append(float(np.mean(np.abs(r.joint_pos - c.joint_pos))))
+    return {"clips": len(errs), "mean_keypoint_error_m": float(np.mean(errs)), "max_clip_mean_error_m": float(np.max(errs)),
+            "mean_abs_joint_difference_rad": float(np.mean(joint)), "target_m": 0.01,
+            "meets_target": bool(np.mean(errs) <= 0.01)}
+
+
+def format_table(tables: dict) -> str:
+    names = list(tables)
+    cats = list(next(iter(tables.values())))
+    head = f"{'category':28s}" + "".join(f"{n:>22s}" for n in names)
+    lines = [head, "-" * len(head)]
+    for c in cats:
+        cells = []
+        for n in names:
+            row = tables[n].get(c, {"n": 0})
+            cells.append(f"{row['success_rate'] * 100:6.1f}% ({row['mean_keypoint_error']:.3f}m)" if row["n"] else "-")
+        lines.append(f"{c + ' [' + str(tables[names[0]][c]['n']) + ']':28s}" + "".join(f"{x:>22s}" for x in cells))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--corpus", default="/work/data/corpus")
+    p.add_argument("--split", default="test")
+    p.add_argument("--policy", default=None, help="tracker checkpoint or run folder (omit: replay baseline only)")
+    p.add_argument("--config", default="configs/tracker.yaml", help="env config for the replay baseline without a policy")
+    p.add_argument("--max-clips", type=int, default=None)
+    p.add_argument("--robustness", action="store_true", help="also evaluate under the randomisation ranges")
+    p.add_argument("--ik-clips", type=int, default=10)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None)
+    args = p.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    from motiongen.data.schema import load_corpus
+    from motiongen.robot import G1Kinematics
+    from tracker.env import build_sim_spec
+    from tracker.evaluate import category_table, run_clips
+    from tracker.motion_lib import MotionLibrary, clips_from_split
+    from tracker.policy import TrackerPolicy
+    from tracker.train import load_config
+
+    split = load_corpus(args.corpus)[args.split]
+    policy = TrackerPolicy.from_pretrained(args.policy) if args.policy else None
+    env_cfg = policy.config["env"] if policy else load_config(args.config)["env"]
+    clips = clips_from_split(split, max_clips=args.max_clips, seed=args.seed)
+    motions = MotionLibrary.from_clips(clips, 1.0 / env_cfg["ctrl_dt"], G1Kinematics(build_sim_spec(env_cfg["sim_dt"]).compile()))
+    out = {"split": args.split, "clips": motions.num_clips, "policy": str(policy.path) if policy else None}
+    runs = {"replay": (None, False)}
+    if policy:
+        runs["policy"] = (policy, False)
+    if args.robustness:
+        runs["replay_randomized"] = (None, True)
+        if policy:
+            runs["policy_randomized"] = (policy, True)
+    tables = {}
+    for name, (pol, rnd) in runs.items():
+        res = run_clips(env_cfg, motions, policy=pol, randomize=rnd, seed=args.seed, threads=args.threads, progress=True)
+        tables[name] = category_table(res)
+        out[name] = {"table": tables[name], "clips": [{k: v for k, v in r.items() if not k.startswith("sim_")} for r in res]}
+    if policy:
+        t = tables["policy"]
+        out["acceptance"] = {"non_jump_success": t["non_jump"].get("success_rate"), "non_jump_target": 0.9,
+                             "jump_success": t["jump"].get("success_rate"), "jump_target": 0.6}
+    if args.ik_clips:
+        out["ik_round_trip"] = ik_round_trip(split, args.ik_clips, seed=args.seed)
+    print(format_table(tables), file=sys.stderr)
+    summary = {k: (v["table"] if isinstance(v, dict) and "table" in v else v) for k, v in out.items()}
+    print(json.dumps({k: summary[k] for k in summary if k not in ("replay", "policy", "replay_randomized", "policy_randomized")}
+                     | {k: {"non_jump": summary[k]["non_jump"], "jump": summary[k]["jump"], "all": summary[k]["all"]}
+                        for k in runs}, indent=1))
+    if args.out:
+        Path(args.out).write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,197 @@
+"""Tracker: motion library, environment shapes, reward terms, terminations, IK round trip, tiny PPO run, CLI."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+torch.set_num_threads(1)
+
+from motiongen.errors import MotionGenError  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "configs" / "tracker_tiny.yaml"
+
+
+@pytest.fixture(scope="module")
+def tiny_cfg(tiny_corpus):
+    from tracker.train import load_config
+
+    return load_config(TINY, {"corpus": str(tiny_corpus)})
+
+
+@pytest.fixture(scope="module")
+def env(tiny_cfg):
+    from tracker.train import build_env
+
+    e = build_env(tiny_cfg)
+    yield e
+    e.close()
+
+
+def test_motion_library_resamples_to_control_rate(env):
+    ml = env.motions
+    assert ml.rate == 50.0
+    for c in range(ml.num_clips):
+        src = len(ml.source_keypoints[c])
+        assert ml.length[c] == int(np.floor((src - 1) / 20 * 50 + 1e-9)) + 1
+    assert np.allclose(np.linalg.norm(ml.root_quat, axis=1), 1.0, atol=1e-9)
+    # First 50 Hz frame equals the first source frame; FK keypoints match the corpus keypoints (mm level).
+    kp0 = ml.keypoints[ml.start[0]]
+    assert np.abs(kp0 - ml.source_keypoints[0][0]).max() < 0.01
+
+
+def test_env_reset_step_shapes(env):
+    obs = env.reset()
+    n = env.num_envs
+    assert set(obs) == {"actor", "critic"}
+    assert obs["actor"].shape[0] == n and obs["critic"].shape[0] == n
+    assert obs["critic"].shape[1] > obs["actor"].shape[1]
+    assert obs["actor"].dtype == np.float32 and np.isfinite(obs["actor"]).all()
+    # Reference-state initialisation: the simulated pose starts on the reference.
+    obs, rew, done, info = env.step(np.zeros((n, 29)))
+    assert rew.shape == (n,) and done.shape == (n,) and np.isfinite(rew).all()
+    assert set(info["terms"]) == set(k for k, w in env.cfg["reward"]["weights"].items() if w)
+    for v in info["terms"].values():
+        assert v.shape == (n,)
+    assert info["keypoint_error"].max() < 0.1
+
+
+def _state(n=2):
+    z = np.zeros((n, 29))
+    kp = np.tile(np.linspace(0, 1, 45).reshape(1, 15, 3), (n, 1, 1))
+    return {"joint_pos": z.copy(), "ref_joint_pos": z.copy(), "joint_vel": z.copy(), "ref_joint_vel": z.copy(),
+            "keypoints": kp.copy(), "ref_keypoints": kp.copy(), "root_pos": np.zeros((n, 3)), "ref_root_pos": np.zeros((n, 3)),
+            "root_quat": np.tile([1.0, 0, 0, 0], (n, 1)), "ref_root_quat": np.tile([1.0, 0, 0, 0], (n, 1)),
+            "foot_force": np.tile([0.0, 0.0, 150.0], (n, 2, 1)), "foot_vel": np.zeros((n, 2, 3)),
+            "foot_up_z": np.ones((n, 2)), "action": z.copy(), "last_action": z.copy(), "torque": z.copy()}
+
+
+def test_imitation_kernels_are_one_on_the_reference_and_drop_with_error():
+    from tracker import rewards as R
+
+    s = _state()
+    for name in ("joint_pos", "joint_vel", "keypoints", "root_pos", "root_ori"):
+        assert np.allclose(R.TERMS[name](s), 1.0)
+    s["joint_pos"][1] += 0.3
+    s["keypoints"][1, 5] += 0.1
+    s["root_quat"][1] = [np.cos(0.2), 0, 0, np.sin(0.2)]  # 0.4 rad about z
+    assert R.joint_pos(s)[1] < R.joint_pos(s)[0]
+    assert R.keypoints(s)[1] < 1.0 and R.keypoints(s)[0] == 1.0
+    assert np.isclose(R.root_ori(s, sigma=0.4)[1], np.exp(-1.0))
+
+
+def test_slipping_foot_is_penalised_flat_foot_is_not():
+    from tracker import rewards as R
+
+    s = _state()
+    # env 0: both feet planted, still, flat. env 1: left foot sliding at 0.5 m/s in contact and tilted 30 deg.
+    s["foot_vel"][1, 0] = [0.5, 0.0, 0.0]
+    s["foot_up_z"][1, 0] = np.cos(np.deg2rad(30))
+    slip, orient = R.slip(s), R.foot_orientation(s)
+    assert slip[0] == 0.0 and np.isclose(slip[1], 0.25)
+    assert orient[0] == 0.0 and np.isclose(orient[1], 0.5)
+    # A foot moving in the air (no contact force) is not slipping.
+    s["foot_force"][1, 0] = 0.0
+    assert R.slip(s)[1] == 0.0
+    # Stumble: a large horizontal force on one foot.
+    s["foot_force"][0, 1] = [150.0, 0.0, 100.0]
+    assert R.stumble(s, force=100.0).tolist() == [1.0, 0.0]
+
+
+def test_terminations(env):
+    env.reset()
+    s = env.physics_state()
+    fell, kp_fail = env._terminations(s)
+    assert not fell.any() and not kp_fail.any()
+    bad = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in s.items()}
+    bad["root_pos"][0, 2] = 0.2  # pelvis on the floor
+    bad["torso_up_z"][1] = np.cos(np.deg2rad(80)) if bad["ref_torso_up_z"][1] > 0.95 else -1.0
+    bad["keypoints"][2, 11, 2] = 0.01  # a hand on the floor
+    bad["keypoint_error"][3] = 0.5
+    fell, kp_fail = env._terminations(bad)
+    assert fell[:3].all() and not fell[3:].any()
+    assert kp_fail[3] and not kp_fail[4:].any()
+
+
+def test_failure_frequency_sampling_moves_weights(env):
+    env.rho[:] = 0
+    w0 = env.sampling_weights()
+    assert np.allclose(w0, 1 / env.motions.num_clips)
+    env._round_tries[:] = 1
+    env._round_fail[:] = 0
+    env._round_fail[0] = 1
+    env.end_round()
+    w1 = env.sampling_weights()
+    assert w1[0] > w0[0] and np.isclose(w1.sum(), 1)
+    assert np.isclose(env.rho[0], 1.0) and env.rho[1:].max() == 0
+    env.end_round()  # no new episodes: decay only
+    assert np.isclose(env.rho[0], env.cfg["sampling"]["eta"])
+    env.rho[:] = 0
+
+
+def test_ik_round_trip(tiny_corpus):
+    from motiongen.data.schema import load_corpus
+    from tracker.motion_lib import clips_from_split
+    from tracker.retarget import retarget
+
+    clip = clips_from_split(load_corpus(tiny_corpus)["test"], max_clips=1)[0]
+    kp = clip.keypoints[:30]
+    r = retarget(kp, fps=clip.fps)
+    assert r.joint_pos.shape == (30, 29) and r.root_quat.shape == (30, 4) and r.residual.shape == (30, 15)
+    assert r.mean_error <= 0.01
+    from motiongen.robot import g1_kinematics
+
+    back = g1_kinematics().keypoints(r.joint_pos, r.root_pos, r.root_quat)
+    assert np.linalg.norm(back - kp, axis=-1).mean() <= 0.01
+    assert g1_kinematics().within_limits(r.joint_pos, tol=1e-3).all()
+
+
+def test_tiny_ppo_run_resumes_and_tracks(tiny_cfg, tiny_corpus, tmp_path):
+    from tracker.policy import TrackerPolicy, list_checkpoints
+    from tracker.track import track_motion
+    from tracker.train import train
+
+    run = tmp_path / "run"
+    train(tiny_cfg, run, max_minutes=None)
+    cks = list_checkpoints(run)
+    assert cks and int(cks[-1].name.split("_")[1]) == tiny_cfg["iterations"] - 1
+    assert (cks[-1] / "model.safetensors").exists() and (cks[-1] / "MANIFEST.json").exists()
+    assert list(run.glob("events.out.tfevents.*"))
+    prog = [json.loads(x) for x in (run / "progress.jsonl").read_text().splitlines()]
+    assert any(k.startswith("Sampling/") for k in prog[-1])
+    # Resume: two more iterations continue from the last checkpoint.
+    train({**tiny_cfg, "iterations": tiny_cfg["iterations"] + 2}, run)
+    assert int(list_checkpoints(run)[-1].name.split("_")[1]) == tiny_cfg["iterations"] + 1
+    pol = TrackerPolicy.from_pretrained(run)
+    from motiongen.data.schema import load_corpus
+
+    row = load_corpus(tiny_corpus)["test"][0]
+    motion = {"keypoints": np.asarray(row["keypoints"], dtype=np.float32)[:40], "fps": 20.0,
+              "joint_pos": np.asarray(row["joint_pos"])[:40], "root_pos": np.asarray(row["root_pos"])[:40],
+              "root_quat": np.asarray(row["root_quat"])[:40]}
+    res, _ = track_motion(motion, policy_dir=pol.path, progress=False)
+    assert res["mode"] == "policy" and isinstance(res["fell"], bool)
+    assert len(res["mpjpe_per_frame_m"]) == 40 and res["mpjpe_mean_m"] is not None
+    rep, _ = track_motion(motion, replay=True, progress=False)
+    assert rep["mode"] == "replay" and rep["joint_error_mean_rad"] >= 0
+
+
+def test_track_cli_replay_with_retargeting_and_bad_input(tiny_corpus, tmp_path, capsys):
+    from motiongen.cli import main
+    from motiongen.data.schema import load_corpus
+
+    row = load_corpus(tiny_corpus)["test"][0]
+    path = tmp_path / "m.npz"
+    np.savez(path, keypoints=np.asarray(row["keypoints"])[:20], fps=20)
+    out = tmp_path / "r.json"
+    assert main(["track", str(path), "--replay", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["retargeted"] and res["retarget_error_mean_m"] < 0.01
+    assert {"fell", "fall_time_s", "mpjpe_mean_m", "mpjpe_per_frame_m", "joint_error_mean_rad"} <= set(res)
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, keypoints=np.zeros((10, 14, 3)), fps=20)
+    assert main(["track", str(bad), "--replay"]) == 2
+    assert "bad.npz" in capsys.readouterr().err
+    assert main(["track", str(path), "--policy", str(tmp_path / "nope")]) == 2

@@ -1,0 +1,422 @@
+"""Batched MuJoCo environment: the G1 tracking a reference motion (MuJoCo-Playground style: config, reset, step).
+
+- Physics: Playground's feet-only G1, `sim_dt` physics steps, `ctrl_dt` control (50 Hz) with the model's PD
+  position actuators. All N environments advance in one `mujoco.rollout` call, whose C thread pool releases the
+  GIL and steps chunks of environments on `threads` cores. Keypoints, foot forces and velocities come back as
+  sensor data (sensors added to the model via MjSpec), so no per-environment Python runs in the step.
+- Actions: residuals around the reference, q_target = q_ref(t+1) + s * a, with s per joint (see `action_scales`).
+- Observations (dict of float32 arrays): "actor" (proprioception + goal for a few future frames) and "critic"
+  (actor + privileged state: root linear velocity, foot contact forces, randomisation parameters, phase).
+- Episodes: reference-state initialisation at a random phase of a clip drawn by failure frequency (SMILE);
+  termination on a fall or a too-large keypoint error; time-out at the clip's end.
+- Domain randomisation: a pool of model copies with scaled foot friction, link masses and actuator strength,
+  one drawn per episode; random pushes as root velocity kicks.
+"""
+from __future__ import annotations
+
+import copy
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from motiongen.errors import MotionGenError
+from motiongen.robot import FOOT_BODIES, G1Kinematics, NUM_JOINTS, SITE_PREFIX, load_g1_spec
+from motiongen.skeleton import KEYPOINT_NAMES, NUM_KEYPOINTS
+from tracker import rewards as R
+from tracker.motion_lib import MotionLibrary
+
+DEFAULT_ENV_CONFIG: dict = {
+    "num_envs": 256,
+    "threads": 2,
+    "sim_dt": 0.004,  # 0.005 diverges on some reference-state starts
+    "ctrl_dt": 0.02,
+    "action_scale": 0.25,
+    # "effort": s_j = action_scale * effort_limit_j / kp_j (BeyondMimic), capped at max_action_scale;
+    # "uniform": s_j = action_scale.
+    "action_scale_mode": "effort",
+    "max_action_scale": 1.0,
+    "action_clip": 10.0,
+    "future_steps": [1, 2, 5, 10],
+    "max_episode_s": 10.0,
+    "init_height_offset": 0.005,
+    "random_start": True,
+    "termination": {
+        "min_pelvis_height": 0.4,  # also allowed below when the reference itself is lower (squat), see _terminations
+        "pelvis_height_margin": 0.15,
+        "max_tilt_deg": 60.0,  # torso tilt beyond the reference's own tilt
+        "ground_contact_height": 0.05,  # a non-foot keypoint this close to the floor counts as touching it
+        "max_keypoint_error": 0.25,  # mean keypoint error (m); <= 0 disables
+    },
+    "reward": {
+        "weights": {"joint_pos": 0.3, "joint_vel": 0.05, "keypoints": 0.3, "root_pos": 0.15, "root_ori": 0.2,
+                    "stumble": -0.05, "slip": -0.1, "foot_orientation": -0.05, "action_rate": -0.005,
+                    "torque": -1.0e-5, "power": -2.0e-4},
+        "params": {"joint_pos": {"sigma": 0.5}, "joint_vel": {"sigma": 3.0}, "keypoints": {"sigma": 0.15},
+                   "root_pos": {"sigma": 0.3}, "root_ori": {"sigma": 0.4}, "stumble": {"force": 100.0},
+                   "slip": {"contact_force": 5.0}},
+    },
+    "randomization": {
+        "enabled": True,
+        "pool_size": 64,
+        "friction": [0.8, 1.2],
+        "mass": [0.8, 1.2],
+        "strength": [0.8, 1.2],
+        "push_interval_s": [3.0, 8.0],
+        "push_velocity": 0.5,  # m/s, uniform in [-v, v] on x and y
+    },
+    "sampling": {"alpha": 1.0, "eps": 0.1, "eta": 0.99},
+    "obs_scales": {"joint_vel": 0.05, "ang_vel": 0.25, "lin_vel": 0.5, "force": 0.005},
+}
+
+_KEEP_SENSORS = {"upvector_torso", "left_foot_global_linvel", "right_foot_global_linvel", "left_foot_upvector",
+                 "right_foot_upvector"}
+# Non-foot keypoints: any of them touching the floor is a fall.
+_BODY_KP = np.array([i for i, n in enumerate(KEYPOINT_NAMES) if not n.endswith(("ankle", "toe"))])
+
+
+def merge_config(base: dict, override: dict | None) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in (override or {}).items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge_config(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def build_sim_spec(sim_dt: float) -> mujoco.MjSpec:
+    """Playground feet-only G1 + keypoint sites + sensors the tracker reads (keypoint positions, foot contact
+    forces in the world frame)."""
+    spec = load_g1_spec(sim=True)
+    spec.option.timestep = sim_dt
+    # Drop Playground's sensors we do not read: the accelerometers and force sensors would make every substep
+    # run the post-constraint RNE pass.
+    for s in list(spec.sensors):
+        if s.name not in _KEEP_SENSORS:
+            spec.delete(s)
+    for name in KEYPOINT_NAMES:
+        spec.add_sensor(name="kpos_" + name, type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=SITE_PREFIX + name)
+    for side in ("left", "right"):
+        s = spec.add_sensor(name=f"{side}_foot_contact_force", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                            objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=f"{side}_foot",
+                            reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="floor")
+        s.intprm[0] = 2  # data: force
+        s.intprm[1] = 3  # reduce: net force over all contacts (global frame)
+        s.intprm[2] = 1
+    return spec
+
+
+def quat_to_mat(q):
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def yaw_of(q):
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class TrackingEnv:
+    """N G1 environments tracking clips of a MotionLibrary. NumPy in, NumPy out."""
+
+    def __init__(self, cfg: dict | None, motions: MotionLibrary, num_envs: int | None = None, seed: int = 0,
+                 randomize: bool | None = None):
+        self.cfg = merge_config(DEFAULT_ENV_CONFIG, cfg)
+        c = self.cfg
+        self.num_envs = int(num_envs or c["num_envs"])
+        self.motions = motions
+        self.rng = np.random.default_rng(seed)
+        self.ctrl_dt = float(c["ctrl_dt"])
+        self.n_substeps = int(round(self.ctrl_dt / c["sim_dt"]))
+        if self.n_substeps < 1 or abs(self.n_substeps * c["sim_dt"] - self.ctrl_dt) > 1e-9:
+            raise MotionGenError(f"ctrl_dt {self.ctrl_dt} must be a multiple of sim_dt {c['sim_dt']}")
+        if abs(motions.rate * self.ctrl_dt - 1.0) > 1e-9:
+            raise MotionGenError(f"motion library at {motions.rate} Hz but control at {1 / self.ctrl_dt} Hz")
+        self.model = build_sim_spec(c["sim_dt"]).compile()
+        m = self.model
+        self.kin = G1Kinematics(m)
+        self.qadr = self.kin.qpos_adr + 1  # +1: the state vector starts with time
+        self.vadr = self.kin.dof_adr + 1 + m.nq
+        self.nstate = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        assert self.nstate == 1 + m.nq + m.nv + m.na, "unexpected MuJoCo state layout"
+        self.sens = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SENSOR, i): slice(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i])
+                     for i in range(m.nsensor)}
+        self.kp_slice = slice(self.sens["kpos_pelvis"].start, self.sens["kpos_right_hand"].stop)
+        self.kp_gain = m.actuator_gainprm[:, 0].copy()
+        self.effort = m.jnt_actfrcrange[self.kin.joint_ids, 1].copy()
+        self.action_scale = self._action_scales()
+        self.future = np.asarray(c["future_steps"], dtype=np.int64)
+        self.max_episode_length = int(round(c["max_episode_s"] / self.ctrl_dt))
+        self.randomize = bool(c["randomization"]["enabled"] if randomize is None else randomize)
+        self._build_model_pool()
+        self.threads = int(c["threads"])
+        self._roll = mj_rollout.Rollout(nthread=self.threads if self.threads > 1 else 0)
+        self._datas = [mujoco.MjData(m) for _ in range(max(1, self.threads))]
+        # Buffers
+        N = self.num_envs
+        self.state = np.zeros((N, self.nstate))
+        self._state_out = np.zeros((N, self.n_substeps, self.nstate))
+        self._sens_out = np.zeros((N, self.n_substeps, m.nsensordata))
+        self.sensordata = np.zeros((N, m.nsensordata))
+        self._ctrl = np.zeros((N, self.n_substeps, m.nu))
+        self.foot_force = np.zeros((N, 2, 3))
+        self.clip = np.zeros(N, dtype=np.int64)
+        self.t0 = np.zeros(N, dtype=np.int64)
+        self.episode_length_buf = np.zeros(N, dtype=np.int64)
+        self.action = np.zeros((N, NUM_JOINTS))
+        self.last_action = np.zeros((N, NUM_JOINTS))
+        self.q_target = np.zeros((N, NUM_JOINTS))
+        self.model_idx = np.zeros(N, dtype=np.int64)
+        self.next_push = np.zeros(N, dtype=np.int64)
+        # Clip sampling by failure frequency (SMILE): rho_i <- eta rho_i + fail fraction of this round.
+        self.rho = np.zeros(motions.num_clips)
+        self._round_fail = np.zeros(motions.num_clips)
+        self._round_tries = np.zeros(motions.num_clips)
+        self.fixed_clips: np.ndarray | None = None  # evaluation: env i plays clip fixed_clips[i] from frame 0
+        self.auto_reset = True
+        self.term_names = list(c["reward"]["weights"])
+        self.obs_sizes = None
+        self.reset()
+
+    # ----------------------------------------------------------------------------------------------- setup
+    def _action_scales(self):
+        c = self.cfg
+        if c["action_scale_mode"] == "effort":
+            return np.minimum(c["action_scale"] * self.effort / self.kp_gain, c["max_action_scale"])
+        if c["action_scale_mode"] == "uniform":
+            return np.full(NUM_JOINTS, float(c["action_scale"]))
+        raise MotionGenError(f"unknown action_scale_mode {c['action_scale_mode']!r} (effort or uniform)")
+
+    def _build_model_pool(self):
+        """Randomised model copies; index 0 is always the nominal model. Parameters kept for the critic."""
+        r = self.cfg["randomization"]
+        m = self.model
+        K = int(r["pool_size"]) if self.randomize else 1
+        self.pool, self.pool_params = [], []
+        foot_pairs = [i for i in range(m.npair) if m.geom(m.pair_geom1[i]).name == "floor"]
+        for k in range(K):
+            mk = copy.copy(m)
+            if k == 0:
+                f, ms, st = 1.0, np.ones(m.nbody - 1), np.ones(m.nu)
+            else:
+                f = self.rng.uniform(*r["friction"])
+                ms = self.rng.uniform(*r["mass"], size=m.nbody - 1)
+                st = self.rng.uniform(*r["strength"], size=m.nu)
+                mk.pair_friction[foot_pairs, :2] = m.pair_friction[foot_pairs, :2] * f
+                mk.body_mass[1:] = m.body_mass[1:] * ms
+                mk.body_inertia[1:] = m.body_inertia[1:] * ms[:, None]
+                mk.actuator_gainprm[:, 0] = m.actuator_gainprm[:, 0] * st
+                mk.actuator_biasprm[:, 1] = m.actuator_biasprm[:, 1] * st
+            self.pool.append(mk)
+            self.pool_params.append(np.concatenate([[f], ms, st]))
+        self.pool_params = np.array(self.pool_params)
+
+    # ---------------------------------------------------------------------------------------------- sampling
+    def sampling_weights(self) -> np.ndarray:
+        s = self.cfg["sampling"]
+        w = (self.rho + s["eps"]) ** s["alpha"]
+        return w / w.sum()
+
+    def end_round(self):
+        """One SMILE update of the failure counts from the episodes that ended since the last call."""
+        tried = self._round_tries > 0
+        delta = np.where(tried, self._round_fail / np.maximum(self._round_tries, 1), 0.0)
+        self.rho = self.cfg["sampling"]["eta"] * self.rho + delta
+        self._round_fail[:] = 0
+        self._round_tries[:] = 0
+
+    # ------------------------------------------------------------------------------------------------- reset
+    def reset(self):
+        self._reset_envs(np.arange(self.num_envs), forward=True)
+        return self.observations()
+
+    def _reset_envs(self, ids: np.ndarray, forward: bool = False):
+        if len(ids) == 0:
+            return
+        ml = self.motions
+        n = len(ids)
+        if self.fixed_clips is not None:
+            self.clip[ids] = self.fixed_clips[ids]
+            self.t0[ids] = 0
+        else:
+            self.clip[ids] = self.rng.choice(ml.num_clips, size=n, p=self.sampling_weights())
+            if self.cfg["random_start"]:
+                # Keep at least a few steps of reference ahead of the start.
+                hi = np.maximum(ml.length[self.clip[ids]] - 10, 1)
+                self.t0[ids] = (self.rng.random(n) * hi).astype(np.int64)
+            else:
+                self.t0[ids] = 0
+        idx = ml.index(self.clip[ids], self.t0[ids])
+        st = np.zeros((n, self.nstate))
+        st[:, 1:4] = ml.root_pos[idx]
+        st[:, 3] += self.cfg["init_height_offset"]
+        st[:, 4:8] = ml.root_quat[idx]
+        st[:, self.qadr] = ml.joint_pos[idx]
+        v0 = 1 + self.model.nq
+        st[:, v0:v0 + 3] = ml.root_lin_vel[idx]
+        st[:, v0 + 3:v0 + 6] = ml.root_ang_vel[idx]
+        st[:, self.vadr] = ml.joint_vel[idx]
+        self.state[ids] = st
+        self.episode_length_buf[ids] = 0
+        self.action[ids] = 0
+        self.last_action[ids] = 0
+        self.q_target[ids] = ml.joint_pos[idx]
+        if self.randomize:
+            self.model_idx[ids] = self.rng.integers(0, len(self.pool), size=n)
+            lo, hi = self.cfg["randomization"]["push_interval_s"]
+            self.next_push[ids] = (self.rng.uniform(lo, hi, size=n) / self.ctrl_dt).astype(np.int64)
+        else:
+            self.model_idx[ids] = 0
+            self.next_push[ids] = np.iinfo(np.int64).max
+        # Automatic resets skip the forward pass: sensor data is refreshed by the next step, and until then only
+        # the critic's foot forces (zero) would read it. A full reset() computes it, so physics_state() is valid.
+        self.foot_force[ids] = 0.0
+        if forward:
+            d = self._datas[0]
+            for k, i in enumerate(ids):
+                mi = self.pool[self.model_idx[i]]
+                mujoco.mj_setState(mi, d, st[k], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+                mujoco.mj_forward(mi, d)
+                self.sensordata[i] = d.sensordata
+
+    def set_fixed_clips(self, clips: np.ndarray | None):
+        """Evaluation mode: env i plays clip `clips[i]` from its first frame, once (no automatic reset)."""
+        if clips is not None and len(clips) != self.num_envs:
+            raise MotionGenError(f"{len(clips)} clips for {self.num_envs} environments")
+        self.fixed_clips = None if clips is None else np.asarray(clips, dtype=np.int64)
+        self.auto_reset = clips is None
+
+    def _foot_force(self, sens):
+        f = np.stack([sens[..., self.sens["left_foot_contact_force"]], sens[..., self.sens["right_foot_contact_force"]]], axis=-2)
+        return f.mean(axis=1)  # mean over substeps
+
+    # -------------------------------------------------------------------------------------------------- step
+    def step(self, action: np.ndarray):
+        ml = self.motions
+        a = np.clip(np.asarray(action, dtype=np.float64), -self.cfg["action_clip"], self.cfg["action_clip"])
+        self.last_action[:] = self.action
+        self.action[:] = a
+        nxt = ml.index(self.clip, self.t0 + self.episode_length_buf + 1)
+        self.q_target[:] = np.clip(ml.joint_pos[nxt] + self.action_scale * a, self.kin.lower, self.kin.upper)
+        if self.randomize:
+            self._push()
+        models = [self.pool[i] for i in self.model_idx]  # skip_checks needs explicit lists
+        self._ctrl[:] = self.q_target[:, None, :]
+        self._roll.rollout(models, self._datas, self.state,
+                           self._ctrl, nstep=self.n_substeps, state=self._state_out,
+                           sensordata=self._sens_out, skip_checks=True)
+        self.state[:] = self._state_out[:, -1]
+        self.sensordata[:] = self._sens_out[:, -1]
+        self.foot_force[:] = self._foot_force(self._sens_out)
+        self.episode_length_buf += 1
+
+        s = self.physics_state()
+        terms = {}
+        total = np.zeros(self.num_envs)
+        params = self.cfg["reward"]["params"]
+        for name, w in self.cfg["reward"]["weights"].items():
+            if w == 0:
+                continue
+            v = R.TERMS[name](s, **params.get(name, {}))
+            terms[name] = v
+            total += w * v
+        fell, kp_fail = self._terminations(s)
+        terminated = fell | kp_fail
+        step_now = self.t0 + self.episode_length_buf
+        time_out = ~terminated & ((step_now >= ml.length[self.clip] - 1) | (self.episode_length_buf >= self.max_episode_length))
+        done = terminated | time_out
+        info = {"terms": terms, "fell": fell, "keypoint_fail": kp_fail, "time_out": time_out,
+                "keypoint_error": s["keypoint_error"], "episode_length": self.episode_length_buf.copy(),
+                "clip": self.clip.copy()}
+        ended = np.flatnonzero(done)
+        if len(ended):
+            np.add.at(self._round_tries, self.clip[ended], 1)
+            np.add.at(self._round_fail, self.clip[ended], terminated[ended].astype(np.float64))
+            if self.auto_reset:
+                self._reset_envs(ended)
+        return self.observations(), total, done, info
+
+    def _push(self):
+        due = np.flatnonzero(self.episode_length_buf >= self.next_push)
+        if len(due):
+            r = self.cfg["randomization"]
+            v0 = 1 + self.model.nq
+            self.state[due, v0:v0 + 2] += self.rng.uniform(-r["push_velocity"], r["push_velocity"], size=(len(due), 2))
+            lo, hi = r["push_interval_s"]
+            self.next_push[due] = self.episode_length_buf[due] + (self.rng.uniform(lo, hi, size=len(due)) / self.ctrl_dt).astype(np.int64)
+
+    def physics_state(self) -> dict:
+        """Current simulated and reference quantities the rewards and terminations read."""
+        ml = self.motions
+        st, sd = self.state, self.sensordata
+        idx = ml.index(self.clip, self.t0 + self.episode_length_buf)
+        q = st[:, self.qadr]
+        qd = st[:, self.vadr]
+        kp = sd[:, self.kp_slice].reshape(-1, NUM_KEYPOINTS, 3)
+        strength = self.pool_params[self.model_idx, -NUM_JOINTS:]
+        tau = np.clip(self.kp_gain * strength * (self.q_target - q), -self.effort, self.effort)
+        foot_vel = np.stack([sd[:, self.sens["left_foot_global_linvel"]], sd[:, self.sens["right_foot_global_linvel"]]], 1)
+        foot_up_z = np.stack([sd[:, self.sens["left_foot_upvector"]][:, 2], sd[:, self.sens["right_foot_upvector"]][:, 2]], 1)
+        return {
+            "joint_pos": q, "joint_vel": qd, "ref_joint_pos": ml.joint_pos[idx], "ref_joint_vel": ml.joint_vel[idx],
+            "keypoints": kp, "ref_keypoints": ml.keypoints[idx],
+            "root_pos": st[:, 1:4], "root_quat": st[:, 4:8], "ref_root_pos": ml.root_pos[idx], "ref_root_quat": ml.root_quat[idx],
+            "foot_force": self.foot_force, "foot_vel": foot_vel, "foot_up_z": foot_up_z,
+            "action": self.action, "last_action": self.last_action, "torque": tau,
+            "torso_up_z": sd[:, self.sens["upvector_torso"]][:, 2], "ref_torso_up_z": ml.torso_up_z[idx],
+            "keypoint_error": np.mean(np.linalg.norm(kp - ml.keypoints[idx], axis=-1), axis=1),
+        }
+
+    def _terminations(self, s):
+        t = self.cfg["termination"]
+        pelvis_z = s["root_pos"][:, 2]
+        # Squats and pick-ups take the reference pelvis below min_pelvis_height: allow a margin below it then.
+        low = pelvis_z < np.minimum(t["min_pelvis_height"], s["ref_root_pos"][:, 2] - t["pelvis_height_margin"])
+        tilt = np.arccos(np.clip(s["torso_up_z"], -1, 1)) - np.arccos(np.clip(s["ref_torso_up_z"], -1, 1))
+        tilted = tilt > np.deg2rad(t["max_tilt_deg"])
+        ground = s["keypoints"][:, _BODY_KP, 2].min(axis=1) < t["ground_contact_height"]
+        fell = low | tilted | ground
+        bound = t["max_keypoint_error"]
+        kp_fail = ~fell & (s["keypoint_error"] > bound) if bound and bound > 0 else np.zeros_like(fell)
+        return fell, kp_fail
+
+    # ------------------------------------------------------------------------------------------ observations
+    def observations(self) -> dict:
+        ml, sc = self.motions, self.cfg["obs_scales"]
+        st, sd = self.state, self.sensordata
+        N = self.num_envs
+        root_p = st[:, 1:4]
+        Rm = quat_to_mat(st[:, 4:8])
+        RT = Rm.transpose(0, 2, 1)
+        gravity = -Rm[:, 2, :]  # R^T (0, 0, -1)
+        v0 = 1 + self.model.nq
+        gyro = st[:, v0 + 3:v0 + 6] * sc["ang_vel"]  # free-joint angular velocity, pelvis frame (= gyro)
+        q = st[:, self.qadr]
+        qd = st[:, self.vadr] * sc["joint_vel"]
+        stand = self.kin.stand_joint_pos
+        steps = self.t0 + self.episode_length_buf
+        goal = []
+        yaw = yaw_of(st[:, 4:8])
+        for f in self.future:
+            idx = ml.index(self.clip, steps + f)
+            kp_local = np.einsum("nij,nkj->nki", RT, ml.keypoints[idx] - root_p[:, None])
+            dyaw = yaw_of(ml.root_quat[idx]) - yaw
+            goal += [ml.joint_pos[idx] - stand, kp_local.reshape(N, -1), ml.root_pos[idx, 2:3],
+                     np.sin(dyaw)[:, None], np.cos(dyaw)[:, None]]
+        actor = np.concatenate([gravity, gyro, q - stand, qd, self.action] + goal, axis=1)
+        idx = ml.index(self.clip, steps)
+        lin_vel = np.einsum("nij,nj->ni", RT, st[:, v0:v0 + 3]) * sc["lin_vel"]
+        phase = (steps / np.maximum(ml.length[self.clip] - 1, 1))[:, None]
+        critic = np.concatenate([actor, lin_vel, self.foot_force.reshape(N, 6) * sc["force"],
+                                 self.pool_params[self.model_idx], phase, ml.joint_vel[idx] * sc["joint_vel"],
+                                 root_p[:, 2:3] - ml.root_pos[idx, 2:3]], axis=1)
+        return {"actor": actor.astype(np.float32), "critic": critic.astype(np.float32)}
+
+    def close(self):
+        self._roll.close()

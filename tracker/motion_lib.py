@@ -1,0 +1,141 @@
+"""Reference motions for the tracker, resampled from the corpus' 20 fps to the 50 Hz control rate.
+
+All clips are concatenated into flat arrays so the environment looks up N references with one fancy index
+(`start[clip] + step`). Joints, root position and keypoints are interpolated linearly, root orientation by slerp;
+velocities are finite differences at 50 Hz. Reference keypoints are recomputed by forward kinematics of the
+simulation model, so that they match what the simulator's keypoint sites report for the same pose.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from motiongen.errors import MotionGenError
+from motiongen.robot import NUM_JOINTS
+from motiongen.skeleton import FPS
+
+
+def wxyz_to_xyzw(q):
+    return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+
+
+def xyzw_to_wxyz(q):
+    return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
+
+
+def is_jump(category: str) -> bool:
+    return any(p.startswith("jump") for p in str(category).split("+"))
+
+
+@dataclass
+class Clip:
+    """One reference motion at its source frame rate (joint_pos in actuator order, root_quat wxyz)."""
+    joint_pos: np.ndarray
+    root_pos: np.ndarray
+    root_quat: np.ndarray
+    keypoints: np.ndarray | None = None
+    fps: float = FPS
+    id: str = ""
+    category: str = ""
+
+
+def resample_clip(clip: Clip, rate: float):
+    """-> dict of arrays at `rate` Hz spanning the clip's duration."""
+    T = len(clip.joint_pos)
+    if T < 2:
+        raise MotionGenError(f"clip {clip.id or '?'}: needs at least 2 frames, got {T}")
+    duration = (T - 1) / clip.fps
+    n = int(np.floor(duration * rate + 1e-9)) + 1
+    t_src = np.arange(T) / clip.fps
+    t = np.arange(n) / rate
+
+    def lerp(x):
+        x = np.asarray(x, dtype=np.float64).reshape(T, -1)
+        return np.stack([np.interp(t, t_src, x[:, j]) for j in range(x.shape[1])], axis=1)
+
+    rq = np.asarray(clip.root_quat, dtype=np.float64)
+    rq = rq / np.linalg.norm(rq, axis=1, keepdims=True)
+    rot = Rotation.from_quat(wxyz_to_xyzw(rq))
+    r50 = Slerp(t_src, rot)(np.clip(t, 0, t_src[-1]))
+    out = {
+        "joint_pos": lerp(clip.joint_pos),
+        "root_pos": lerp(clip.root_pos),
+        "root_quat": xyzw_to_wxyz(r50.as_quat()),
+    }
+    # Finite differences (forward, last frame repeats) at the control rate.
+    def diff(x):
+        d = np.diff(x, axis=0) * rate
+        return np.concatenate([d, d[-1:]], axis=0)
+
+    out["joint_vel"] = diff(out["joint_pos"])
+    out["root_lin_vel"] = diff(out["root_pos"])
+    # Body-frame angular velocity (what MuJoCo's free joint qvel[3:6] holds): log(R_t^-1 R_{t+1}) * rate.
+    rel = (r50[:-1].inv() * r50[1:]).as_rotvec() * rate
+    out["root_ang_vel"] = np.concatenate([rel, rel[-1:]], axis=0)
+    return out
+
+
+@dataclass
+class MotionLibrary:
+    """Concatenated 50 Hz references of many clips."""
+    rate: float
+    joint_pos: np.ndarray
+    joint_vel: np.ndarray
+    root_pos: np.ndarray
+    root_quat: np.ndarray
+    root_lin_vel: np.ndarray
+    root_ang_vel: np.ndarray
+    keypoints: np.ndarray  # (M, 15, 3) FK of the simulation model
+    torso_up_z: np.ndarray  # (M,) z component of the torso's up axis (cos of its tilt)
+    start: np.ndarray
+    length: np.ndarray
+    ids: list = field(default_factory=list)
+    categories: list = field(default_factory=list)
+    source_keypoints: list = field(default_factory=list)  # per clip, the given keypoints at the source rate
+    source_fps: list = field(default_factory=list)
+
+    @property
+    def num_clips(self) -> int:
+        return len(self.start)
+
+    def index(self, clip: np.ndarray, step: np.ndarray) -> np.ndarray:
+        return self.start[clip] + np.clip(step, 0, self.length[clip] - 1)
+
+    @classmethod
+    def from_clips(cls, clips: list[Clip], rate: float, kin) -> "MotionLibrary":
+        if not clips:
+            raise MotionGenError("motion library: no clips")
+        parts = [resample_clip(c, rate) for c in clips]
+        cat = {k: np.concatenate([p[k] for p in parts]).astype(np.float64) for k in parts[0]}
+        lengths = np.array([len(p["joint_pos"]) for p in parts])
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        kp = kin.keypoints(cat["joint_pos"], cat["root_pos"], cat["root_quat"]).astype(np.float64)
+        _, rot = kin.body_poses(cat["joint_pos"], cat["root_pos"], cat["root_quat"])
+        torso = kin.model.body("torso_link").id
+        return cls(rate=rate, keypoints=kp, torso_up_z=rot[:, torso, 2, 2], start=starts, length=lengths,
+                   ids=[c.id for c in clips], categories=[c.category for c in clips],
+                   source_keypoints=[c.keypoints for c in clips], source_fps=[c.fps for c in clips], **cat)
+
+
+def clips_from_split(split, max_clips: int | None = None, seed: int = 0, categories=None) -> list[Clip]:
+    """Corpus split (datasets, numpy format) -> Clips with joint data (imported clips without joints are skipped)."""
+    n = len(split)
+    idx = np.arange(n)
+    if max_clips is not None and max_clips < n:
+        idx = np.sort(np.random.default_rng(seed).choice(n, size=max_clips, replace=False))
+    out = []
+    cols = split.select(idx.tolist()) if len(idx) < n else split
+    for row in cols:
+        jp = np.asarray(row["joint_pos"])
+        if jp.ndim != 2 or jp.shape[1] != NUM_JOINTS:
+            continue
+        if categories is not None and row["category"] not in categories:
+            continue
+        out.append(Clip(joint_pos=jp, root_pos=np.asarray(row["root_pos"]), root_quat=np.asarray(row["root_quat"]),
+                        keypoints=np.asarray(row["keypoints"], dtype=np.float32), fps=float(row["fps"]),
+                        id=str(row["id"]), category=str(row["category"])))
+    if not out:
+        raise MotionGenError("corpus split has no clips with joint positions (retarget imported clips first)")
+    return out

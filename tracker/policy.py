@@ -1,0 +1,167 @@
+"""Tracker checkpoints (safetensors folders) and the inference policy.
+
+A checkpoint folder holds config.json (the full tracker config + observation sizes), model.safetensors
+(actor.* and critic.* state dicts of rsl_rl's MLPModels, observation normalisers included), optional
+optimizer.safetensors/optimizer.json and trainer_state.json (for resuming), and MANIFEST.json.
+Everything is written to a temporary folder and renamed into place; loading never unpickles.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from motiongen.errors import MotionGenError
+
+CKPT_PREFIX = "ckpt_"
+
+
+def git_commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).resolve().parent).stdout.strip()
+    except Exception:
+        return None
+
+
+def _flatten_optimizer(opt_state: dict):
+    tensors, meta = {}, {"param_groups": opt_state["param_groups"], "state": {}}
+    for pid, st in opt_state["state"].items():
+        meta["state"][str(pid)] = []
+        for k, v in st.items():
+            if torch.is_tensor(v):
+                tensors[f"{pid}.{k}"] = v.detach().clone().contiguous()
+                meta["state"][str(pid)].append(k)
+    return tensors, meta
+
+
+def _unflatten_optimizer(tensors: dict, meta: dict) -> dict:
+    state = {int(pid): {k: tensors[f"{pid}.{k}"] for k in keys} for pid, keys in meta["state"].items()}
+    return {"state": state, "param_groups": meta["param_groups"]}
+
+
+def save_checkpoint(path, config: dict, actor: torch.nn.Module, critic: torch.nn.Module | None = None,
+                    optimizer: torch.optim.Optimizer | None = None, trainer_state: dict | None = None,
+                    manifest: dict | None = None) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp_" + path.name, dir=path.parent))
+    try:
+        tensors = {f"actor.{k}": v.detach().cpu().contiguous() for k, v in actor.state_dict().items()}
+        if critic is not None:
+            tensors.update({f"critic.{k}": v.detach().cpu().contiguous() for k, v in critic.state_dict().items()})
+        save_file(tensors, tmp / "model.safetensors")
+        (tmp / "config.json").write_text(json.dumps(config, indent=1, default=_json_default))
+        if optimizer is not None:
+            ot, meta = _flatten_optimizer(optimizer.state_dict())
+            save_file(ot, tmp / "optimizer.safetensors")
+            (tmp / "optimizer.json").write_text(json.dumps(meta))
+        if trainer_state is not None:
+            (tmp / "trainer_state.json").write_text(json.dumps(trainer_state, default=_json_default))
+        man = {"git_commit": git_commit(), **(manifest or {})}
+        (tmp / "MANIFEST.json").write_text(json.dumps(man, indent=1, default=_json_default))
+        if path.exists():
+            old = path.with_name(path.name + ".old")
+            path.rename(old)
+            tmp.rename(path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return path
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def list_checkpoints(run_dir) -> list[Path]:
+    d = Path(run_dir) / "checkpoints"
+    if not d.is_dir():
+        return []
+    return sorted((p for p in d.iterdir() if p.is_dir() and p.name.startswith(CKPT_PREFIX)
+                   and (p / "model.safetensors").exists()), key=lambda p: int(p.name[len(CKPT_PREFIX):]))
+
+
+def resolve_checkpoint(path) -> Path:
+    """A checkpoint folder, or a run folder (-> its latest checkpoint)."""
+    path = Path(path)
+    if (path / "model.safetensors").exists() and (path / "config.json").exists():
+        return path
+    ck = list_checkpoints(path)
+    if ck:
+        return ck[-1]
+    raise MotionGenError(f"{path}: no tracker checkpoint (expected config.json + model.safetensors, "
+                         "or a training run folder with checkpoints/)")
+
+
+def load_tensors(ckpt: Path) -> dict:
+    try:
+        return load_file(str(ckpt / "model.safetensors"))
+    except Exception as exc:
+        raise MotionGenError(f"{ckpt}: cannot read model.safetensors ({exc})") from None
+
+
+def load_optimizer_state(ckpt: Path) -> dict | None:
+    if not (ckpt / "optimizer.safetensors").exists():
+        return None
+    return _unflatten_optimizer(load_file(str(ckpt / "optimizer.safetensors")),
+                                json.loads((ckpt / "optimizer.json").read_text()))
+
+
+def sub_state(tensors: dict, prefix: str) -> dict:
+    return {k[len(prefix) + 1:]: v for k, v in tensors.items() if k.startswith(prefix + ".")}
+
+
+def build_models(config: dict, obs_sizes: dict, num_actions: int):
+    """rsl_rl MLPModels for the actor (and critic) from the PPO config, with dummy observations of the right size."""
+    from rsl_rl.utils import resolve_class
+    from tensordict import TensorDict
+
+    obs = TensorDict({k: torch.zeros(1, v) for k, v in obs_sizes.items()}, batch_size=[1])
+    groups = {"actor": ["actor"], "critic": ["critic"]}
+    ppo = config["ppo"]
+    a_cls, a_cfg = resolve_class(ppo["actor"])
+    c_cls, c_cfg = resolve_class(ppo["critic"])
+    return a_cls(obs, groups, "actor", num_actions, **a_cfg), c_cls(obs, groups, "critic", 1, **c_cfg)
+
+
+class TrackerPolicy:
+    """Deterministic actor (normaliser + MLP mean) loaded from a checkpoint folder: obs (N, D) -> actions (N, 29)."""
+
+    def __init__(self, config: dict, actor: torch.nn.Module, path: Path):
+        self.config, self.actor, self.path = config, actor.eval(), path
+
+    @classmethod
+    def from_pretrained(cls, path) -> "TrackerPolicy":
+        ckpt = resolve_checkpoint(path)
+        try:
+            config = json.loads((ckpt / "config.json").read_text())
+            obs_sizes, num_actions = config["obs_sizes"], int(config["num_actions"])
+        except (json.JSONDecodeError, KeyError) as exc:
+            raise MotionGenError(f"{ckpt}: config.json is not a tracker config ({exc})") from None
+        actor, _ = build_models(config, obs_sizes, num_actions)
+        try:
+            actor.load_state_dict(sub_state(load_tensors(ckpt), "actor"), strict=True)
+        except RuntimeError as exc:
+            raise MotionGenError(f"{ckpt}: weights do not match the config ({str(exc).splitlines()[0]})") from None
+        return cls(config, actor, ckpt)
+
+    @torch.inference_mode()
+    def __call__(self, obs: dict) -> np.ndarray:
+        from tensordict import TensorDict
+
+        a = torch.from_numpy(np.ascontiguousarray(obs["actor"]))
+        return self.actor(TensorDict({"actor": a}, batch_size=[a.shape[0]])).numpy()
