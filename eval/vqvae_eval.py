@@ -1,0 +1,96 @@
+"""Acceptance numbers of the VQ-VAE tokenizer, printed as JSON (and optionally written to a file / a
+checkpoint's MANIFEST.json):
+
+- reconstruction MPJPE in the world frame (mm, all 15 keypoints) on the test split: mean, per part, p95;
+- bone segments: fraction of decoded frames whose six segments are all within 1 cm of the `g1` nominal;
+- codebook usage (fraction of codes used) and perplexity per part, on the training split;
+- invariance: tokens of every test clip moved by (+3 m, -2 m) and turned 90 degrees about z are identical.
+
+    python eval/vqvae_eval.py --checkpoint checkpoints/vqvae --corpus /work/data/corpus [--manifest]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def invariance(vq, clips, dx=3.0, dy=-2.0, yaw=np.pi / 2) -> dict:
+    from motiongen.geometry import rot_z
+
+    R = rot_z(yaw)
+    same = 0
+    moved = [(c.astype(np.float64) @ R.T + np.array([dx, dy, 0.0])).astype(np.float32) for c in clips]
+    a, b = vq.encode_batch(clips), vq.encode_batch(moved)
+    diff_tokens = 0
+    for ta, tb in zip(a, b):
+        same += int(np.array_equal(ta, tb))
+        diff_tokens += int((ta != tb).sum())
+    return {"clips": len(clips), "identical_clips": same, "fraction_identical": same / max(1, len(clips)),
+            "differing_tokens": diff_tokens, "shift_m": [dx, dy], "yaw_deg": float(np.degrees(yaw))}
+
+
+def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, progress=True) -> dict:
+    import torch
+
+    from tokenizer_vqvae import MotionVQVAE
+    from tokenizer_vqvae.data import load_split_keypoints
+    from tokenizer_vqvae.metrics import codebook_metrics, reconstruction_metrics
+
+    torch.set_num_threads(threads)
+    t0 = time.time()
+    vq = MotionVQVAE.from_pretrained(checkpoint)
+    test = load_split_keypoints(corpus, split)
+    train = load_split_keypoints(corpus, "train", train_limit)
+    rec = reconstruction_metrics(vq, test)
+    code = codebook_metrics(vq, train)
+    inv = invariance(vq, test)
+    targets = {
+        "mpjpe_mm<=25": rec["mpjpe_mm"] <= 25.0,
+        "bone_frames_within_1cm>=0.95": rec["bone_frames_within_1cm"] >= 0.95,
+        "codebook_usage_min>=0.40": code["usage_min"] >= 0.40,
+        "invariance_identical": inv["fraction_identical"] == 1.0,
+    }
+    return {"checkpoint": str(checkpoint), "corpus": str(corpus), "split": split, "reconstruction": rec,
+            "codebook_train": {**code, "clips": len(train)}, "invariance": inv, "targets_met": targets,
+            "eval_seconds": round(time.time() - t0, 1)}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--checkpoint", default="checkpoints/vqvae")
+    p.add_argument("--corpus", default="/work/data/corpus")
+    p.add_argument("--split", default="test")
+    p.add_argument("--train-limit", type=int, default=None, help="use only the first N training clips for usage")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--out", help="also write the JSON here")
+    p.add_argument("--manifest", action="store_true", help="store the metrics in the checkpoint's MANIFEST.json")
+    args = p.parse_args(argv)
+    from motiongen.errors import MotionGenError
+
+    try:
+        res = evaluate(args.checkpoint, args.corpus, args.split, args.train_limit, args.threads)
+    except MotionGenError as exc:
+        print(f"vqvae_eval: error: {exc}", file=sys.stderr)
+        return 2
+    text = json.dumps(res, indent=2)
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text + "\n")
+    if args.manifest:
+        mpath = Path(args.checkpoint) / "MANIFEST.json"
+        manifest = json.loads(mpath.read_text()) if mpath.is_file() else {}
+        manifest.setdefault("metrics", {})["eval"] = res
+        manifest["metrics"]["eval_command"] = "python eval/vqvae_eval.py " + " ".join(argv if argv is not None else sys.argv[1:])
+        tmp = mpath.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(manifest, indent=2, default=str))
+        tmp.replace(mpath)  # atomic
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,97 @@
+"""Atomic checkpoint folders: config.json + model.safetensors (+ MANIFEST.json, + optimizer state for
+resuming). Everything is written into a temporary sibling folder that is renamed into place, so a crash
+mid-save never leaves a half-written checkpoint. Nothing is ever pickled."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import torch
+
+from motiongen.errors import MotionGenError
+
+MODEL_TYPE = "motiongen-vqvae"
+
+
+def _write_atomic_dir(path: Path, write_fn) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
+    try:
+        write_fn(tmp)
+        if path.exists():
+            old = path.with_name(f".{path.name}.old-{os.getpid()}")
+            shutil.rmtree(old, ignore_errors=True)
+            path.rename(old)
+            tmp.rename(path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return path
+
+
+def model_state(model) -> dict:
+    # contiguous clones: safetensors refuses shared or strided storage
+    return {k: v.detach().cpu().contiguous().clone() for k, v in model.state_dict().items()}
+
+
+def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, trainer_state: dict | None = None):
+    """Save `model` (a tokenizer_vqvae.model.VQVAE) as a checkpoint folder; optionally the optimizer
+    (as safetensors + JSON) and a trainer state JSON for resuming."""
+    from safetensors.torch import save_file
+
+    def write(tmp: Path):
+        (tmp / "config.json").write_text(json.dumps({"model_type": MODEL_TYPE, "config": model.cfg.to_dict()}, indent=2))
+        save_file(model_state(model), str(tmp / "model.safetensors"))
+        if manifest is not None:
+            (tmp / "MANIFEST.json").write_text(json.dumps(manifest, indent=2, default=str))
+        if optimizer is not None:
+            tensors, meta = optimizer_to_flat(optimizer)
+            save_file(tensors, str(tmp / "optimizer.safetensors"))
+            (tmp / "optimizer.json").write_text(json.dumps(meta, indent=2))
+        if trainer_state is not None:
+            (tmp / "trainer_state.json").write_text(json.dumps(trainer_state, indent=2))
+
+    return _write_atomic_dir(Path(path), write)
+
+
+def optimizer_to_flat(optimizer) -> tuple[dict, dict]:
+    """torch optimizer state_dict -> (flat tensor dict for safetensors, JSON-able rest)."""
+    sd = optimizer.state_dict()
+    tensors, scalars = {}, {}
+    for pid, st in sd["state"].items():
+        for k, v in st.items():
+            if torch.is_tensor(v):
+                tensors[f"{pid}.{k}"] = v.detach().cpu().contiguous().clone()
+            else:
+                scalars[f"{pid}.{k}"] = v
+    return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
+
+
+def load_optimizer_flat(optimizer, folder: Path):
+    from safetensors.torch import load_file
+
+    tensors = load_file(str(folder / "optimizer.safetensors"))
+    meta = json.loads((folder / "optimizer.json").read_text())
+    state: dict = {}
+    for key, v in tensors.items():
+        pid, k = key.split(".", 1)
+        state.setdefault(int(pid), {})[k] = v
+    for key, v in meta["scalars"].items():
+        pid, k = key.split(".", 1)
+        state.setdefault(int(pid), {})[k] = v
+    optimizer.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+
+
+def load_model_weights(model, folder: Path):
+    from safetensors.torch import load_file
+
+    try:
+        model.load_state_dict(load_file(str(Path(folder) / "model.safetensors")), strict=True)
+    except Exception as exc:
+        raise MotionGenError(f"{folder}: checkpoint does not match the configured model ({str(exc).splitlines()[0]})") from None

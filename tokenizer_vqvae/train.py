@@ -1,0 +1,244 @@
+"""`motiongen train-vqvae --config configs/vqvae.yaml`: train the five-part VQ-VAE with accelerate.
+
+Random `window`-frame windows from the train split (each canonicalised by its own first frame), AdamW with
+warmup + cosine decay, periodic validation on whole val clips (world-frame MPJPE), an atomic `last/`
+checkpoint every `save_every` steps (model + optimizer + trainer state, all safetensors/JSON) and `best/`
+by validation MPJPE. Re-running the same command resumes from `last/`. Logs go to `<output_dir>/log.jsonl`.
+The same script runs unchanged on several GPUs under `accelerate launch`.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import asdict, fields
+from pathlib import Path
+
+import numpy as np
+
+# On a CPU shared with other jobs, OpenMP's default busy-waiting makes a 2-thread step 10-50x slower (threads
+# spin on cores the scheduler has given to someone else); passive waiting keeps it near the ideal. Must be
+# set before torch initialises OpenMP.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+import torch  # noqa: E402
+
+from motiongen.errors import MotionGenError
+from motiongen.skeleton import PART_NAMES
+
+DEFAULT_TRAIN = {
+    "corpus": "/work/data/corpus",
+    "output_dir": "runs/vqvae",
+    "seed": 0,
+    "window": 64,
+    "batch_size": 64,
+    "lr": 1.0e-3,
+    "weight_decay": 0.0,
+    "warmup_steps": 200,
+    "max_steps": 4000,
+    "min_lr_ratio": 0.05,
+    "grad_clip": 1.0,
+    "log_every": 20,
+    "eval_every": 500,
+    "save_every": 250,
+    "val_clips": 300,
+    "train_clips": None,  # limit (smoke runs)
+    "num_threads": 1,
+    "max_minutes": None,  # stop (and save) after this much wall time in this invocation
+}
+
+
+def add_arguments(parser):
+    parser.add_argument("--config", required=True, help="YAML config with model/loss/train sections")
+    parser.add_argument("--corpus", help="override train.corpus")
+    parser.add_argument("--output-dir", help="override train.output_dir")
+    parser.add_argument("--max-steps", type=int, help="override train.max_steps")
+    parser.add_argument("--threads", type=int, help="override train.num_threads (torch CPU threads)")
+    parser.add_argument("--max-minutes", type=float, help="stop and save after this many minutes")
+    parser.add_argument("--no-progress", action="store_true", help="disable the progress bar")
+
+
+def load_config(path) -> dict:
+    import yaml
+
+    from tokenizer_vqvae.model import LossWeights, VQVAEConfig
+
+    path = Path(path)
+    if not path.is_file():
+        raise MotionGenError(f"{path}: config file not found")
+    raw = yaml.safe_load(path.read_text()) or {}
+    unknown = sorted(set(raw) - {"model", "loss", "train"})
+    if unknown:
+        raise MotionGenError(f"{path}: unknown sections {', '.join(unknown)} (expected model, loss, train)")
+    try:
+        model = VQVAEConfig.from_dict(raw.get("model") or {})
+    except (TypeError, ValueError) as exc:
+        raise MotionGenError(f"{path}: model: {exc}") from None
+    loss_keys = {f.name for f in fields(LossWeights)}
+    bad = sorted(set(raw.get("loss") or {}) - loss_keys)
+    if bad:
+        raise MotionGenError(f"{path}: loss: unknown keys {', '.join(bad)}")
+    train = dict(DEFAULT_TRAIN)
+    bad = sorted(set(raw.get("train") or {}) - set(DEFAULT_TRAIN))
+    if bad:
+        raise MotionGenError(f"{path}: train: unknown keys {', '.join(bad)}")
+    train.update(raw.get("train") or {})
+    return {"model": model.to_dict(), "loss": asdict(LossWeights(**(raw.get("loss") or {}))), "train": train}
+
+
+def git_commit() -> str:
+    try:
+        root = Path(__file__).resolve().parents[1]
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except Exception:
+        return "unknown"
+
+
+def lr_at(step: int, t: dict) -> float:
+    if step < t["warmup_steps"]:
+        return t["lr"] * (step + 1) / t["warmup_steps"]
+    progress = (step - t["warmup_steps"]) / max(1, t["max_steps"] - t["warmup_steps"])
+    floor = t["min_lr_ratio"]
+    return t["lr"] * (floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * min(1.0, progress))))
+
+
+def run(args):
+    cfg = load_config(args.config)
+    t = cfg["train"]
+    for key, attr in (("corpus", "corpus"), ("output_dir", "output_dir"), ("max_steps", "max_steps"),
+                      ("num_threads", "threads"), ("max_minutes", "max_minutes")):
+        if getattr(args, attr, None) is not None:
+            t[key] = getattr(args, attr)
+    command = "motiongen train-vqvae " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["train-vqvae"] else sys.argv[1:])
+    train(cfg, command=command, progress=not getattr(args, "no_progress", False))
+    return 0
+
+
+def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
+    """Train (or resume) according to `cfg` (as returned by load_config); returns the last validation
+    metrics. Importable so tests can train a tiny model in-process."""
+    from accelerate import Accelerator
+    from tqdm.auto import tqdm
+
+    from tokenizer_vqvae.api import MotionVQVAE
+    from tokenizer_vqvae.checkpoint import load_model_weights, load_optimizer_flat, save_checkpoint
+    from tokenizer_vqvae.data import WindowSampler, clip_features, feature_stats, load_split_keypoints
+    from tokenizer_vqvae.metrics import reconstruction_metrics
+    from tokenizer_vqvae.model import VQVAE, LossWeights, VQVAEConfig, reconstruction_loss
+
+    t = cfg["train"]
+    torch.set_num_threads(int(t["num_threads"]))
+    torch.set_flush_denormal(True)  # tiny Adam moments/activations as denormals slow CPU math 10-100x
+    accelerator = Accelerator()
+    out = Path(t["output_dir"])
+    last, best = out / "last", out / "best"
+    torch.manual_seed(t["seed"] + accelerator.process_index)
+
+    train_kp = load_split_keypoints(t["corpus"], "train", t["train_clips"])
+    val_kp = load_split_keypoints(t["corpus"], "val", t["val_clips"])
+    train_feats = [clip_features(k) for k in tqdm(train_kp, desc="features", disable=not progress, leave=False)]
+    sampler = WindowSampler(train_feats, t["window"], seed=t["seed"] * 1000 + accelerator.process_index)
+
+    model_cfg = VQVAEConfig.from_dict(cfg["model"])
+    model = VQVAE(model_cfg)
+    mean, std = feature_stats(train_feats)
+    model.feat_mean.copy_(torch.from_numpy(mean))
+    model.feat_std.copy_(torch.from_numpy(std))
+    optimizer = torch.optim.AdamW(model.parameters(), lr=t["lr"], weight_decay=t["weight_decay"])
+
+    step, best_mpjpe, history = 0, float("inf"), []
+    if (last / "trainer_state.json").is_file():
+        state = json.loads((last / "trainer_state.json").read_text())
+        if state.get("config", {}).get("model") != cfg["model"]:
+            raise MotionGenError(f"{last}: checkpoint was trained with a different model config; "
+                                 f"use another output_dir or delete {out}")
+        load_model_weights(model, last)
+        load_optimizer_flat(optimizer, last)
+        step, best_mpjpe = int(state["step"]), float(state.get("best_mpjpe_mm", float("inf")))
+        sampler.reseed(t["seed"] * 1000 + accelerator.process_index + 7919 * step)
+        accelerator.print(f"resuming from {last} at step {step}")
+    model, optimizer = accelerator.prepare(model, optimizer)
+    raw = accelerator.unwrap_model(model)
+    weights = LossWeights(**cfg["loss"])
+
+    def manifest(metrics):
+        return {"command": command, "config": cfg, "seed": t["seed"], "git_commit": git_commit(), "step": step,
+                "metrics": {"val": metrics}, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+    def save_last(metrics=None):
+        if accelerator.is_main_process:
+            save_checkpoint(last, raw, manifest=manifest(metrics), optimizer=optimizer,
+                            trainer_state={"step": step, "best_mpjpe_mm": best_mpjpe, "config": cfg})
+        accelerator.wait_for_everyone()
+
+    def validate() -> dict:
+        raw.eval()
+        vq = MotionVQVAE(model_cfg, raw, device=accelerator.device)
+        m = reconstruction_metrics(vq, val_kp)
+        raw.train()
+        return m
+
+    log_path = out / "log.jsonl"
+    if accelerator.is_main_process:
+        out.mkdir(parents=True, exist_ok=True)
+    counts = np.zeros((len(PART_NAMES), model_cfg.code_num), dtype=np.int64)
+    started = time.time()
+    deadline = started + 60 * float(t["max_minutes"]) if t["max_minutes"] else None
+    metrics: dict = {}
+    bar = tqdm(total=t["max_steps"], initial=step, desc="train-vqvae", disable=not progress or not accelerator.is_main_process)
+    model.train()
+    while step < t["max_steps"]:
+        feat, mask = sampler.sample(t["batch_size"])
+        feat, mask = feat.to(accelerator.device), mask.to(accelerator.device)
+        lr = lr_at(step, t)
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        pred, tokens, commit, ppl = model(feat)
+        losses = reconstruction_loss(raw, pred, feat, mask, weights)
+        loss = losses["recon"] + model_cfg.beta * commit
+        optimizer.zero_grad(set_to_none=True)
+        accelerator.backward(loss)
+        if t["grad_clip"]:
+            accelerator.clip_grad_norm_(model.parameters(), t["grad_clip"])
+        optimizer.step()
+        step += 1
+        tok = tokens.detach().cpu().numpy().reshape(-1, len(PART_NAMES))
+        for p in range(len(PART_NAMES)):
+            counts[p] += np.bincount(tok[:, p], minlength=model_cfg.code_num)
+        bar.update(1)
+        if step % t["log_every"] == 0 or step == t["max_steps"]:
+            rec = {"step": step, "lr": lr, "loss": float(loss.detach()), "commit": float(commit.detach()),
+                   **{k: float(v.detach()) for k, v in losses.items()}, "perplexity": [round(float(x), 1) for x in ppl],
+                   "elapsed_s": round(time.time() - started, 1)}
+            bar.set_postfix(loss=f"{rec['loss']:.3f}", mpjpe_mm=f"{1000 * rec['mpjpe_m']:.1f}")
+            if accelerator.is_main_process:
+                with log_path.open("a") as f:
+                    f.write(json.dumps(rec) + "\n")
+        out_of_time = deadline is not None and time.time() > deadline
+        if step % t["eval_every"] == 0 or step == t["max_steps"] or out_of_time:
+            if accelerator.is_main_process:
+                metrics = validate()
+                metrics["train_window_usage"] = {n: float((counts[p] > 0).mean()) for p, n in enumerate(PART_NAMES)}
+                counts[:] = 0
+                rec = {"step": step, "val": metrics}
+                with log_path.open("a") as f:
+                    f.write(json.dumps(rec) + "\n")
+                history.append(rec)
+                bar.write(f"step {step}: val mpjpe {metrics['mpjpe_mm']:.1f} mm (p95 {metrics['mpjpe_p95_mm']:.1f}), "
+                          f"bones ok {100 * metrics['bone_frames_within_1cm']:.1f}%, usage "
+                          + " ".join(f"{v:.2f}" for v in metrics["train_window_usage"].values()))
+                if metrics["mpjpe_mm"] < best_mpjpe:
+                    best_mpjpe = metrics["mpjpe_mm"]
+                    save_checkpoint(best, raw, manifest=manifest(metrics))
+            accelerator.wait_for_everyone()
+            save_last(metrics)
+        elif step % t["save_every"] == 0:
+            save_last(metrics or None)
+        if out_of_time:
+            accelerator.print(f"stopping at step {step}: max_minutes reached (re-run to resume)")
+            break
+    bar.close()
+    return metrics
