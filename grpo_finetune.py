@@ -190,7 +190,6 @@ def build_trainer(cfg: dict, output_dir: Path):
         save_total_limit=cfg.get("save_total_limit"),
         save_only_model=bool(cfg.get("save_only_model", False)),
         report_to=cfg.get("report_to", ["tensorboard"]),
-        logging_dir=str(output_dir / "tb"),
         disable_dropout=True,
         remove_unused_columns=False,
         dataloader_num_workers=0,
