@@ -23,7 +23,7 @@ train:
   batch_size: 64
   lr: 1.0e-3
   warmup_steps: 200
-  max_steps: 6000
+  max_steps: 4500
   min_lr_ratio: 0.05
   grad_clip: 1.0
   log_every: 20

@@ -137,10 +137,24 @@ def test_checkpoint_files_and_reload(trained, vq, clips):
 
 
 def test_save_pretrained_round_trip(vq, clips, tmp_path):
+    from safetensors import safe_open
+
     vq.save_pretrained(tmp_path / "ck", manifest={"note": "test"})
+    with safe_open(str(tmp_path / "ck" / "model.safetensors"), "pt") as f:
+        assert not any(k.endswith(".code_sum") for k in f.keys())  # inference export drops EMA statistics
     again = MotionVQVAE.from_pretrained(tmp_path / "ck")
     np.testing.assert_array_equal(again.encode(clips[2]), vq.encode(clips[2]))
+    np.testing.assert_allclose(again.decode(vq.encode(clips[2])), vq.decode(vq.encode(clips[2])), atol=1e-6)
     assert not any(p.name.startswith(".") for p in tmp_path.iterdir())  # no temp folders left behind
+
+
+def test_export_keeps_manifest(trained, tmp_path):
+    from tokenizer_vqvae.export import export
+
+    out = export(trained[0] / "best", tmp_path / "shipped")
+    manifest = json.loads((out / "MANIFEST.json").read_text())
+    assert manifest["command"] == "pytest" and "git_commit" in manifest and "seed" in manifest
+    MotionVQVAE.from_pretrained(out)
 
 
 def test_resume_continues_from_last(trained):

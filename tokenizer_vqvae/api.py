@@ -56,6 +56,8 @@ class MotionVQVAE:
     def from_pretrained(cls, path: str | os.PathLike, device="cpu") -> "MotionVQVAE":
         from safetensors.torch import load_file
 
+        from tokenizer_vqvae.checkpoint import load_state
+
         path = Path(path)
         cfg_path, w_path = path / CONFIG_FILE, path / WEIGHTS_FILE
         if not path.is_dir():
@@ -75,15 +77,16 @@ class MotionVQVAE:
         model = VQVAE(config)
         try:
             state = load_file(str(w_path))
-            model.load_state_dict(state, strict=True)
+            load_state(model, state)
         except Exception as exc:  # safetensors header errors, missing/unexpected keys, shape mismatches
             raise MotionGenError(f"{path}: weights do not match its config ({str(exc).splitlines()[0]})") from None
         return cls(config, model, device)
 
-    def save_pretrained(self, path: str | os.PathLike, manifest: dict | None = None) -> Path:
+    def save_pretrained(self, path: str | os.PathLike, manifest: dict | None = None, inference_only: bool = True) -> Path:
+        """Atomic checkpoint folder; by default without the codebooks' EMA statistics (rebuilt on load)."""
         from tokenizer_vqvae.checkpoint import save_checkpoint
 
-        return save_checkpoint(path, self.model, manifest=manifest)
+        return save_checkpoint(path, self.model, manifest=manifest, inference_only=inference_only)
 
     # ---------------------------------------------------------------- validation
     @staticmethod

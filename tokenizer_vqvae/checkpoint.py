@@ -35,19 +35,39 @@ def _write_atomic_dir(path: Path, write_fn) -> Path:
     return path
 
 
-def model_state(model) -> dict:
+# Quantizer buffers needed only to continue EMA training; an inference checkpoint may leave them out.
+TRAINING_ONLY_SUFFIXES = (".code_sum", ".code_count")
+
+
+def model_state(model, inference_only: bool = False) -> dict:
     # contiguous clones: safetensors refuses shared or strided storage
-    return {k: v.detach().cpu().contiguous().clone() for k, v in model.state_dict().items()}
+    return {k: v.detach().cpu().contiguous().clone() for k, v in model.state_dict().items()
+            if not (inference_only and k.endswith(TRAINING_ONLY_SUFFIXES))}
 
 
-def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, trainer_state: dict | None = None):
+def load_state(model, state: dict):
+    """Strict load, except that missing EMA statistics are rebuilt from the codebook (each code counted
+    once), which is how `_init_codebook` starts them."""
+    missing = [k for k in model.state_dict() if k not in state]
+    if missing and all(k.endswith(TRAINING_ONLY_SUFFIXES) for k in missing):
+        state = dict(state)
+        for k in missing:
+            prefix = k.rsplit(".", 1)[0]
+            cb = state[f"{prefix}.codebook"]
+            state[k] = cb.clone() if k.endswith(".code_sum") else torch.ones(cb.shape[0])
+    model.load_state_dict(state, strict=True)
+
+
+def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, trainer_state: dict | None = None,
+                    inference_only: bool = False):
     """Save `model` (a tokenizer_vqvae.model.VQVAE) as a checkpoint folder; optionally the optimizer
-    (as safetensors + JSON) and a trainer state JSON for resuming."""
+    (as safetensors + JSON) and a trainer state JSON for resuming. `inference_only` drops the codebooks'
+    EMA statistics (smaller file; they are rebuilt on load)."""
     from safetensors.torch import save_file
 
     def write(tmp: Path):
         (tmp / "config.json").write_text(json.dumps({"model_type": MODEL_TYPE, "config": model.cfg.to_dict()}, indent=2))
-        save_file(model_state(model), str(tmp / "model.safetensors"))
+        save_file(model_state(model, inference_only), str(tmp / "model.safetensors"))
         if manifest is not None:
             (tmp / "MANIFEST.json").write_text(json.dumps(manifest, indent=2, default=str))
         if optimizer is not None:
@@ -92,6 +112,6 @@ def load_model_weights(model, folder: Path):
     from safetensors.torch import load_file
 
     try:
-        model.load_state_dict(load_file(str(Path(folder) / "model.safetensors")), strict=True)
+        load_state(model, load_file(str(Path(folder) / "model.safetensors")))
     except Exception as exc:
         raise MotionGenError(f"{folder}: checkpoint does not match the configured model ({str(exc).splitlines()[0]})") from None
