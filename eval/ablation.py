@@ -1,0 +1,242 @@
+"""Table 2 and Fig. 4 of the paper: the w_SFT ablation of GRPO fine-tuning, for the plain smooth reward
+(R_smooth = -s) and the normalized one (R+_smooth = exp(-|s - mu| / sigma)).
+
+    python eval/ablation.py [--config configs/ablation.yaml] [--repeats 5] [--eval-only] [--dry-run]
+
+For each run in the config it calls the GRPO script as a subprocess,
+    python grpo_finetune.py --config configs/grpo.yaml w_sft=<w> smooth_variant=<v> <overrides> output_dir=<dir>
+(skipped when the run's `.done.json` marker exists, so an interrupted ablation continues where it stopped;
+the GRPO script itself resumes a half-finished run from its last checkpoint), then scores each run's model
+folder (`<output_dir>/final`, config `grpo.model_subdir`) with the same `t2m_table.evaluate_generator` as Table 1 and writes
+FID / MMDist / Skeleton / Smooth per run (Markdown + CSV + JSON) and the two scatter plots (FID against
+Smooth, FID against Skeleton) under eval/results/.
+"""
+from __future__ import annotations
+
+if __name__ == "__main__" and not __package__:
+    # Run as a script: import the package `eval` from the repo root (see t2m_table.py).
+    import sys as _sys
+    from pathlib import Path as _Path
+
+    _here = _Path(__file__).resolve().parent
+    _sys.path[:] = [p for p in _sys.path if _Path(p or ".").resolve() != _here]
+    _sys.path.insert(0, str(_here.parent))
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from eval.tables import Column, scatter_plot, write_table
+from motiongen.errors import MotionGenError
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+TABLE2_COLUMNS = [
+    Column("fid", "FID", "lower"),
+    Column("mm_dist", "MMDist", "lower"),
+    Column("skeleton", "Skeleton", "higher"),
+    Column("smooth", "Smooth", "lower", digits=4),
+]
+VARIANT_LABEL = {"plain": "R_smooth", "normalized": "R+_smooth"}
+
+
+def _resolve(p) -> Path:
+    p = Path(p)
+    return p if p.is_absolute() else REPO_ROOT / p
+
+
+def load_config(path) -> dict:
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise MotionGenError(f"{path}: ablation config not found")
+    cfg = yaml.safe_load(path.read_text()) or {}
+    for key in ("grpo", "runs", "eval"):
+        if key not in cfg:
+            raise MotionGenError(f"{path}: missing section {key!r}")
+    if not cfg["runs"]:
+        raise MotionGenError(f"{path}: no runs listed")
+    for i, r in enumerate(cfg["runs"]):
+        if "w_sft" not in r or r.get("smooth_variant") not in VARIANT_LABEL:
+            raise MotionGenError(f"{path}: run {i} needs w_sft and smooth_variant (plain or normalized), got {r}")
+    return cfg
+
+
+def run_name(run: dict) -> str:
+    return run.get("name") or f"{run['smooth_variant']}-wsft{run['w_sft']}"
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return str(v).lower()
+    return str(v)
+
+
+def grpo_command(cfg: dict, run: dict, out_dir: Path, python: str = sys.executable) -> list[str]:
+    """The subprocess argv for one ablation run (key=value overrides; the run's own keys win)."""
+    g = cfg["grpo"]
+    overrides = {**(g.get("overrides") or {}), **{k: v for k, v in run.items() if k != "name"}}
+    overrides[g.get("output_key", "output_dir")] = str(out_dir)
+    return [python, str(_resolve(g.get("script", "grpo_finetune.py"))), "--config", str(g.get("config", "configs/grpo.yaml")),
+            *[f"{k}={_fmt(v)}" for k, v in overrides.items()]]
+
+
+def train_runs(cfg: dict, only: list[str] | None = None, dry_run: bool = False) -> dict[str, dict]:
+    """Launch the GRPO runs that have not finished yet; returns name -> {"dir", "train_s", "skipped"}."""
+    g = cfg["grpo"]
+    runs_dir = _resolve(g.get("runs_dir", "runs/ablation"))
+    timeout = float(g.get("timeout_minutes", 60)) * 60
+    out = {}
+    for run in cfg["runs"]:
+        name = run_name(run)
+        if only and name not in only:
+            continue
+        out_dir = runs_dir / name
+        marker = runs_dir / f"{name}.done.json"
+        cmd = grpo_command(cfg, run, out_dir)
+        if marker.is_file():
+            out[name] = {"dir": out_dir, **json.loads(marker.read_text()), "skipped": True}
+            continue
+        print(f"ablation: {name}: {' '.join(cmd)}", file=sys.stderr)
+        if dry_run:
+            out[name] = {"dir": out_dir, "command": cmd, "skipped": True}
+            continue
+        t0 = time.time()
+        env = {**os.environ, "PYTHONPATH": str(REPO_ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+        try:
+            proc = subprocess.run(cmd, cwd=REPO_ROOT, env=env, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise MotionGenError(f"ablation run {name} exceeded {timeout / 60:.0f} min") from None
+        if proc.returncode != 0:
+            raise MotionGenError(f"ablation run {name} failed (exit {proc.returncode}): {' '.join(cmd)}")
+        info = {"command": cmd, "train_s": round(time.time() - t0, 1)}
+        runs_dir.mkdir(parents=True, exist_ok=True)
+        tmp = marker.with_name(f".{marker.name}.tmp")
+        tmp.write_text(json.dumps(info, indent=2))
+        os.replace(tmp, marker)
+        out[name] = {"dir": out_dir, **info, "skipped": False}
+    return out
+
+
+def table2(rows: list[dict], out_stem, notes: list[str] = (), meta: dict | None = None) -> dict[str, Path]:
+    """Write the Table 2 files and the Fig. 4 scatter plots. Rows: {"name", "metrics", "smooth_variant",
+    "w_sft"} (plus optional reference rows such as "Real" or the SFT base model without those keys)."""
+    out_stem = Path(out_stem)
+    paths = write_table(out_stem, rows, TABLE2_COLUMNS, "Table 2: GRPO w_SFT ablation (plain vs normalized smooth reward)",
+                        notes, meta, extra_keys=("smooth_variant", "w_sft"), name_header="Run")
+    runs = [dict(r, group=VARIANT_LABEL.get(r.get("smooth_variant"), r.get("smooth_variant")),
+                 label=f"{r['w_sft']}") for r in rows if r.get("smooth_variant")]
+    if runs:
+        paths["fid_vs_smooth"] = scatter_plot(out_stem.with_name(out_stem.name + "_fid_vs_smooth.png"), runs,
+                                              "smooth", "fid", "Smooth (m/frame, lower is smoother)", "FID",
+                                              group_key="group", label_key="label",
+                                              title="FID vs Smooth (labels: w_SFT)")
+        paths["fid_vs_skeleton"] = scatter_plot(out_stem.with_name(out_stem.name + "_fid_vs_skeleton.png"), runs,
+                                                "skeleton", "fid", "Skeleton (higher is better)", "FID",
+                                                group_key="group", label_key="label",
+                                                title="FID vs Skeleton (labels: w_SFT)")
+    return paths
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python eval/ablation.py", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", default="configs/ablation.yaml")
+    p.add_argument("--only", nargs="+", help="run names to train/evaluate (default: all)")
+    p.add_argument("--repeats", type=int, help="override eval.repeats")
+    p.add_argument("--max-clips", type=int, help="override eval.max_clips")
+    p.add_argument("--eval-only", action="store_true", help="do not train; evaluate the finished runs")
+    p.add_argument("--dry-run", action="store_true", help="print the GRPO commands and stop")
+    p.add_argument("--out", help="override the output stem (default: config's out)")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    cfg = load_config(_resolve(args.config))
+    e = cfg["eval"]
+    if args.repeats is not None:
+        e["repeats"] = args.repeats
+    if args.max_clips is not None:
+        e["max_clips"] = args.max_clips
+    t0 = time.time()
+    if args.eval_only:
+        runs_dir = _resolve(cfg["grpo"].get("runs_dir", "runs/ablation"))
+        trained = {run_name(r): {"dir": runs_dir / run_name(r), "skipped": True} for r in cfg["runs"]
+                   if not args.only or run_name(r) in args.only}
+    else:
+        trained = train_runs(cfg, args.only, args.dry_run)
+    if args.dry_run:
+        return 0
+    train_wall = time.time() - t0
+
+    import torch
+
+    from eval.evaluator import Evaluator
+    from eval.t2m_table import _flat_to_metrics, evaluate_generator, load_eval_data, load_generator, real_reference
+
+    torch.set_num_threads(int(e.get("threads", 1)))
+    t1 = time.time()
+    ev = Evaluator.from_pretrained(_resolve(e.get("evaluator", "checkpoints/evaluator")))
+    data = load_eval_data(e.get("corpus", "/work/data/corpus"), ev, e.get("max_clips"), not args.no_progress)
+    repeats, seed = int(e.get("repeats", 5)), int(e.get("seed", 0))
+    real = real_reference(ev, data["test"], repeats=repeats, seed=seed, reference_emb=data["reference_emb"])
+    rows = [{"name": "Real", "metrics": _flat_to_metrics(real)}]
+    gen_kwargs = {"temperature": float(e.get("temperature", 1.0))}
+    for k in ("top_k", "top_p"):
+        if e.get(k) is not None:
+            gen_kwargs[k] = e[k]
+
+    def score(name, path):
+        res = evaluate_generator(load_generator(path), ev, data["test"], data["reference_emb"], repeats=repeats,
+                                 seed=seed, mm_samples=0, gen_batch_size=int(e.get("gen_batch_size", 64)),
+                                 gen_kwargs=gen_kwargs, progress=not args.no_progress, name=name)
+        print(f"ablation: {name}: " + json.dumps({k: round(res['metrics'][k]['mean'], 4) for k in
+                                                  ('fid', 'mm_dist', 'skeleton', 'smooth')}), file=sys.stderr)
+        return res
+
+    if e.get("base_model"):
+        res = score("SFT base", _resolve(e["base_model"]))
+        rows.append({"name": "SFT base", "model": str(e["base_model"]), "metrics": res["metrics"],
+                     "timing_s": res["timing_s"]})
+    for run in cfg["runs"]:
+        name = run_name(run)
+        if name not in trained:
+            continue
+        model_dir = Path(trained[name]["dir"]) / str(cfg["grpo"].get("model_subdir", "final"))
+        res = score(name, model_dir)
+        rows.append({"name": f"{VARIANT_LABEL[run['smooth_variant']]}, w_SFT={run['w_sft']}", "run": name,
+                     "smooth_variant": run["smooth_variant"], "w_sft": run["w_sft"], "model": str(model_dir),
+                     "metrics": res["metrics"], "train_s": trained[name].get("train_s"), "timing_s": res["timing_s"]})
+    eval_wall = time.time() - t1
+    g = cfg["grpo"]
+    notes = [
+        f"{repeats} repetitions (mean ± 95% CI) over {len(data['test']['texts'])} test clips, one generation per "
+        "clip per repetition; FID against the real train motions (as Table 1); no MultiModality here.",
+        f"GRPO runs: {g.get('script', 'grpo_finetune.py')} --config {g.get('config')} with "
+        f"{json.dumps(g.get('overrides') or {})} plus each run's w_sft / smooth_variant"
+        + (f"; {g['note']}" if g.get("note") else "") + ".",
+        f"Wall time: training {train_wall / 60:.1f} min (runs already finished are reused), "
+        f"evaluation {eval_wall / 60:.1f} min.",
+    ]
+    meta = {"command": "python eval/ablation.py " + " ".join(sys.argv[1:] if argv is None else argv),
+            "config": cfg, "train_wall_s": round(train_wall, 1), "eval_wall_s": round(eval_wall, 1)}
+    out = _resolve(args.out or cfg.get("out", "eval/results/table2"))
+    paths = table2(rows, out, notes, meta)
+    print(Path(paths["md"]).read_text())
+    print(json.dumps({k: str(v) for k, v in paths.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except MotionGenError as exc:
+        print(f"ablation: error: {exc}", file=sys.stderr)
+        sys.exit(2)

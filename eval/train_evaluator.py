@@ -1,0 +1,395 @@
+"""`motiongen train-evaluator --config configs/evaluator.yaml`: train the text-motion retrieval evaluator.
+
+Contrastive (symmetric InfoNCE) training on the corpus's train split only; the val split picks the best
+epoch (mean top-1 R-Precision over seeded text pairings, batches of 32, as the tables measure it) and stops
+early; the test split is used once at the end for the Real row (R-Precision, FID(test vs train), MMDist,
+Diversity over `final_repeats` repetitions), written into MANIFEST.json.
+
+MiniLM sentence embeddings of all corpus texts are computed once and cached in `work_dir`
+(`minilm_cache.safetensors`); the last epoch's weights and optimizer are kept there too, so an interrupted
+run resumes where it stopped (`--fresh` ignores them).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from eval.evaluator import (
+    Evaluator,
+    EvaluatorConfig,
+    TextMotionModel,
+    model_state,
+    motion_features,
+    pad_features,
+    sentence_embedder,
+    write_atomic_dir,
+)
+from motiongen.errors import MotionGenError
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+DEFAULT_TRAIN = {
+    "corpus": "/work/data/corpus",
+    "output_dir": "checkpoints/evaluator",
+    "work_dir": "runs/evaluator",
+    "seed": 0,
+    "batch_size": 128,
+    "lr": 1.0e-3,
+    "min_lr_ratio": 0.05,
+    "weight_decay": 1.0e-4,
+    "warmup_steps": 100,
+    "max_epochs": 40,
+    "max_minutes": 10.0,
+    "patience": 8,
+    "grad_clip": 1.0,
+    "num_threads": 1,
+    "val_repeats": 5,
+    "final_repeats": 20,
+    "max_clips": None,  # cap per split (smoke runs)
+}
+
+
+def add_arguments(parser):
+    parser.add_argument("--config", default="configs/evaluator.yaml", help="YAML config (model: / train: sections)")
+    parser.add_argument("--output-dir", help="override train.output_dir (the checkpoint folder)")
+    parser.add_argument("--corpus", help="override train.corpus")
+    parser.add_argument("--max-minutes", type=float, help="override train.max_minutes (wall-clock budget)")
+    parser.add_argument("--fresh", action="store_true", help="ignore the resume state in work_dir")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
+                        help="config overrides, e.g. train.lr=5e-4 model.dropout=0.2")
+
+
+def _parse_value(text: str):
+    import yaml
+
+    return yaml.safe_load(text)
+
+
+def load_config(path, overrides=()) -> dict:
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise MotionGenError(f"{path}: config file not found")
+    raw = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(raw, dict):
+        raise MotionGenError(f"{path}: expected a mapping with model: and train: sections")
+    unknown = sorted(set(raw) - {"model", "train"})
+    if unknown:
+        raise MotionGenError(f"{path}: unknown sections {', '.join(unknown)}")
+    cfg = {"model": dict(raw.get("model") or {}), "train": {**DEFAULT_TRAIN, **(raw.get("train") or {})}}
+    for ov in overrides:
+        if "=" not in ov or "." not in ov.split("=", 1)[0]:
+            raise MotionGenError(f"override {ov!r}: expected section.key=value, e.g. train.lr=5e-4")
+        key, value = ov.split("=", 1)
+        section, name = key.split(".", 1)
+        if section not in cfg:
+            raise MotionGenError(f"override {ov!r}: unknown section {section!r}")
+        cfg[section][name] = _parse_value(value)
+    unknown = sorted(set(cfg["train"]) - set(DEFAULT_TRAIN))
+    if unknown:
+        raise MotionGenError(f"{path}: unknown train keys {', '.join(unknown)}")
+    EvaluatorConfig.from_dict(cfg["model"])  # validates model keys
+    return cfg
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True,
+                              timeout=10).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _resolve(p) -> Path:
+    p = Path(p)
+    return p if p.is_absolute() else REPO_ROOT / p
+
+
+# --------------------------------------------------------------------------------------------------
+# Data
+
+
+def load_split(split, max_clips: int | None = None, progress: bool = True, what: str = "") -> dict:
+    """A corpus split -> {"features": [(T, F)], "keypoints": [(T, 15, 3)], "texts": [[str]], "category": [str]}."""
+    from tqdm import tqdm
+
+    n = len(split) if max_clips is None else min(len(split), int(max_clips))
+    kps = split["keypoints"][:n] if n == len(split) else split.select(range(n))["keypoints"]
+    texts = split["texts"][:n]
+    cats = split["category"][:n]
+    kps = [np.asarray(k, dtype=np.float32) for k in kps]
+    feats = [motion_features(k) for k in tqdm(kps, desc=f"features {what}", disable=not progress, leave=False)]
+    return {"features": feats, "keypoints": kps, "texts": [[str(t) for t in ts] for ts in texts],
+            "category": [str(c) for c in cats]}
+
+
+def cached_sentence_embeddings(texts: list[str], cache_file: Path, progress: bool = True) -> dict[str, np.ndarray]:
+    """MiniLM embeddings for `texts`, read from / added to one safetensors cache file (atomic rewrite)."""
+    from safetensors.numpy import load_file, save_file
+    from safetensors import safe_open
+
+    table: dict[str, np.ndarray] = {}
+    if cache_file.is_file():
+        try:
+            with safe_open(str(cache_file), framework="numpy") as f:
+                cached_texts = json.loads(f.metadata()["texts"])
+            emb = load_file(str(cache_file))["embeddings"]
+            if len(cached_texts) == len(emb):
+                table = dict(zip(cached_texts, emb))
+        except Exception:  # a corrupt or foreign cache is just recomputed
+            table = {}
+    missing = sorted(set(texts) - set(table))
+    if missing:
+        emb = sentence_embedder().encode(missing, progress=progress)
+        table.update(zip(missing, emb))
+        keys = sorted(table)
+        cache_file.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cache_file.with_name(f".{cache_file.name}.tmp-{os.getpid()}")
+        save_file({"embeddings": np.stack([table[k] for k in keys]).astype(np.float32)}, str(tmp),
+                  metadata={"texts": json.dumps(keys)})
+        os.replace(tmp, cache_file)
+    sentence_embedder().add_to_cache(list(table), list(table.values()))
+    return table
+
+
+# --------------------------------------------------------------------------------------------------
+# Validation
+
+
+def retrieval_scores(evaluator: Evaluator, data: dict, text_table: dict, repeats: int, seed: int,
+                     motion_emb: np.ndarray | None = None, batch_size: int = 32) -> dict:
+    """R-Precision top1..3 and MMDist of real motions against their own texts: each repetition pairs
+    every clip with one of its texts (seeded), shuffles and scores consecutive batches of `batch_size`."""
+    from eval.metrics import matching_stats, mean_ci
+
+    if motion_emb is None:
+        motion_emb = evaluator.embed_features(data["features"])
+    rng = np.random.default_rng(seed)
+    rp, mmd = [], []
+    for _ in range(repeats):
+        chosen = [ts[rng.integers(len(ts))] for ts in data["texts"]]
+        order = rng.permutation(len(chosen))
+        te = evaluator.embed_sentence_embeddings(np.stack([text_table[chosen[i]] for i in order]))
+        r, d = matching_stats(te, motion_emb[order], batch_size=batch_size)
+        rp.append(r)
+        mmd.append(d)
+    m, c = mean_ci(np.array(rp))
+    d, dc = mean_ci(np.array(mmd))
+    return {"top1": float(m[0]), "top2": float(m[1]), "top3": float(m[2]), "top1_ci": float(c[0]),
+            "top2_ci": float(c[1]), "top3_ci": float(c[2]), "mm_dist": d, "mm_dist_ci": dc, "repeats": repeats,
+            "batch_size": batch_size}
+
+
+# --------------------------------------------------------------------------------------------------
+# Training
+
+
+def lr_at(step: int, total: int, t: dict) -> float:
+    if step < t["warmup_steps"]:
+        return t["lr"] * (step + 1) / t["warmup_steps"]
+    frac = min(1.0, (step - t["warmup_steps"]) / max(1, total - t["warmup_steps"]))
+    return t["lr"] * (t["min_lr_ratio"] + (1 - t["min_lr_ratio"]) * 0.5 * (1 + math.cos(math.pi * frac)))
+
+
+def _save_resume(work_dir: Path, model, optimizer, state: dict, best_state: dict):
+    from safetensors.torch import save_file
+
+    def write(tmp: Path):
+        save_file(model_state(model), str(tmp / "model.safetensors"))
+        save_file({k: v.contiguous() for k, v in best_state.items()}, str(tmp / "best.safetensors"))
+        sd = optimizer.state_dict()
+        tensors, scalars = {}, {}
+        for pid, st in sd["state"].items():
+            for k, v in st.items():
+                if torch.is_tensor(v):
+                    tensors[f"{pid}.{k}"] = v.detach().contiguous().clone()
+                else:
+                    scalars[f"{pid}.{k}"] = v
+        save_file(tensors, str(tmp / "optimizer.safetensors"))
+        (tmp / "state.json").write_text(json.dumps({**state, "param_groups": sd["param_groups"],
+                                                    "opt_scalars": scalars}, indent=2, default=str))
+
+    write_atomic_dir(work_dir / "last", write)
+
+
+def _load_resume(work_dir: Path, model, optimizer, cfg: dict):
+    from safetensors.torch import load_file
+
+    folder = work_dir / "last"
+    if not (folder / "state.json").is_file():
+        return None
+    state = json.loads((folder / "state.json").read_text())
+    if state.get("config") != json.loads(json.dumps(cfg, default=str)):
+        print(f"train-evaluator: {folder} was made with another config; starting fresh", file=sys.stderr)
+        return None
+    model.load_state_dict(load_file(str(folder / "model.safetensors")))
+    opt_state: dict = {}
+    for key, v in load_file(str(folder / "optimizer.safetensors")).items():
+        pid, k = key.split(".", 1)
+        opt_state.setdefault(int(pid), {})[k] = v
+    for key, v in state["opt_scalars"].items():
+        pid, k = key.split(".", 1)
+        opt_state.setdefault(int(pid), {})[k] = v
+    optimizer.load_state_dict({"state": opt_state, "param_groups": state["param_groups"]})
+    state["best_state"] = load_file(str(folder / "best.safetensors"))
+    return state
+
+
+def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = False) -> dict:
+    """Train per `cfg` (from load_config); writes the best model to train.output_dir and returns its
+    MANIFEST (with the val and Real-row test metrics)."""
+    from tqdm import tqdm
+
+    from motiongen.data.schema import load_corpus
+
+    t = cfg["train"]
+    torch.set_num_threads(int(t["num_threads"]))
+    torch.manual_seed(int(t["seed"]))
+    rng = np.random.default_rng(int(t["seed"]))
+    out_dir, work_dir = _resolve(t["output_dir"]), _resolve(t["work_dir"])
+    t0 = time.time()
+
+    corpus = load_corpus(t["corpus"])
+    data = {s: load_split(corpus[s], t["max_clips"], progress, s) for s in ("train", "val", "test")}
+    all_texts = sorted({x for s in data.values() for ts in s["texts"] for x in ts})
+    text_table = cached_sentence_embeddings(all_texts, work_dir / "minilm_cache.safetensors", progress)
+    prep_s = time.time() - t0
+
+    mcfg = EvaluatorConfig.from_dict(cfg["model"])
+    model = TextMotionModel(mcfg)
+    # Feature normalisation from train frames only; a floor keeps near-constant features from exploding.
+    allf = np.concatenate(data["train"]["features"])
+    model.motion.feat_mean.copy_(torch.from_numpy(allf.mean(0)))
+    model.motion.feat_std.copy_(torch.from_numpy(np.maximum(allf.std(0), 1e-2)))
+    del allf
+    decay = [p for n, p in model.named_parameters() if p.ndim >= 2]
+    no_decay = [p for n, p in model.named_parameters() if p.ndim < 2]
+    optimizer = torch.optim.AdamW([{"params": decay, "weight_decay": t["weight_decay"]},
+                                   {"params": no_decay, "weight_decay": 0.0}], lr=t["lr"])
+
+    train_d = data["train"]
+    n = len(train_d["features"])
+    bs = min(int(t["batch_size"]), n)
+    steps_per_epoch = max(1, n // bs)
+    total_steps = steps_per_epoch * int(t["max_epochs"])
+    ev = Evaluator(model)
+    # R-Precision batches of 32 as the field; a split smaller than that (tiny test corpora) uses one batch
+    # of all its clips, recorded in the metrics as batch_size.
+    rp_bs = {s: min(32, len(data[s]["features"])) for s in ("val", "test")}
+
+    start_epoch, step, best, best_epoch, bad_epochs, history = 0, 0, -1.0, -1, 0, []
+    best_state = model_state(model)
+    resumed = None if fresh else _load_resume(work_dir, model, optimizer, cfg)
+    if resumed is not None:
+        start_epoch, step = resumed["epoch"], resumed["step"]
+        best, best_epoch, bad_epochs = resumed["best"], resumed["best_epoch"], resumed["bad_epochs"]
+        history, best_state = resumed["history"], resumed["best_state"]
+        rng = np.random.default_rng([int(t["seed"]), start_epoch])
+        torch.manual_seed(int(t["seed"]) + start_epoch)
+        print(f"train-evaluator: resuming after epoch {start_epoch} (best val top1 {best:.3f})", file=sys.stderr)
+
+    stop_reason = "max_epochs"
+    budget_s = float(t["max_minutes"]) * 60.0
+    t_train = time.time()
+    for epoch in range(start_epoch, int(t["max_epochs"])):
+        model.train()
+        perm = rng.permutation(n)
+        losses = []
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}", disable=not progress, leave=False)
+        for b in bar:
+            idx = perm[b * bs : (b + 1) * bs]
+            chosen = [train_d["texts"][i][rng.integers(len(train_d["texts"][i]))] for i in idx]
+            e = torch.from_numpy(np.stack([text_table[c] for c in chosen]))
+            x, lengths = pad_features([train_d["features"][i] for i in idx])
+            same = torch.tensor([[a == c for c in chosen] for a in chosen])
+            for g in optimizer.param_groups:
+                g["lr"] = lr_at(step, total_steps, t)
+            loss = model.contrastive_loss(model.encode_text(e), model.encode_motion(x, lengths), same)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), t["grad_clip"])
+            optimizer.step()
+            step += 1
+            losses.append(loss.item())
+            bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
+        model.eval()
+        val = retrieval_scores(ev, data["val"], text_table, int(t["val_repeats"]), seed=int(t["seed"]) + 1,
+                               batch_size=rp_bs["val"])
+        rec = {"epoch": epoch + 1, "step": step, "loss": float(np.mean(losses)), "val_top1": val["top1"],
+               "val_top3": val["top3"], "temperature": float(1.0 / model.logit_scale.detach().exp()),
+               "elapsed_s": round(time.time() - t0, 1)}
+        history.append(rec)
+        if val["top1"] > best:
+            best, best_epoch, bad_epochs = val["top1"], epoch + 1, 0
+            best_state = model_state(model)
+        else:
+            bad_epochs += 1
+        print(f"train-evaluator: epoch {epoch + 1} loss {rec['loss']:.3f} val top1 {val['top1']:.3f} "
+              f"top3 {val['top3']:.3f} (best {best:.3f} @ {best_epoch}) {rec['elapsed_s']:.0f}s", file=sys.stderr)
+        _save_resume(work_dir, model, optimizer,
+                     {"epoch": epoch + 1, "step": step, "best": best, "best_epoch": best_epoch,
+                      "bad_epochs": bad_epochs, "history": history, "config": cfg}, best_state)
+        if bad_epochs >= int(t["patience"]):
+            stop_reason = f"early stop (no val gain for {t['patience']} epochs)"
+            break
+        epoch_s = (time.time() - t_train) / max(1, epoch + 1 - start_epoch)
+        if time.time() - t_train + epoch_s > budget_s:
+            stop_reason = f"time budget ({t['max_minutes']} min)"
+            break
+    train_s = time.time() - t_train
+
+    model.load_state_dict(best_state)
+    model.eval()
+    ev = Evaluator(model)
+    from eval.t2m_table import real_reference
+
+    val = retrieval_scores(ev, data["val"], text_table, int(t["final_repeats"]), seed=int(t["seed"]) + 1,
+                           batch_size=rp_bs["val"])
+    real = real_reference(ev, data["test"], data["train"], repeats=int(t["final_repeats"]), seed=int(t["seed"]),
+                          text_table=text_table, batch_size=rp_bs["test"])
+    manifest = {
+        "command": command,
+        "config": cfg,
+        "seed": int(t["seed"]),
+        "git_commit": git_commit(),
+        "corpus": str(t["corpus"]),
+        "splits": {s: len(d["features"]) for s, d in data.items()},
+        "trained_on": "train split only (val: model selection, test: the metrics below)",
+        "best_epoch": best_epoch,
+        "stop_reason": stop_reason,
+        "history": history,
+        "timing_s": {"prepare": round(prep_s, 1), "train": round(train_s, 1), "total": round(time.time() - t0, 1)},
+        "torch_threads": int(t["num_threads"]),
+        "metrics": {"val": val, "real_test": real},
+    }
+    ev.save_pretrained(out_dir, manifest)
+    return manifest
+
+
+def run(args):
+    cfg = load_config(args.config, args.overrides)
+    if args.output_dir:
+        cfg["train"]["output_dir"] = args.output_dir
+    if args.corpus:
+        cfg["train"]["corpus"] = args.corpus
+    if args.max_minutes is not None:
+        cfg["train"]["max_minutes"] = args.max_minutes
+    command = "motiongen train-evaluator " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 else ""
+    manifest = train(cfg, command=command, progress=not args.no_progress, fresh=args.fresh)
+    real = manifest["metrics"]["real_test"]
+    summary = {"output_dir": cfg["train"]["output_dir"], "best_epoch": manifest["best_epoch"],
+               "stop_reason": manifest["stop_reason"], "timing_s": manifest["timing_s"],
+               "val_top1": round(manifest["metrics"]["val"]["top1"], 4),
+               "real_test": {k: (round(v, 4) if isinstance(v, float) else v) for k, v in real.items()}}
+    print(json.dumps(summary, indent=2))
+    return 0
