@@ -26,8 +26,12 @@ env:
     max_keypoint_error: 0.25
   reward:
     weights: {joint_pos: 0.3, joint_vel: 0.05, keypoints: 0.3, root_pos: 0.15, root_ori: 0.2,
-              stumble: -0.05, slip: -0.1, foot_orientation: -0.05, action_rate: -0.005, torque: -1.0e-5,
-              power: -2.0e-4}
+              stumble: -0.05, slip: -0.1, foot_orientation: -0.05, action_rate: -0.002, torque: -1.0e-5,
+              power: -5.0e-5}
+    # Kernel widths: joints and keypoints as tight as DeepMimic/PHC (exp(-2 sum dq^2) over 29 joints ~ sigma 0.13
+    # on the mean; PHC exp(-100 |dp|^2) = sigma 0.1), root as BeyondMimic (0.3 m, 0.4 rad).
+    params: {joint_pos: {sigma: 0.2}, joint_vel: {sigma: 1.0}, keypoints: {sigma: 0.1}, root_pos: {sigma: 0.3},
+             root_ori: {sigma: 0.4}, stumble: {force: 100.0}, slip: {contact_force: 5.0}}
   randomization:
     enabled: true
     pool_size: 64
@@ -48,5 +52,5 @@ ppo:
     hidden_dims: [512, 256, 128]
     activation: elu
     obs_normalization: true
-    distribution_cfg: {class_name: GaussianDistribution, init_std: 1.0, std_type: scalar}
+    distribution_cfg: {class_name: GaussianDistribution, init_std: 0.5, std_type: scalar}
   critic: {class_name: MLPModel, hidden_dims: [512, 256, 128], activation: elu, obs_normalization: true}

@@ -50,9 +50,9 @@ DEFAULT_ENV_CONFIG: dict = {
     },
     "reward": {
         "weights": {"joint_pos": 0.3, "joint_vel": 0.05, "keypoints": 0.3, "root_pos": 0.15, "root_ori": 0.2,
-                    "stumble": -0.05, "slip": -0.1, "foot_orientation": -0.05, "action_rate": -0.005,
-                    "torque": -1.0e-5, "power": -2.0e-4},
-        "params": {"joint_pos": {"sigma": 0.5}, "joint_vel": {"sigma": 3.0}, "keypoints": {"sigma": 0.15},
+                    "stumble": -0.05, "slip": -0.1, "foot_orientation": -0.05, "action_rate": -0.002,
+                    "torque": -1.0e-5, "power": -5.0e-5},
+        "params": {"joint_pos": {"sigma": 0.2}, "joint_vel": {"sigma": 1.0}, "keypoints": {"sigma": 0.1},
                    "root_pos": {"sigma": 0.3}, "root_ori": {"sigma": 0.4}, "stumble": {"force": 100.0},
                    "slip": {"contact_force": 5.0}},
     },
@@ -95,6 +95,13 @@ def build_sim_spec(sim_dt: float) -> mujoco.MjSpec:
     for s in list(spec.sensors):
         if s.name not in _KEEP_SENSORS:
             spec.delete(s)
+    # Visual meshes never collide here (feet-only model; masses come from <inertial>), but they make each model
+    # copy of the randomisation pool ~80 MB: drop them (rendering uses the Menagerie model).
+    for g in list(spec.geoms):
+        if g.type == mujoco.mjtGeom.mjGEOM_MESH:
+            spec.delete(g)
+    for mesh in list(spec.meshes):
+        spec.delete(mesh)
     for name in KEYPOINT_NAMES:
         spec.add_sensor(name="kpos_" + name, type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
                         objtype=mujoco.mjtObj.mjOBJ_SITE, objname=SITE_PREFIX + name)

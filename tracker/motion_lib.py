@@ -14,6 +14,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from motiongen.errors import MotionGenError
 from motiongen.robot import NUM_JOINTS
+from motiongen.skeleton import NUM_KEYPOINTS
 from motiongen.skeleton import FPS
 
 
@@ -108,13 +109,26 @@ class MotionLibrary:
         if not clips:
             raise MotionGenError("motion library: no clips")
         parts = [resample_clip(c, rate) for c in clips]
-        cat = {k: np.concatenate([p[k] for p in parts]).astype(np.float64) for k in parts[0]}
         lengths = np.array([len(p["joint_pos"]) for p in parts])
         starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        kp = kin.keypoints(cat["joint_pos"], cat["root_pos"], cat["root_quat"]).astype(np.float64)
-        _, rot = kin.body_poses(cat["joint_pos"], cat["root_pos"], cat["root_quat"])
-        torso = kin.model.body("torso_link").id
-        return cls(rate=rate, keypoints=kp, torso_up_z=rot[:, torso, 2, 2], start=starts, length=lengths,
+        # float32 storage: a full corpus is ~1.2M frames at 50 Hz.
+        cat = {}
+        for k in list(parts[0]):
+            cat[k] = np.concatenate([p.pop(k) for p in parts]).astype(np.float32)
+        del parts
+        # FK in chunks (body_poses holds (n, nbody, 3, 3)); keypoints = site offsets on the body poses.
+        M, chunk = len(cat["joint_pos"]), 8192
+        kp = np.zeros((M, NUM_KEYPOINTS, 3), dtype=np.float32)
+        up_z = np.zeros(M, dtype=np.float32)
+        m = kin.model
+        torso = m.body("torso_link").id
+        bodies, offs = m.site_bodyid[kin.site_ids], m.site_pos[kin.site_ids]
+        for a in range(0, M, chunk):
+            sl = slice(a, min(a + chunk, M))
+            pos, rot = kin.body_poses(cat["joint_pos"][sl], cat["root_pos"][sl], cat["root_quat"][sl])
+            kp[sl] = pos[:, bodies] + np.einsum("nkij,kj->nki", rot[:, bodies], offs)
+            up_z[sl] = rot[:, torso, 2, 2]
+        return cls(rate=rate, keypoints=kp, torso_up_z=up_z, start=starts, length=lengths,
                    ids=[c.id for c in clips], categories=[c.category for c in clips],
                    source_keypoints=[c.keypoints for c in clips], source_fps=[c.fps for c in clips], **cat)
 
