@@ -60,6 +60,9 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None)
+    p.add_argument("--export", default=None, help="write the evaluated policy as a release folder here "
+                   "(e.g. checkpoints/tracker), only if it meets the success targets unless --force")
+    p.add_argument("--force", action="store_true", help="export even below the acceptance targets")
     args = p.parse_args(argv)
 
     import torch
@@ -104,6 +107,21 @@ def main(argv=None) -> int:
                         for k in runs}, indent=1))
     if args.out:
         Path(args.out).write_text(json.dumps(out, indent=1))
+    if args.export:
+        from tracker.policy import export_policy
+
+        if not policy:
+            print("--export needs --policy", file=sys.stderr)
+            return 2
+        acc = out["acceptance"]
+        ok = (acc["non_jump_success"] or 0) >= acc["non_jump_target"] and (acc["jump_success"] or 0) >= acc["jump_target"]
+        if not (ok or args.force):
+            print(f"not exported: success {acc} below the targets (use --force to export anyway)", file=sys.stderr)
+            return 1
+        metrics = {k: out[k]["table"] for k in runs} | {"acceptance": acc, "meets_targets": ok,
+                                                         "ik_round_trip": out.get("ik_round_trip"),
+                                                         "split": args.split, "clips": out["clips"]}
+        print(f"exported {export_policy(policy.path, args.export, metrics, command=' '.join(sys.argv))}", file=sys.stderr)
     return 0
 
 

@@ -195,3 +195,28 @@ def test_track_cli_replay_with_retargeting_and_bad_input(tiny_corpus, tmp_path, 
     assert main(["track", str(bad), "--replay"]) == 2
     assert "bad.npz" in capsys.readouterr().err
     assert main(["track", str(path), "--policy", str(tmp_path / "nope")]) == 2
+
+
+def test_export_and_video(tiny_cfg, tiny_corpus, tmp_path):
+    from motiongen.data.schema import load_corpus
+    from tracker.policy import TrackerPolicy, export_policy
+    from tracker.track import render_video, track_motion
+    from tracker.train import train
+
+    run = tmp_path / "run"
+    train({**tiny_cfg, "iterations": 1}, run)
+    out = export_policy(run, tmp_path / "release", {"note": "test"})
+    man = json.loads((out / "MANIFEST.json").read_text())
+    assert man["metrics"] == {"note": "test"} and "config" in man
+    pol = TrackerPolicy.from_pretrained(out)
+    row = load_corpus(tiny_corpus)["test"][0]
+    motion = {"keypoints": np.asarray(row["keypoints"], dtype=np.float32)[:12], "fps": 20.0}
+    res, extras = track_motion(motion, policy_dir=out, progress=False)
+    assert res["retargeted"] and res["policy"] == str(pol.path)
+    gif = render_video(tmp_path / "v.gif", motion, extras, fps_out=4, size=(96, 64), progress=False)
+    import imageio.v2 as iio
+
+    frames = iio.mimread(gif)
+    assert len(frames) >= 1 and frames[0].shape[1] >= 2 * 64
+    with pytest.raises(MotionGenError):
+        render_video(tmp_path / "v.avi", motion, extras, progress=False)

@@ -165,3 +165,17 @@ class TrackerPolicy:
 
         a = torch.from_numpy(np.ascontiguousarray(obs["actor"]))
         return self.actor(TensorDict({"actor": a}, batch_size=[a.shape[0]])).numpy()
+
+
+def export_policy(ckpt, out, metrics: dict, command: str = "") -> Path:
+    """Write the release folder (config.json, actor-only model.safetensors, MANIFEST.json with the measured metrics)."""
+    ckpt = resolve_checkpoint(ckpt)
+    config = json.loads((ckpt / "config.json").read_text())
+    actor, _ = build_models(config, config["obs_sizes"], int(config["num_actions"]))
+    actor.load_state_dict(sub_state(load_tensors(ckpt), "actor"))
+    src = json.loads((ckpt / "MANIFEST.json").read_text()) if (ckpt / "MANIFEST.json").exists() else {}
+    trainer = json.loads((ckpt / "trainer_state.json").read_text()) if (ckpt / "trainer_state.json").exists() else {}
+    return save_checkpoint(out, config, actor, manifest={
+        "command": command, "source_checkpoint": str(ckpt), "training_command": src.get("command"),
+        "seed": config.get("seed"), "config": config, "training": trainer.get("metrics"),
+        "total_timesteps": trainer.get("total_timesteps"), "metrics": metrics})

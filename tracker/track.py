@@ -5,7 +5,7 @@ Reads the `.npz` that `motiongen generate` writes (`keypoints` (T,15,3), `fps`; 
 tracking of the reference joints alone) from the motion's first frame (or from the stand pose with
 --from-stand), and prints/writes JSON: fell, fall time, keypoint MPJPE per frame and mean, joint error.
 --video renders the simulated G1 (MuJoCo offscreen) beside the reference stick figure, as GIF (or MP4 when an
-ffmpeg writer is installed).
+ffmpeg writer is installed); after a fall the video ends.
 """
 from __future__ import annotations
 
