@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 from motiongen.errors import MotionGenError  # noqa: E402
+from motiongen.io import git_commit, write_atomic_dir  # noqa: E402
 
 REWARD_KEYS = ("smooth_variant", "mu", "sigma", "skeleton_profile", "k", "w_smooth", "w_skeleton", "w_consistency", "w_sft")
 
@@ -202,47 +203,37 @@ def build_trainer(cfg: dict, output_dir: Path):
     return trainer, suite, tok, timer
 
 
+def _lm_folder_writer(files_from: Path, model_dir: Path, manifest: dict, save_model=None):
+    def write(tmp: Path):
+        if save_model is not None:
+            save_model(tmp)
+        else:
+            for name in ("config.json", "generation_config.json", "model.safetensors", "tokenizer.json",
+                         "tokenizer_config.json", "special_tokens_map.json"):
+                if (files_from / name).exists():
+                    shutil.copy(files_from / name, tmp / name)
+        if (model_dir / "motiongen.json").exists():
+            shutil.copy(model_dir / "motiongen.json", tmp / "motiongen.json")
+        (tmp / "MANIFEST.json").write_text(json.dumps(manifest, indent=1) + "\n")
+    return write
+
+
 def save_final(trainer, tok, model_dir: Path, out: Path, manifest: dict):
     """Write a loadable LM folder (model + tokenizer + motiongen.json + MANIFEST.json) atomically."""
-    tmp = out.with_name(out.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
     model = trainer.model
     if hasattr(model, "merge_and_unload"):  # LoRA: ship the merged weights (same format as the base model)
         model = model.merge_and_unload()
-    model.save_pretrained(str(tmp), safe_serialization=True)
-    tok.save_pretrained(str(tmp))
-    if (model_dir / "motiongen.json").exists():
-        shutil.copy(model_dir / "motiongen.json", tmp / "motiongen.json")
-    (tmp / "MANIFEST.json").write_text(json.dumps(manifest, indent=1) + "\n")
-    shutil.rmtree(out, ignore_errors=True)
-    tmp.rename(out)
-    return out
+
+    def save_model(tmp: Path):
+        model.save_pretrained(str(tmp), safe_serialization=True)
+        tok.save_pretrained(str(tmp))
+
+    return write_atomic_dir(out, _lm_folder_writer(out, model_dir, manifest, save_model))
 
 
 def copy_checkpoint_as_model(ckpt: Path, model_dir: Path, out: Path, manifest: dict):
     """A Trainer checkpoint folder -> a clean LM folder (weights, config, tokenizer, motiongen.json)."""
-    tmp = out.with_name(out.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    for name in ("config.json", "generation_config.json", "model.safetensors", "tokenizer.json",
-                 "tokenizer_config.json", "special_tokens_map.json"):
-        if (ckpt / name).exists():
-            shutil.copy(ckpt / name, tmp / name)
-    if (model_dir / "motiongen.json").exists():
-        shutil.copy(model_dir / "motiongen.json", tmp / "motiongen.json")
-    (tmp / "MANIFEST.json").write_text(json.dumps(manifest, indent=1) + "\n")
-    shutil.rmtree(out, ignore_errors=True)
-    tmp.rename(out)
-    return out
-
-
-def git_commit() -> str:
-    import subprocess
-
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except Exception:
-        return "unknown"
+    return write_atomic_dir(out, _lm_folder_writer(ckpt, model_dir, manifest))
 
 
 def main(argv=None) -> int:

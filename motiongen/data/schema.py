@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -41,21 +39,13 @@ def save_corpus_atomic(splits: dict, out: str | os.PathLike) -> Path:
     for name in SPLITS:
         if name not in splits or len(splits[name]["id"]) == 0:
             raise MotionGenError(f"{out}: split {name!r} is empty")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    try:
+    from motiongen.io import write_atomic_dir
+
+    def write(tmp: Path):
         dd = hfd.DatasetDict({k: hfd.Dataset.from_dict(splits[k], features=features()) for k in SPLITS})
-        dd.save_to_disk(str(tmp / "corpus"))
-        if out.exists():
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
-            out.rename(old)
-            (tmp / "corpus").rename(out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            (tmp / "corpus").rename(out)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return out
+        dd.save_to_disk(str(tmp))
+
+    return write_atomic_dir(out, write)
 
 
 def load_corpus(path: str | os.PathLike):
