@@ -220,3 +220,13 @@ def test_export_and_video(tiny_cfg, tiny_corpus, tmp_path):
     assert len(frames) >= 1 and frames[0].shape[1] >= 2 * 64
     with pytest.raises(MotionGenError):
         render_video(tmp_path / "v.avi", motion, extras, progress=False)
+
+
+def test_diverged_simulation_counts_as_fall(env):
+    env.reset()
+    v0 = 1 + env.model.nq
+    env.state[0, v0 + 6:] = 1e6  # absurd joint velocities: the step diverges or stays huge
+    obs, rew, done, info = env.step(np.zeros((env.num_envs, 29)))
+    assert info["diverged"][0] and info["fell"][0] and done[0]
+    assert np.isfinite(rew).all() and np.isfinite(obs["actor"]).all() and np.isfinite(obs["critic"]).all()
+    assert not info["diverged"][1:].any()

@@ -314,6 +314,7 @@ class TrackingEnv:
         if self.randomize:
             self._push()
         models = [self.pool[i] for i in self.model_idx]  # skip_checks needs explicit lists
+        t_before = self.state[:, 0].copy()
         self._ctrl[:] = self.q_target[:, None, :]
         self._roll.rollout(models, self._datas, self.state,
                            self._ctrl, nstep=self.n_substeps, state=self._state_out,
@@ -334,11 +335,19 @@ class TrackingEnv:
             terms[name] = v
             total += w * v
         fell, kp_fail = self._terminations(s)
+        # A diverged simulation counts as a fall, so that hours of training never see NaN or a teleported robot
+        # as a normal transition. MuJoCo's instability warning resets the data (time back to 0): detect that too.
+        v0 = 1 + self.model.nq
+        diverged = (~np.isfinite(self.state).all(axis=1) | (np.abs(self.state[:, v0:]).max(axis=1) > 1e3)
+                    | (self.state[:, 0] < t_before + 0.5 * self.ctrl_dt))
+        fell |= diverged
+        kp_fail &= ~diverged
+        total = np.where(diverged, 0.0, np.nan_to_num(total))
         terminated = fell | kp_fail
         step_now = self.t0 + self.episode_length_buf
         time_out = ~terminated & ((step_now >= ml.length[self.clip] - 1) | (self.episode_length_buf >= self.max_episode_length))
         done = terminated | time_out
-        info = {"terms": terms, "fell": fell, "keypoint_fail": kp_fail, "time_out": time_out,
+        info = {"terms": terms, "fell": fell, "diverged": diverged, "keypoint_fail": kp_fail, "time_out": time_out,
                 "keypoint_error": s["keypoint_error"], "episode_length": self.episode_length_buf.copy(),
                 "clip": self.clip.copy()}
         ended = np.flatnonzero(done)
@@ -423,7 +432,7 @@ class TrackingEnv:
         critic = np.concatenate([actor, lin_vel, self.foot_force.reshape(N, 6) * sc["force"],
                                  self.pool_params[self.model_idx], phase, ml.joint_vel[idx] * sc["joint_vel"],
                                  root_p[:, 2:3] - ml.root_pos[idx, 2:3]], axis=1)
-        return {"actor": actor.astype(np.float32), "critic": critic.astype(np.float32)}
+        return {"actor": np.nan_to_num(actor.astype(np.float32)), "critic": np.nan_to_num(critic.astype(np.float32))}
 
     def close(self):
         self._roll.close()
