@@ -72,9 +72,8 @@ def run_name(run: dict) -> str:
 
 
 def _fmt(v) -> str:
-    if isinstance(v, bool):
-        return str(v).lower()
-    return str(v)
+    # The GRPO script parses each value as YAML; JSON is YAML, so non-strings go as JSON (None -> null).
+    return v if isinstance(v, str) else json.dumps(v)
 
 
 def grpo_command(cfg: dict, run: dict, out_dir: Path, python: str = sys.executable) -> list[str]:
@@ -131,15 +130,16 @@ def table2(rows: list[dict], out_stem, notes: list[str] = (), meta: dict | None 
                         notes, meta, extra_keys=("smooth_variant", "w_sft"), name_header="Run")
     runs = [dict(r, group=VARIANT_LABEL.get(r.get("smooth_variant"), r.get("smooth_variant")),
                  label=f"{r['w_sft']}") for r in rows if r.get("smooth_variant")]
+    refs = [r for r in rows if not r.get("smooth_variant") and r["name"] != "Real"]
     if runs:
         paths["fid_vs_smooth"] = scatter_plot(out_stem.with_name(out_stem.name + "_fid_vs_smooth.png"), runs,
                                               "smooth", "fid", "Smooth (m/frame, lower is smoother)", "FID",
                                               group_key="group", label_key="label",
-                                              title="FID vs Smooth (labels: w_SFT)")
+                                              title="FID vs Smooth (labels: w_SFT)", reference_rows=refs)
         paths["fid_vs_skeleton"] = scatter_plot(out_stem.with_name(out_stem.name + "_fid_vs_skeleton.png"), runs,
                                                 "skeleton", "fid", "Skeleton (higher is better)", "FID",
                                                 group_key="group", label_key="label",
-                                                title="FID vs Skeleton (labels: w_SFT)")
+                                                title="FID vs Skeleton (labels: w_SFT)", reference_rows=refs)
     return paths
 
 

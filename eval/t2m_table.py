@@ -14,7 +14,9 @@ Protocol (Guo et al. 2022 / T2M-GPT, on this corpus's test split; every number i
 - Diversity over 300 random pairs of the generated motions; MultiModality over `mm_samples`
   generations for each of `mm_texts` test texts (10 pairs per text), in the first `mm_repeats` repetitions;
 - Skeleton (rewards.skeleton, G1 bone-length band, higher is better) and Smooth (rewards.smoothness,
-  mean step of the 45-d pose per frame, lower is better) averaged over the generated motions.
+  mean step of the 45-d pose per frame, lower is better) averaged over the generated motions;
+- with --with-start-pose, each text is conditioned on its clip's first frame (canonicalised) and the
+  keyframe-consistency error (rewards.consistency_error_mm, first four frames, mm) is added.
 
 `evaluate_generator(generator, evaluator, test, reference_emb, ...)` is the reusable core (ablation.py
 and the tests call it); a generator is any object with `generate_batch(texts, start_poses=None, seed=...,
@@ -42,6 +44,7 @@ import numpy as np
 
 from eval.metrics import diversity, fid, matching_stats, mean_ci, multimodality
 from eval.tables import Column, bar_plot, write_table
+from motiongen.geometry import canonicalize
 from motiongen.errors import MotionGenError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -172,7 +175,9 @@ def evaluate_generator(generator, evaluator, test: dict, reference_emb: np.ndarr
     gen_s = 0.0
     raw = {k: [] for k in ("rp", "fid", "mm_dist", "diversity", "skeleton", "smooth", "consistency_mm",
                            "mmodality")}
-    start = [k[0] for k in test["keypoints"]] if with_start_pose else None
+    # Start poses in their own canonical frame (pelvis at the origin facing +x): the generator returns motions
+    # in the start pose's canonical frame, so the consistency error compares like with like.
+    start = [canonicalize(k[:1])[0][0] for k in test["keypoints"]] if with_start_pose else None
     for r in range(repeats):
         rng = np.random.default_rng([seed, r])
         chosen = [ts[rng.integers(len(ts))] for ts in test["texts"]]

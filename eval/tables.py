@@ -2,7 +2,7 @@
 
 A table is a list of rows `{"name": str, "metrics": {key: {"mean": float, "ci": float} | None}, **extra}`
 and a list of `Column`s. Each metric is printed as "mean ± ci" (95% interval over the repetitions); the best
-row per column is bold, where "best" follows the column's direction: higher, lower, or closest to the Real
+row per column is bold (when at least two rows compete), where "best" follows the column's direction: higher, lower, or closest to the Real
 row ("real", e.g. Diversity). Reference rows (the Real row) never count as best.
 """
 from __future__ import annotations
@@ -63,7 +63,7 @@ def best_rows(rows: list[dict], columns: list[Column], reference: str | None = "
             else:
                 raise MotionGenError(f"column {c.key}: unknown direction {c.better!r}")
             cand.append((score, i))
-        if cand:
+        if len(cand) >= 2:  # a single candidate is not "best" of anything
             top = min(s for s, _ in cand)
             out[c.key] = {i for s, i in cand if s == top}
     return out
@@ -186,9 +186,11 @@ def bar_plot(path, rows: list[dict], columns: list[Column], title: str = "") -> 
 
 
 def scatter_plot(path, rows: list[dict], x_key: str, y_key: str, x_label: str, y_label: str,
-                 group_key: str | None = None, label_key: str = "name", title: str = "") -> Path:
+                 group_key: str | None = None, label_key: str = "name", title: str = "",
+                 reference_rows: list[dict] = ()) -> Path:
     """Scatter of two metrics (with 95% intervals as error bars), one colour per `group_key` value, each
-    point labelled with `label_key` (the paper's Fig. 4 layout)."""
+    point labelled with `label_key` (the paper's Fig. 4 layout); `reference_rows` (e.g. the SFT model the
+    runs start from) are drawn as black crosses labelled with their name."""
     pts = [r for r in rows if (r["metrics"].get(x_key) or {}).get("mean") is not None
            and (r["metrics"].get(y_key) or {}).get("mean") is not None]
     if not pts:
@@ -205,6 +207,11 @@ def scatter_plot(path, rows: list[dict], x_key: str, y_key: str, x_label: str, y
         ax.errorbar(xs, ys, xerr=xe, yerr=ye, fmt="o", color=f"C{gi}", capsize=2, label=g or None)
         for r, x, y in zip(sel, xs, ys):
             ax.annotate(str(r.get(label_key, r["name"])), (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    for r in reference_rows:
+        mx, my = r["metrics"].get(x_key), r["metrics"].get(y_key)
+        if mx and my and mx.get("mean") is not None and my.get("mean") is not None:
+            ax.plot([mx["mean"]], [my["mean"]], "kx", markersize=8)
+            ax.annotate(r["name"], (mx["mean"], my["mean"]), textcoords="offset points", xytext=(4, -10), fontsize=7)
     ax.set_xlabel(x_label)
     ax.set_ylabel(y_label)
     if group_key:

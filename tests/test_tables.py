@@ -11,6 +11,7 @@ import torch
 from eval.evaluator import Evaluator, EvaluatorConfig, TextMotionModel
 from eval.tables import Column, best_rows, markdown_table, write_table
 from motiongen.errors import MotionGenError
+from motiongen.geometry import canonicalize
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -51,6 +52,8 @@ def test_markdown_bold_and_missing_cells():
     assert "**0.600 ± 0.010**" in lines[4] and "**0.900 ± 0.010**" in lines[4]
     assert "**8.600 ± 0.010**" in lines[5]
     assert lines[5].endswith("| - |")
+    # One model next to the Real row: nothing to be best against, nothing bold.
+    assert "**" not in markdown_table(ROWS[:2], COLS)
 
 
 def test_write_table_files(tmp_path):
@@ -111,6 +114,8 @@ class OracleGenerator:
         out = []
         for t in texts:
             kp = self.by_text[t].copy()
+            if start_poses is not None:  # the generator contract: motions in the start pose's canonical frame
+                kp = canonicalize(kp)[0]
             if self.still:
                 kp = np.repeat(kp[:1], 40, axis=0)
             out.append(kp + self.noise * rng.standard_normal(kp.shape).astype(np.float32))
@@ -267,7 +272,8 @@ def test_table2_files_and_plots(tmp_path):
 
     rng = np.random.default_rng(0)
     rows = [{"name": "Real", "metrics": {"fid": _m(0.1, 0), "mm_dist": _m(3.0), "skeleton": _m(1.0, 0),
-                                         "smooth": _m(0.05, 0)}}]
+                                         "smooth": _m(0.05, 0)}},
+            {"name": "SFT base", "metrics": {"fid": _m(1.5), "mm_dist": _m(4.0), "skeleton": _m(0.9), "smooth": _m(0.06)}}]
     for v, ws in (("plain", [0.3, 0.5, 0.8, 1.0]), ("normalized", [0.25, 0.5, 0.8, 1.25, 1.5])):
         for w in ws:
             rows.append({"name": f"{v} {w}", "smooth_variant": v, "w_sft": w,
@@ -277,5 +283,5 @@ def test_table2_files_and_plots(tmp_path):
         assert paths[key].is_file(), key
     assert paths["fid_vs_smooth"].read_bytes()[:4] == b"\x89PNG"
     rows_csv = list(csv.DictReader(paths["csv"].open()))
-    assert len(rows_csv) == 10 and rows_csv[5]["smooth_variant"] == "normalized" and rows_csv[5]["w_sft"] == "0.25"
+    assert len(rows_csv) == 11 and rows_csv[6]["smooth_variant"] == "normalized" and rows_csv[6]["w_sft"] == "0.25"
     assert "| Run | FID ↓ | MMDist ↓ | Skeleton ↑ | Smooth ↓ |" in paths["md"].read_text()
