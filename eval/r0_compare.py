@@ -1,0 +1,109 @@
+#!/usr/bin/env python
+"""Humanoid-R0 vs its base model on the robot-control metrics (issue 6 acceptance).
+
+    python eval/r0_compare.py --models checkpoints/lm-base checkpoints/lm-r0 [--clips 200] [--out eval/results/r0_compare]
+
+Same prompts and same seeds for every model: `--clips` single-category test clips, one seeded text each, and
+a *non-standard* start pose in the pose slot (the last frame of another test clip, canonicalised). Reported per
+model: Smooth s (`rewards.smoothness`, lower is better), Skeleton (`rewards.skeleton`, g1 profile), the
+keyframe-consistency error (`rewards.consistency_error_mm`: mean over the first four frames of the mean
+per-keypoint distance to the given pose, mm) and the category match rate of the same nearest-neighbour judge
+as `eval/lm_category_check.py` (generation from the stand pose, the LM issue's check). Writes JSON + Markdown.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--models", nargs="+", required=True)
+    p.add_argument("--corpus", default=str(ROOT / "data" / "corpus"))
+    p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
+    p.add_argument("--clips", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--temperature", type=float, default=1.0)
+    p.add_argument("--batch-size", type=int, default=50)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--out", default=str(ROOT / "eval" / "results" / "r0_compare"))
+    args = p.parse_args(argv)
+
+    import torch
+
+    from eval.lm_category_check import NearestNeighbour
+    from motiongen.data.schema import load_corpus
+    from motiongen.generate import MotionGenerator
+    from motiongen.geometry import canonicalize
+    from motiongen.lm.checkpoint import resolve_path
+    from motiongen.lm.data import encode_corpus
+    from rewards import consistency_error_mm, skeleton, smoothness
+
+    torch.set_num_threads(args.threads)
+    t0 = time.time()
+    dd = load_corpus(args.corpus)
+    test = dd["test"]
+    rng = np.random.default_rng(args.seed)
+    single = [i for i, c in enumerate(test["category"]) if "+" not in str(c)]
+    clips = [int(i) for i in rng.choice(single, size=min(args.clips, len(single)), replace=False)]
+    texts = [str(rng.choice(list(test[i]["texts"]))) for i in clips]
+    cats = [str(test[i]["category"]) for i in clips]
+    others = rng.integers(len(test), size=len(clips))
+    poses = [canonicalize(np.asarray(test[int(j)]["keypoints"], np.float32)[-1:])[0][0] for j in others]
+
+    results = {}
+    judge = None
+    for model in args.models:
+        gen = MotionGenerator.from_pretrained(model)
+        if judge is None:  # references decoded by the first model's VQ-VAE (all models share it)
+            vq_dir = resolve_path(gen.meta["vqvae_dir"], model)
+            data = encode_corpus(args.corpus, vq_dir, args.cache_dir, progress=False)
+            tr = data["train"]
+            keep = [i for i, c in enumerate(tr.categories) if "+" not in c]
+            judge = NearestNeighbour(gen.vq.decode_batch([tr.tokens[i] for i in keep]), [tr.categories[i] for i in keep])
+        posed, stand = [], []
+        for s in range(0, len(texts), args.batch_size):
+            sl = slice(s, s + args.batch_size)
+            posed += gen.generate_batch(texts[sl], start_poses=poses[sl], seed=args.seed + s, temperature=args.temperature)
+            stand += gen.generate_batch(texts[sl], seed=args.seed + s, temperature=args.temperature)
+        sm = [smoothness(m) for m in posed]
+        sk = [skeleton(m) for m in posed]
+        ce = [consistency_error_mm(m, pose) for m, pose in zip(posed, poses)]
+        acc = float(np.mean([a == b for a, b in zip(judge.predict(stand), cats)]))
+        acc_posed = float(np.mean([a == b for a, b in zip(judge.predict(posed), cats)]))
+        results[model] = {"smooth": float(np.mean(sm)), "skeleton": float(np.mean(sk)),
+                          "consistency_error_mm": float(np.mean(ce)), "category_match": acc,
+                          "category_match_nonstandard_start": acc_posed, "frames_mean": float(np.mean([len(m) for m in posed]))}
+    res = {"clips": len(clips), "seed": args.seed, "temperature": args.temperature, "models": results,
+           "wall_time_s": round(time.time() - t0, 1)}
+    if len(args.models) >= 2:
+        b, r = results[args.models[0]], results[args.models[-1]]
+        res["relative"] = {
+            "smooth_change_pct": 100 * (r["smooth"] - b["smooth"]) / b["smooth"],
+            "skeleton_change": r["skeleton"] - b["skeleton"],
+            "consistency_error_change_pct": 100 * (r["consistency_error_mm"] - b["consistency_error_mm"]) / b["consistency_error_mm"],
+            "category_match_change_points": 100 * (r["category_match"] - b["category_match"]),
+        }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(res, indent=1) + "\n")
+    lines = ["| model | Smooth s ↓ | Skeleton ↑ | consistency error (mm) ↓ | category match (stand start) | category match (given start) |",
+             "|:--|:--:|:--:|:--:|:--:|:--:|"]
+    for m, v in results.items():
+        lines.append(f"| {m} | {v['smooth']:.4f} | {v['skeleton']:.4f} | {v['consistency_error_mm']:.1f} | "
+                     f"{100 * v['category_match']:.1f}% | {100 * v['category_match_nonstandard_start']:.1f}% |")
+    out.with_suffix(".md").write_text("\n".join(lines) + f"\n\n{len(clips)} test clips, non-standard start poses, seed {args.seed}, wall {res['wall_time_s']} s.\n")
+    print(json.dumps(res, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
