@@ -1,0 +1,172 @@
+"""Text-motion sanity of an LM checkpoint: does the generated motion belong to the prompt's category?
+
+    python eval/lm_category_check.py --model checkpoints/lm-base [--texts-per-clip 6] [--out result.json]
+
+Judge: a nearest-neighbour classifier over the *training* motions after a VQ-VAE round trip (decoded from
+their tokens, canonical frame), so reference and generated motions went through the same decoder. A motion is
+described by time statistics (mean / std / min / max) and an 8-point time resampling of its pelvis height and
+pelvis-relative limb positions in the body's heading frame, plus its net planar displacement, heading change
+and path length; each dimension is standardised on the references; 1-NN by Euclidean distance.
+
+Single-category test clips: every text (or `--texts-per-clip` of them) generates one motion from the stand
+pose (one step, no splitting); it matches if the judge gives the clip's category. The judge's own accuracy on
+the VQ-decoded real test motions is reported as its ceiling. Composition clips ("a+b"): each text goes through
+`MotionGenerator.generate` (split into steps, chained); it matches if it splits into as many steps as the
+category has parts and the judge labels every step with its part, in order. Prints one JSON object.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def descriptor(kp: np.ndarray) -> np.ndarray:
+    """(T, 15, 3) canonical motion -> fixed-length vector (see module docstring)."""
+    from motiongen.geometry import heading
+
+    kp = np.asarray(kp, dtype=np.float64)
+    yaw = np.unwrap(heading(kp))
+    pelvis = kp[:, 0]
+    rel = kp[:, 1:] - pelvis[:, None]
+    c, s = np.cos(-yaw)[:, None], np.sin(-yaw)[:, None]
+    local = np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], -1)
+    frame = np.concatenate([pelvis[:, 2:3], local.reshape(len(kp), -1)], 1)  # (T, 43)
+    stats = np.concatenate([frame.mean(0), frame.std(0), frame.min(0), frame.max(0)])
+    at = np.linspace(0, len(kp) - 1, 8)
+    resampled = np.stack([np.interp(at, np.arange(len(kp)), frame[:, j]) for j in range(frame.shape[1])], 1)
+    disp = pelvis[-1, :2] - pelvis[0, :2]
+    path = np.linalg.norm(np.diff(pelvis[:, :2], axis=0), axis=1).sum() if len(kp) > 1 else 0.0
+    root = np.array([disp[0], disp[1], yaw[-1] - yaw[0], path, len(kp) / 100.0])
+    return np.concatenate([stats, resampled.reshape(-1), np.repeat(root, 8)])  # root terms weighted x8
+
+
+class NearestNeighbour:
+    def __init__(self, motions, labels):
+        x = np.stack([descriptor(m) for m in motions])
+        self.mean, self.std = x.mean(0), x.std(0) + 1e-6
+        self.x = (x - self.mean) / self.std
+        self.labels = np.asarray(labels)
+
+    def predict(self, motions) -> list[str]:
+        q = (np.stack([descriptor(m) for m in motions]) - self.mean) / self.std
+        d = ((q[:, None, :] - self.x[None]) ** 2).sum(-1)
+        return [str(x) for x in self.labels[d.argmin(1)]]
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
+    p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
+    p.add_argument("--corpus", default="/work/data/corpus")
+    p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
+    p.add_argument("--split", default="test")
+    p.add_argument("--texts-per-clip", type=int, default=0, help="0 = all texts of every clip")
+    p.add_argument("--max-clips", type=int, default=0, help="0 = all clips of the split")
+    p.add_argument("--compositions", type=int, default=150, help="composition texts to check (0 = none)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--temperature", type=float, default=1.0)
+    p.add_argument("--top-k", type=int)
+    p.add_argument("--greedy", action="store_true")
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--out", help="also write the JSON here")
+    args = p.parse_args(argv)
+
+    import torch
+    from tqdm.auto import tqdm
+
+    from motiongen.generate import MotionGenerator
+    from motiongen.lm.data import encode_corpus
+
+    torch.set_num_threads(args.threads)
+    t0 = time.time()
+    gen = MotionGenerator.from_pretrained(args.model, args.vqvae)
+    vq = gen.vq
+    vq_dir = args.vqvae or str(__import__("motiongen.lm.checkpoint", fromlist=["x"]).resolve_path(gen.meta["vqvae_dir"], args.model))
+    data = encode_corpus(args.corpus, vq_dir, args.cache_dir, progress=False)
+    train, test = data["train"], data[args.split]
+    single = [i for i, c in enumerate(train.categories) if "+" not in c]
+    ref = vq.decode_batch([train.tokens[i] for i in single])
+    judge = NearestNeighbour(ref, [train.categories[i] for i in single])
+
+    rng = np.random.default_rng(args.seed)
+    clips = [i for i, c in enumerate(test.categories) if "+" not in c]
+    if args.max_clips:
+        clips = clips[:args.max_clips]
+    texts, labels = [], []
+    for i in clips:
+        ts = list(test.texts[i])
+        if args.texts_per_clip:
+            ts = [ts[j] for j in rng.choice(len(ts), size=min(args.texts_per_clip, len(ts)), replace=False)]
+        texts += ts
+        labels += [test.categories[i]] * len(ts)
+    ceiling = judge.predict(vq.decode_batch([test.tokens[i] for i in clips]))
+    ceiling_acc = float(np.mean([a == test.categories[i] for a, i in zip(ceiling, clips)]))
+
+    kw = dict(temperature=args.temperature, top_k=args.top_k, greedy=args.greedy)
+    preds, lengths = [], []
+    t_gen = time.time()
+    for s in tqdm(range(0, len(texts), args.batch_size), desc="generate", leave=False):
+        motions = gen.generate_batch(texts[s:s + args.batch_size], seed=args.seed + s, **kw)
+        preds += judge.predict(motions)
+        lengths += [len(m) for m in motions]
+    gen_s = time.time() - t_gen
+    hits = np.array([a == b for a, b in zip(preds, labels)])
+    per_cat: dict[str, list[bool]] = {}
+    for h, lab in zip(hits, labels):
+        per_cat.setdefault(lab, []).append(bool(h))
+    confusions: dict[str, int] = {}
+    for a, b in zip(preds, labels):
+        if a != b:
+            confusions[f"{b}->{a}"] = confusions.get(f"{b}->{a}", 0) + 1
+
+    comp = {}
+    if args.compositions:
+        comp_clips = [i for i, c in enumerate(test.categories) if "+" in c]
+        picks = [(i, test.texts[i][int(rng.integers(len(test.texts[i])))]) for i in comp_clips][:args.compositions]
+        ok_split, ok_all, ok_steps, n_steps = 0, 0, 0, 0
+        for k, (i, text) in enumerate(tqdm(picks, desc="compositions", leave=False)):
+            parts = test.categories[i].split("+")
+            res = gen.generate(text, seed=args.seed + k, **kw)
+            segs = [res.keypoints[a:b] for a, b in res.segments]
+            from motiongen.geometry import canonicalize
+
+            got = judge.predict([canonicalize(s)[0] for s in segs])
+            if len(got) == len(parts):
+                ok_split += 1
+                ok_all += got == parts
+                ok_steps += sum(a == b for a, b in zip(got, parts))
+                n_steps += len(parts)
+        comp = {"texts": len(picks), "split_into_right_number_of_steps": ok_split / max(len(picks), 1),
+                "all_steps_match": ok_all / max(len(picks), 1),
+                "step_match_when_split_right": ok_steps / max(n_steps, 1)}
+
+    result = {
+        "model": str(args.model), "split": args.split, "texts": len(texts), "clips": len(clips),
+        "category_match": float(hits.mean()),
+        "judge_ceiling_on_real_vq_motions": ceiling_acc,
+        "per_category": {k: round(float(np.mean(v)), 3) for k, v in sorted(per_cat.items())},
+        "top_confusions": dict(sorted(confusions.items(), key=lambda kv: -kv[1])[:10]),
+        "mean_generated_frames": float(np.mean(lengths)),
+        "compositions": comp,
+        "sampling": {"temperature": args.temperature, "top_k": args.top_k, "greedy": args.greedy, "seed": args.seed},
+        "judge": "1-NN over VQ-decoded single-category train motions (descriptor in eval/lm_category_check.py)",
+        "generation_s": round(gen_s, 1), "total_s": round(time.time() - t0, 1),
+    }
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text + "\n")
+    return result
+
+
+if __name__ == "__main__":
+    main()

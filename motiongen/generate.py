@@ -1,0 +1,276 @@
+"""`motiongen generate "wave then squat"`: text in, a 15-keypoint G1 motion out (and the Python API).
+
+    from motiongen.generate import MotionGenerator
+    gen = MotionGenerator.from_pretrained()                    # checkpoints/lm-base + the VQ-VAE it names
+    res = gen.generate("wave then squat", seed=0)              # GenerationResult(keypoints, texts, segments, tokens)
+    motions = gen.generate_batch(["squat", "bow"], seed=0)     # one step each, canonical frame (see there)
+
+A command is split into steps (`motiongen.lm.prompt.split_command`); each step is generated with the pose slot
+holding the last pose of the previous step (the first: the start pose, by default the G1 stand pose), decoded
+by the VQ-VAE and placed where the previous step ended (same position and heading); the first step starts at
+the start pose's position and heading. Sampling is constrained so every completion is well-formed.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from motiongen.errors import MotionGenError
+from motiongen.skeleton import FPS, check_keypoints
+
+DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "lm-base"
+MAX_COMMAND_STEPS = 8
+MAX_COMMAND_CHARS = 1000
+
+
+@dataclass
+class GenerationResult:
+    keypoints: np.ndarray  # (T, 15, 3) float32, world frame
+    texts: list[str]  # one per step
+    segments: np.ndarray  # (n_steps, 2) int64: [start, end) frame of each step
+    tokens: np.ndarray  # (sum L_i, 5) int64 VQ codes of all steps, in order
+    token_segments: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))  # [start, end) rows
+
+    def save_npz(self, path) -> Path:
+        """Write keypoints, fps, texts, segments, tokens (atomically: temporary file then rename)."""
+        import os
+        import tempfile
+
+        path = Path(path)
+        if path.suffix != ".npz":
+            raise MotionGenError(f"{path}: the output must be a .npz file")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
+        os.close(fd)
+        try:
+            np.savez(tmp, keypoints=self.keypoints.astype(np.float32), fps=np.int32(FPS),
+                     texts=np.array(self.texts, dtype=str), segments=self.segments.astype(np.int64),
+                     tokens=self.tokens.astype(np.int64), token_segments=self.token_segments.astype(np.int64))
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+        return path
+
+
+def load_start_pose(path) -> np.ndarray:
+    """The last frame of `keypoints` in an .npz file (e.g. an earlier `generate` output), as (15, 3)."""
+    path = Path(path)
+    if not path.is_file():
+        raise MotionGenError(f"{path}: start-pose file not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "keypoints" not in z:
+                raise MotionGenError(f"{path}: no 'keypoints' array in this file (has: {', '.join(z.files)})")
+            kp = z["keypoints"]
+    except MotionGenError:
+        raise
+    except Exception as exc:
+        raise MotionGenError(f"{path}: not a readable .npz file ({type(exc).__name__})") from None
+    if kp.ndim == 2:
+        kp = kp[None]
+    return check_keypoints(kp, f"{path}: keypoints")[-1]
+
+
+class MotionGenerator:
+    """Text -> motion with a trained LM checkpoint and its VQ-VAE."""
+
+    def __init__(self, model, tokenizer, vocab, meta: dict, vq, model_dir=None):
+        import torch
+
+        from motiongen.lm.data import PromptEncoder
+        from motiongen.lm.model import MotionSampler
+
+        self.model, self.tokenizer, self.vocab, self.meta, self.vq = model, tokenizer, vocab, meta, vq
+        self.model_dir = model_dir
+        if vq.code_num != vocab.code_num:
+            raise MotionGenError(f"the LM has {vocab.code_num} codes per part but the VQ-VAE {vq.code_num}")
+        self.max_steps = int(meta.get("max_steps", 50))
+        self.sampler = MotionSampler(model, vocab)
+        self.encoder = PromptEncoder(tokenizer, vocab)
+        self.stand_pose = np.asarray(meta["stand_pose"], dtype=np.float32) if "stand_pose" in meta else None
+        self._torch = torch
+
+    @classmethod
+    def from_pretrained(cls, model_dir=None, vqvae_dir=None, threads: int | None = None) -> "MotionGenerator":
+        """Load an LM folder (default: the shipped checkpoints/lm-base) and the VQ-VAE recorded in its
+        motiongen.json (or `vqvae_dir`)."""
+        import torch
+
+        from motiongen.lm.checkpoint import load_lm, resolve_path
+        from tokenizer_vqvae import MotionVQVAE
+
+        if threads:
+            torch.set_num_threads(int(threads))
+        model_dir = Path(model_dir) if model_dir is not None else DEFAULT_MODEL_DIR
+        model, tok, vocab, meta = load_lm(model_dir)
+        if vqvae_dir is None:
+            if "vqvae_dir" not in meta:
+                raise MotionGenError(f"{model_dir}: motiongen.json names no VQ-VAE; pass vqvae_dir")
+            vqvae_dir = resolve_path(meta["vqvae_dir"], model_dir)
+        vq = MotionVQVAE.from_pretrained(vqvae_dir)
+        return cls(model, tok, vocab, meta, vq, model_dir)
+
+    # ------------------------------------------------------------------ helpers
+    def _stand(self) -> np.ndarray:
+        if self.stand_pose is None:
+            from motiongen.robot import stand_keypoints
+
+            self.stand_pose = np.asarray(stand_keypoints(), dtype=np.float32)
+        return self.stand_pose
+
+    def unknown_words(self, text: str) -> list[str]:
+        from motiongen.lm.vocab import unknown_words
+
+        return unknown_words(self.tokenizer, text)
+
+    def _prompt(self, text: str, pose) -> list[int]:
+        from motiongen.lm.prompt import check_text
+
+        text = check_text(text)
+        pose = check_keypoints(np.asarray(pose)[None], "start pose")[0] if np.asarray(pose).ndim == 2 else pose
+        return self.encoder.prompt_ids(text, self.vq.pose_tokens(pose)[0])
+
+    def _limits(self, max_steps, min_steps):
+        max_steps = self.max_steps if max_steps is None else int(max_steps)
+        if not 1 <= max_steps <= self.max_steps:
+            raise MotionGenError(f"max_steps must be in 1..{self.max_steps}, got {max_steps}")
+        min_steps = 1 if min_steps is None else int(min_steps)
+        if not 1 <= min_steps <= max_steps:
+            raise MotionGenError(f"min_steps must be in 1..{max_steps}, got {min_steps}")
+        return max_steps, min_steps
+
+    @staticmethod
+    def _check_sampling(temperature, top_k, top_p):
+        if not np.isfinite(temperature) or temperature <= 0:
+            raise MotionGenError(f"temperature must be > 0, got {temperature}")
+        if top_k is not None and int(top_k) < 1:
+            raise MotionGenError(f"top-k must be >= 1, got {top_k}")
+        if top_p is not None and not 0 < float(top_p) <= 1:
+            raise MotionGenError(f"top-p must be in (0, 1], got {top_p}")
+
+    # ------------------------------------------------------------------ API
+    def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float = 1.0,
+                     top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None) -> list[np.ndarray]:
+        """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting)."""
+        self._check_sampling(temperature, top_k, top_p)
+        max_steps, min_steps = self._limits(max_steps, min_steps)
+        if isinstance(texts, str):
+            texts = [texts]
+        if not texts:
+            return []
+        if start_poses is None:
+            start_poses = [self._stand()] * len(texts)
+        if len(start_poses) != len(texts):
+            raise MotionGenError(f"got {len(start_poses)} start poses for {len(texts)} texts")
+        poses = check_keypoints(np.stack([np.asarray(p, dtype=np.float32).reshape(15, 3) for p in start_poses]), "start poses")
+        pose_codes = np.concatenate(self.vq.encode_batch([np.repeat(p[None], 4, 0) for p in poses]), 0)
+        from motiongen.lm.prompt import check_text
+
+        prompts = [self.encoder.prompt_ids(check_text(t), pc) for t, pc in zip(texts, pose_codes)]
+        return self.sampler.sample(prompts, max_steps=max_steps, min_steps=min_steps, temperature=temperature,
+                                   top_k=top_k, top_p=top_p, greedy=greedy, seed=seed)
+
+    def generate_batch(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float = 1.0,
+                       top_k=None, top_p=None, greedy: bool = False, return_tokens: bool = False,
+                       max_steps=None, min_steps=None):
+        """Single-step texts (no splitting) -> list of (4 L_i, 15, 3) float32 motions.
+
+        Frame: the VQ-VAE's canonical frame, i.e. frame 0's pelvis at x = y = 0 facing +x -- which is also the
+        canonical frame of the start pose (`motiongen.geometry.canonicalize(start_pose[None])[0][0]`), since
+        each motion is placed where its start pose stands and then expressed relative to it. Start poses
+        default to the stand pose. With return_tokens, returns (motions, list of (L_i, 5) codes)."""
+        codes = self.sample_codes(texts, start_poses, seed, temperature, top_k, top_p, greedy, max_steps, min_steps)
+        motions = self.vq.decode_batch(codes) if codes else []
+        return (motions, codes) if return_tokens else motions
+
+    def generate(self, text: str, start_pose=None, seed: int = 0, temperature: float = 1.0, top_k=None,
+                 top_p=None, greedy: bool = False, max_steps=None, min_steps=None) -> GenerationResult:
+        """A possibly multi-step command -> one world-frame motion (see the module docstring)."""
+        from motiongen.geometry import apply_placement, placement_of
+        from motiongen.lm.prompt import check_text, split_command
+
+        if not isinstance(text, str) or not text.strip():
+            raise MotionGenError("empty prompt: describe a motion, e.g. \"wave then squat\"")
+        if len(text) > MAX_COMMAND_CHARS:
+            raise MotionGenError(f"prompt too long ({len(text)} characters, at most {MAX_COMMAND_CHARS})")
+        steps = split_command(text)
+        if not steps:
+            raise MotionGenError(f"no motion found in the prompt {text!r}")
+        if len(steps) > MAX_COMMAND_STEPS:
+            raise MotionGenError(f"prompt has {len(steps)} steps, at most {MAX_COMMAND_STEPS}")
+        for s in steps:
+            check_text(s)
+        pose = self._stand() if start_pose is None else check_keypoints(np.asarray(start_pose, np.float32).reshape(1, 15, 3), "start pose")[0]
+        pieces, segs, toks, tsegs = [], [], [], []
+        frame, row = 0, 0
+        for k, step_text in enumerate(steps):
+            codes = self.sample_codes([step_text], [pose], seed=seed + 1000003 * k, temperature=temperature,
+                                      top_k=top_k, top_p=top_p, greedy=greedy, max_steps=max_steps,
+                                      min_steps=min_steps)[0]
+            canon = self.vq.decode(codes)
+            world = apply_placement(canon, placement_of(pose[None]))
+            pieces.append(world)
+            segs.append((frame, frame + len(world)))
+            toks.append(codes)
+            tsegs.append((row, row + len(codes)))
+            frame, row = frame + len(world), row + len(codes)
+            pose = world[-1]
+        return GenerationResult(np.concatenate(pieces, 0).astype(np.float32), steps, np.array(segs, np.int64),
+                                np.concatenate(toks, 0).astype(np.int64), np.array(tsegs, np.int64))
+
+
+# ---------------------------------------------------------------------------------------------------- CLI
+def add_arguments(parser):
+    parser.add_argument("text", help='the command, e.g. "wave then squat" (steps split at then / after that / , / ;)')
+    parser.add_argument("--out", default="motion.npz", help="output .npz (keypoints, fps, texts, segments, tokens); "
+                        "default motion.npz")
+    parser.add_argument("--render", metavar="FILE", help="also write a stick-figure animation (.gif or .mp4)")
+    parser.add_argument("--model", metavar="DIR", help=f"LM checkpoint folder (default {DEFAULT_MODEL_DIR})")
+    parser.add_argument("--vqvae", metavar="DIR", help="VQ-VAE folder (default: the one the LM names)")
+    parser.add_argument("--start-pose", metavar="NPZ", help="start from the last frame of this file's keypoints "
+                        "(default: the G1 stand pose at the origin facing +x)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same motion); default 0")
+    parser.add_argument("--temperature", type=float, default=1.0, help="sampling temperature (default 1.0)")
+    parser.add_argument("--top-k", type=int, help="sample only among the k most likely tokens")
+    parser.add_argument("--top-p", type=float, help="nucleus sampling: smallest token set with this probability")
+    parser.add_argument("--greedy", action="store_true", help="always take the most likely token")
+    parser.add_argument("--max-steps", type=int, help="at most this many 4-frame steps per command step")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+
+
+def run(args):
+    gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads)
+    if args.render:
+        from motiongen.render import _check_format
+
+        _check_format(Path(args.render))  # fail before generating, not after
+    unknown = gen.unknown_words(args.text)
+    if unknown:
+        print(f"motiongen generate: note: not in the model's vocabulary (read as <|unk|>): {', '.join(unknown)}",
+              file=sys.stderr)
+        from motiongen.lm.vocab import text_words
+
+        if len(unknown) == len(set(text_words(gen.tokenizer, args.text.lower()))):
+            raise MotionGenError("none of the prompt's words is in the model's vocabulary: "
+                                 + ", ".join(unknown))
+    start = load_start_pose(args.start_pose) if args.start_pose else None
+    res = gen.generate(args.text, start_pose=start, seed=args.seed, temperature=args.temperature, top_k=args.top_k,
+                       top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps)
+    res.save_npz(args.out)
+    secs = len(res.keypoints) / FPS
+    print(f"wrote {args.out}: {len(res.keypoints)} frames ({secs:.1f} s) in {len(res.texts)} step(s): "
+          + "; ".join(f"{t!r} frames {a}-{b}" for t, (a, b) in zip(res.texts, res.segments)))
+    if args.render:
+        from motiongen.render import render_stick_figures
+
+        captions = [""] * len(res.keypoints)
+        for t, (a, b) in zip(res.texts, res.segments):
+            captions[a:b] = [t] * (b - a)
+        render_stick_figures([res.keypoints], [args.text], args.render, fps=FPS, frame_captions=[captions])
+        print(f"wrote {args.render}")
+    return 0

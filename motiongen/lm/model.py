@@ -1,0 +1,248 @@
+"""The text-to-motion LM (a plain GPT-2 from `transformers`) and a lean, constrained sampling loop.
+
+Training uses the ordinary `GPT2LMHeadModel` forward. Generation does not use HF `generate` (its per-token
+overhead is several times the model's compute at this size): `MotionSampler` runs GPT-2's blocks directly
+with a preallocated KV cache (nanoGPT style, same weights, same maths) and only computes the logits of the
+tokens allowed at each position -- the next part's codes, plus `<|endmotion|>` at a step boundary -- so a
+sampled completion is always well-formed. Any other causal LM falls back to the model's own forward with
+`past_key_values` and the same masking.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+from motiongen.lm.vocab import MotionVocab
+from motiongen.skeleton import NUM_PARTS
+
+DEFAULT_MODEL = {
+    "n_layer": 4,
+    "n_embd": 256,
+    "n_head": 8,
+    "n_positions": 320,
+    "dropout": 0.1,
+    "init_from": None,  # a local HF causal-LM folder to start from instead of a fresh GPT-2
+}
+
+
+def build_model(model_cfg: dict, tokenizer, vocab: MotionVocab):
+    """A fresh GPT-2 sized by `model_cfg`, or the local checkpoint `init_from` with embeddings resized."""
+    from transformers import AutoModelForCausalLM, GPT2Config, GPT2LMHeadModel
+
+    cfg = {**DEFAULT_MODEL, **model_cfg}
+    if cfg["init_from"]:
+        model = AutoModelForCausalLM.from_pretrained(cfg["init_from"], dtype=torch.float32, use_safetensors=True)
+        if model.get_input_embeddings().num_embeddings != len(tokenizer):
+            model.resize_token_embeddings(len(tokenizer), mean_resizing=False)
+        model.config.pad_token_id, model.config.eos_token_id = vocab.pad_id, vocab.end_id
+        return model
+    config = GPT2Config(
+        vocab_size=len(tokenizer), n_positions=cfg["n_positions"], n_embd=cfg["n_embd"], n_layer=cfg["n_layer"],
+        n_head=cfg["n_head"], resid_pdrop=cfg["dropout"], embd_pdrop=cfg["dropout"], attn_pdrop=cfg["dropout"],
+        bos_token_id=vocab.motion_id, eos_token_id=vocab.end_id, pad_token_id=vocab.pad_id,
+        tie_word_embeddings=True,
+    )
+    model = GPT2LMHeadModel(config)
+    model.generation_config.pad_token_id = vocab.pad_id
+    model.generation_config.eos_token_id = vocab.end_id
+    return model
+
+
+def motion_loss(model, input_ids, labels):
+    """Eq. 3 of the paper, per token: mean of -log P(z_i | z_<i, text) over the completion tokens (labels
+    != -100; prompt and padding are masked). Logits are computed only where a loss is taken. Returns
+    (mean loss, summed loss, token count)."""
+    hidden = model.base_model(input_ids=input_ids).last_hidden_state[:, :-1]
+    target = labels[:, 1:]
+    keep = target != -100
+    logits = model.get_output_embeddings()(hidden[keep]).float()
+    total = F.cross_entropy(logits, target[keep], reduction="sum")
+    n = keep.sum()
+    return total / n.clamp(min=1), total.detach(), n
+
+
+class _FastGPT2:
+    """GPT-2 inference with a preallocated KV cache, reading the weights of a GPT2LMHeadModel."""
+
+    def __init__(self, model):
+        c = model.config
+        if c.model_type != "gpt2" or c.activation_function not in ("gelu_new", "gelu_pytorch_tanh") \
+                or not c.scale_attn_weights or c.scale_attn_by_inverse_layer_idx or c.add_cross_attention:
+            raise ValueError("not a plain GPT-2")
+        t = model.transformer
+        self.wte, self.wpe, self.ln_f, self.blocks = t.wte.weight, t.wpe.weight, t.ln_f, list(t.h)
+        self.head = model.lm_head.weight
+        self.d, self.H = c.n_embd, c.n_head
+        self.eps = c.layer_norm_epsilon
+        self.max_pos = c.n_positions
+
+    def new_cache(self, batch: int, length: int, dtype):
+        shape = (len(self.blocks), 2, batch, self.H, length, self.d // self.H)
+        return torch.zeros(shape, dtype=dtype)
+
+    def forward(self, ids, pos_ids, cache, start: int, mask):
+        """ids (B, T) at cache slots start..start+T; mask: bool (B, 1, T, start+T) or None (= causal, no pad).
+        Returns the final-layer-norm hidden states (B, T, d)."""
+        B, T = ids.shape
+        d, H = self.d, self.H
+        x = self.wte[ids] + self.wpe[pos_ids]
+        end = start + T
+        for i, blk in enumerate(self.blocks):
+            h = F.layer_norm(x, (d,), blk.ln_1.weight, blk.ln_1.bias, self.eps)
+            qkv = torch.addmm(blk.attn.c_attn.bias, h.view(B * T, d), blk.attn.c_attn.weight)
+            qkv = qkv.view(B, T, 3, H, d // H).permute(2, 0, 3, 1, 4)
+            q = qkv[0]
+            cache[i, :, :, :, start:end] = qkv[1:]  # k and v in one copy
+            kk, vv = cache[i, 0, :, :, :end], cache[i, 1, :, :, :end]
+            if mask is None:
+                y = F.scaled_dot_product_attention(q, kk, vv, is_causal=T > 1 and start == 0)
+            else:
+                y = F.scaled_dot_product_attention(q, kk, vv, attn_mask=mask)
+            y = y.transpose(1, 2).reshape(B * T, d)
+            x = x + torch.addmm(blk.attn.c_proj.bias, y, blk.attn.c_proj.weight).view(B, T, d)
+            h = F.layer_norm(x, (d,), blk.ln_2.weight, blk.ln_2.bias, self.eps)
+            h = F.gelu(torch.addmm(blk.mlp.c_fc.bias, h.view(B * T, d), blk.mlp.c_fc.weight), approximate="tanh")
+            x = x + torch.addmm(blk.mlp.c_proj.bias, h, blk.mlp.c_proj.weight).view(B, T, d)
+        return F.layer_norm(x, (d,), self.ln_f.weight, self.ln_f.bias, self.eps)
+
+
+class _HFStep:
+    """Fallback for any causal LM: its own forward with past_key_values (slower, same results)."""
+
+    def __init__(self, model):
+        self.model = model
+        self.head = model.get_output_embeddings().weight
+        self.max_pos = getattr(model.config, "n_positions", None) or getattr(model.config, "max_position_embeddings", 4096)
+        self.past = None
+        import inspect
+
+        # transformers >= 5.2x calls the KV cache `cache`; older versions and other models `past_key_values`
+        self.key = "cache" if "cache" in inspect.signature(model.base_model.forward).parameters else "past_key_values"
+
+    def hidden(self, ids, pos_ids, attn_mask_2d):
+        out = self.model.base_model(input_ids=ids, position_ids=pos_ids, attention_mask=attn_mask_2d,
+                                    use_cache=True, **{self.key: self.past})
+        self.past = getattr(out, self.key, None)
+        if self.past is None:
+            self.past = out.past_key_values
+        return out.last_hidden_state
+
+
+def _filter_logits(logits, temperature: float, top_k: int | None, top_p: float | None):
+    logits = logits / max(float(temperature), 1e-5)
+    if top_k is not None and 0 < top_k < logits.shape[-1]:
+        kth = torch.topk(logits, top_k, dim=-1).values[..., -1:]
+        logits = logits.masked_fill(logits < kth, -math.inf)
+    if top_p is not None and 0 < top_p < 1:
+        sorted_logits, order = torch.sort(logits, descending=True, dim=-1)
+        probs = sorted_logits.softmax(-1)
+        # drop a token when the mass of the tokens before it already reaches top_p (the best one always stays)
+        drop = probs.cumsum(-1) - probs >= top_p
+        sorted_logits = sorted_logits.masked_fill(drop, -math.inf)
+        logits = torch.full_like(logits, -math.inf).scatter(-1, order, sorted_logits)
+    return logits
+
+
+class MotionSampler:
+    """Constrained sampling of motion tokens after a batch of prompts (token id lists).
+
+    Returns a list of (n_i, 5) int64 code arrays. Step s (0-based) may end the motion once s >= min_steps;
+    at max_steps the motion ends. Deterministic for a given torch.Generator seed and batch.
+    """
+
+    def __init__(self, model, vocab: MotionVocab):
+        self.model, self.vocab = model, vocab
+        try:
+            self.fast = _FastGPT2(model)
+        except (ValueError, AttributeError):
+            self.fast = None
+
+    @torch.inference_mode()
+    def sample(self, prompts: list[list[int]], max_steps: int, min_steps: int = 1, temperature: float = 1.0,
+               top_k: int | None = None, top_p: float | None = None, greedy: bool = False, seed: int = 0):
+        v = self.vocab
+        B = len(prompts)
+        K = v.code_num
+        lens = torch.tensor([len(p) for p in prompts])
+        P = int(lens.max())
+        n_new = max_steps * NUM_PARTS + 1
+        gen = torch.Generator().manual_seed(int(seed))
+        # Gumbel-max: argmax(logits + Gumbel noise) is a sample of softmax(logits); drawing all the noise up
+        # front costs one RNG call instead of one multinomial per token.
+        noise = None
+        if not greedy:
+            u = torch.rand((max_steps * NUM_PARTS, B, K + 1), generator=gen).clamp_(min=1e-20, max=1 - 1e-7)
+            noise = -torch.log(-torch.log(u))
+        ids = torch.full((B, P), v.pad_id, dtype=torch.long)
+        valid = torch.zeros((B, P + n_new), dtype=torch.bool)
+        for b, p in enumerate(prompts):  # left padding: every prompt ends at column P - 1
+            ids[b, P - len(p):] = torch.tensor(p)
+            valid[b, P - len(p):] = True
+        pos = (valid[:, :P].long().cumsum(-1) - 1).clamp(min=0)
+        runner = self.fast or _HFStep(self.model)
+        if P + n_new > runner.max_pos:
+            from motiongen.errors import MotionGenError
+
+            raise MotionGenError(f"prompt ({P} tokens) + {max_steps} steps exceeds the model's context "
+                                 f"({runner.max_pos} positions)")
+        head = runner.head
+        dtype = head.dtype
+        part_w = head[v.motion_offset:v.motion_offset + NUM_PARTS * K].view(NUM_PARTS, K, -1)
+        end_w = head[v.end_id]
+        padded = bool((lens != P).any())
+
+        # prefill
+        if self.fast is not None:
+            cache = self.fast.new_cache(B, P + n_new, dtype)
+            mask = None
+            if padded:
+                causal = torch.ones(P, P, dtype=torch.bool).tril()
+                mask = (causal[None] & valid[:, None, :P]) | torch.eye(P, dtype=torch.bool)[None]
+                mask = mask[:, None]
+            h = self.fast.forward(ids, pos, cache, 0, mask)[:, -1]
+        else:
+            h = runner.hidden(ids, pos, valid[:, :P].long())[:, -1]
+        next_pos = lens.clone()  # position id of the next token
+        out = torch.zeros((B, max_steps, NUM_PARTS), dtype=torch.long)
+        length = torch.full((B,), max_steps, dtype=torch.long)
+        done = torch.zeros(B, dtype=torch.bool)
+        col = P
+        for t in range(max_steps * NUM_PARTS + 1):
+            step, part = divmod(t, NUM_PARTS)
+            may_end = part == 0 and step >= min_steps
+            must_end = step >= max_steps
+            if must_end:
+                break
+            logits = h @ part_w[part].T  # (B, K)
+            if may_end:
+                logits = torch.cat([logits, (h @ end_w)[:, None]], -1)
+            logits = logits.float()
+            if greedy:
+                choice = logits.argmax(-1)
+            else:
+                if temperature != 1.0 or top_k is not None or top_p is not None:
+                    logits = _filter_logits(logits, temperature, top_k, top_p)
+                choice = (logits + noise[t, :, :logits.shape[-1]]).argmax(-1)
+            if may_end:
+                ended = choice == K
+                length[ended & ~done] = step
+                done |= ended
+                if bool(done.all()):
+                    break
+            codes = choice.clamp(max=K - 1)
+            out[:, step, part] = codes
+            tok = torch.where(done, torch.full_like(codes, v.end_id), v.motion_offset + part * K + codes)
+            valid[:, col] = ~done
+            if self.fast is not None:
+                mask = valid[:, None, None, :col + 1] if padded or (step >= min_steps and bool(done.any())) else None
+                if mask is not None:
+                    mask = mask.clone()
+                    mask[:, :, :, col] = True  # a finished row still attends to itself (no all-masked rows)
+                h = self.fast.forward(tok[:, None], next_pos[:, None], cache, col, mask)[:, -1]
+            else:
+                h = runner.hidden(tok[:, None], next_pos[:, None], valid[:, :col + 1].long())[:, -1]
+            next_pos += 1
+            col += 1
+        return [out[b, :int(length[b])].numpy().copy() for b in range(B)]

@@ -1,0 +1,359 @@
+"""`motiongen train-lm --config configs/lm.yaml`: supervised fine-tuning of the text-to-motion LM.
+
+Each epoch every training clip gives one example with one of its texts picked at random:
+prompt = text + pose slot + <|motion|>, completion = the clip's VQ codes step by step + <|endmotion|>; the loss
+is eq. 3 of the paper (next-token NLL of the completion given the text and pose). The pose slot holds the
+standard standing pose for every example (the base model, as in the paper) or, with
+`train.pose_conditioning: true`, the clip's own first pose (the pose-aware variant).
+
+accelerate + AdamW with warmup and cosine decay, length-bucketed batches, validation loss on the val split
+(one fixed text per clip), an atomic `last/` checkpoint (model + tokenizer + optimizer + trainer state) every
+`save_every` steps and `best/` by validation loss; re-running the same command resumes from `last/`. At the
+end `best/` is exported to `train.export_dir` (if set) with its MANIFEST. Logs: `<output_dir>/log.jsonl`.
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from motiongen.errors import MotionGenError
+
+DEFAULT_TRAIN = {
+    "corpus": "/work/data/corpus",
+    "vqvae_dir": "checkpoints/vqvae",
+    "cache_dir": "runs/lm_cache",
+    "output_dir": "runs/lm-base",
+    "export_dir": None,  # where the best model is copied at the end (e.g. checkpoints/lm-base)
+    "export_fp16": False,
+    "pose_conditioning": False,
+    "seed": 0,
+    "batch_size": 32,
+    "lr": 1.0e-3,
+    "weight_decay": 0.01,
+    "warmup_steps": 100,
+    "max_steps": 2000,
+    "min_lr_ratio": 0.05,
+    "grad_clip": 1.0,
+    "log_every": 20,
+    "eval_every": 250,
+    "save_every": 100,
+    "val_clips": None,  # limit (None = all)
+    "train_clips": None,  # limit (smoke runs)
+    "max_steps_per_motion": 50,  # 200 frames; longer clips are cut
+    "num_threads": 1,
+    "bf16": False,  # autocast matmuls to bfloat16 (CPUs with AMX/AVX512-BF16)
+    "max_minutes": None,  # stop (and save) after this much wall time in this invocation
+    # A wall-clock budget for the whole run (all invocations): the cosine schedule follows whichever of
+    # step / max_steps and time / budget is further along, and training ends when either reaches 1, so a
+    # slow or shared CPU still gets a fully decayed learning rate.
+    "time_budget_minutes": None,
+}
+
+
+def add_arguments(parser):
+    parser.add_argument("--config", required=True, help="YAML config with model/train sections")
+    parser.add_argument("--corpus", help="override train.corpus")
+    parser.add_argument("--vqvae", help="override train.vqvae_dir")
+    parser.add_argument("--output-dir", help="override train.output_dir")
+    parser.add_argument("--export-dir", help="override train.export_dir")
+    parser.add_argument("--max-steps", type=int, help="override train.max_steps")
+    parser.add_argument("--threads", type=int, help="override train.num_threads (torch CPU threads)")
+    parser.add_argument("--max-minutes", type=float, help="stop and save after this many minutes")
+    parser.add_argument("--no-progress", action="store_true", help="disable the progress bar")
+
+
+def load_config(path) -> dict:
+    import yaml
+
+    from motiongen.lm.model import DEFAULT_MODEL
+
+    path = Path(path)
+    if not path.is_file():
+        raise MotionGenError(f"{path}: config file not found")
+    raw = yaml.safe_load(path.read_text()) or {}
+    unknown = sorted(set(raw) - {"model", "train"})
+    if unknown:
+        raise MotionGenError(f"{path}: unknown sections {', '.join(unknown)} (expected model, train)")
+    for name, defaults in (("model", DEFAULT_MODEL), ("train", DEFAULT_TRAIN)):
+        bad = sorted(set(raw.get(name) or {}) - set(defaults))
+        if bad:
+            raise MotionGenError(f"{path}: {name}: unknown keys {', '.join(bad)}")
+    return {"model": {**DEFAULT_MODEL, **(raw.get("model") or {})}, "train": {**DEFAULT_TRAIN, **(raw.get("train") or {})}}
+
+
+def git_commit() -> str:
+    try:
+        root = Path(__file__).resolve().parents[1]
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except Exception:
+        return "unknown"
+
+
+def lr_at(step: int, t: dict, time_progress: float = 0.0) -> float:
+    if step < t["warmup_steps"]:
+        return t["lr"] * (step + 1) / t["warmup_steps"]
+    progress = max((step - t["warmup_steps"]) / max(1, t["max_steps"] - t["warmup_steps"]), time_progress)
+    floor = t["min_lr_ratio"]
+    return t["lr"] * (floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * min(1.0, progress))))
+
+
+def run(args):
+    cfg = load_config(args.config)
+    t = cfg["train"]
+    for key, attr in (("corpus", "corpus"), ("vqvae_dir", "vqvae"), ("output_dir", "output_dir"),
+                      ("export_dir", "export_dir"), ("max_steps", "max_steps"), ("num_threads", "threads"),
+                      ("max_minutes", "max_minutes")):
+        if getattr(args, attr, None) is not None:
+            t[key] = getattr(args, attr)
+    command = "motiongen train-lm " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["train-lm"] else sys.argv[1:])
+    train(cfg, command=command, progress=not getattr(args, "no_progress", False))
+    return 0
+
+
+def stand_pose():
+    from motiongen.robot import stand_keypoints
+
+    return np.asarray(stand_keypoints(), dtype=np.float32)
+
+
+def _tokenizer_and_model(cfg: dict, texts: list[str], code_num: int):
+    """Fresh word-level tokenizer + GPT-2, or (model.init_from) a local HF folder: a motiongen LM (its own
+    tokenizer, e.g. fine-tuning the pose-aware variant from the base model) or any causal LM (its tokenizer
+    extended with our tokens)."""
+    from transformers import AutoTokenizer
+
+    from motiongen.lm.checkpoint import META_FILE
+    from motiongen.lm.model import build_model
+    from motiongen.lm.vocab import MotionVocab, extend_pretrained_tokenizer, train_text_tokenizer
+
+    src = cfg["model"].get("init_from")
+    if not src:
+        tok = train_text_tokenizer(texts, code_num)
+    else:
+        src = Path(src)
+        if not src.is_dir():
+            raise MotionGenError(f"{src}: model.init_from folder not found")
+        tok = AutoTokenizer.from_pretrained(str(src))
+        if (src / META_FILE).is_file():
+            if MotionVocab.from_tokenizer(tok).code_num != code_num:
+                raise MotionGenError(f"{src}: its motion vocabulary does not match the VQ-VAE ({code_num} codes)")
+        else:
+            tok = extend_pretrained_tokenizer(tok, code_num)
+    vocab = MotionVocab.from_tokenizer(tok)
+    return tok, vocab, build_model(cfg["model"], tok, vocab)
+
+
+def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
+    """Train (or resume) according to `cfg` (as returned by load_config); returns the best validation
+    metrics. Importable so tests can train a tiny model in-process."""
+    from accelerate import Accelerator
+    from tqdm.auto import tqdm
+    from transformers import AutoModelForCausalLM, AutoTokenizer
+
+    from motiongen.lm.checkpoint import portable_path, save_lm
+    from motiongen.lm.data import PromptEncoder, encode_corpus, length_batches, pad_batch
+    from motiongen.lm.model import motion_loss
+    from motiongen.lm.vocab import MotionVocab
+    from tokenizer_vqvae import MotionVQVAE
+    from tokenizer_vqvae.checkpoint import load_optimizer_flat, optimizer_to_flat
+
+    from motiongen.lm.checkpoint import quiet_transformers
+
+    t = cfg["train"]
+    torch.set_num_threads(int(t["num_threads"]))
+    quiet_transformers()
+    accelerator = Accelerator(cpu=not torch.cuda.is_available())
+    out = Path(t["output_dir"])
+    last, best = out / "last", out / "best"
+    torch.manual_seed(t["seed"])
+    vqvae_dir = Path(t["vqvae_dir"])
+    vq = MotionVQVAE.from_pretrained(vqvae_dir)
+    data = encode_corpus(t["corpus"], vqvae_dir, t["cache_dir"], progress=progress)
+    train_split, val_split = data["train"], data["val"]
+    n_train = len(train_split) if not t["train_clips"] else min(len(train_split), int(t["train_clips"]))
+    n_val = len(val_split) if not t["val_clips"] else min(len(val_split), int(t["val_clips"]))
+    max_len = int(t["max_steps_per_motion"])
+    stand = stand_pose()
+    stand_tokens = vq.pose_tokens(stand)[0]
+
+    step, epoch, batch_in_epoch, best_val, history, prior_s = 0, 0, 0, float("inf"), [], 0.0
+    if (last / "trainer_state.json").is_file():
+        state = json.loads((last / "trainer_state.json").read_text())
+        if state.get("config", {}).get("model") != cfg["model"]:
+            raise MotionGenError(f"{last}: checkpoint was trained with a different model config; "
+                                 f"use another output_dir or delete {out}")
+        tok = AutoTokenizer.from_pretrained(str(last))
+        vocab = MotionVocab.from_tokenizer(tok)
+        model = AutoModelForCausalLM.from_pretrained(str(last), dtype=torch.float32, use_safetensors=True)
+        step, epoch, batch_in_epoch = int(state["step"]), int(state["epoch"]), int(state["batch_in_epoch"])
+        best_val = float(state.get("best_val_loss", float("inf")))
+        prior_s = float(state.get("train_seconds", 0.0))
+        accelerator.print(f"resuming from {last} at step {step}")
+    else:
+        texts = [x for ts in train_split.texts[:n_train] for x in ts]
+        tok, vocab, model = _tokenizer_and_model(cfg, texts, vq.code_num)
+    if vocab.code_num != vq.code_num:
+        raise MotionGenError(f"tokenizer has {vocab.code_num} codes per part, the VQ-VAE {vq.code_num}")
+    enc = PromptEncoder(tok, vocab)
+    decay = [p for n, p in model.named_parameters() if p.dim() >= 2]
+    no_decay = [p for n, p in model.named_parameters() if p.dim() < 2]
+    optimizer = torch.optim.AdamW([{"params": decay, "weight_decay": t["weight_decay"]},
+                                   {"params": no_decay, "weight_decay": 0.0}], lr=t["lr"], betas=(0.9, 0.95))
+    if step:
+        load_optimizer_flat(optimizer, last)
+    model, optimizer = accelerator.prepare(model, optimizer)
+    raw = accelerator.unwrap_model(model)
+
+    def pose_for(split, i):
+        return split.first_pose[i] if t["pose_conditioning"] else stand_tokens
+
+    # validation examples: one fixed text per clip (text index = clip index mod #texts)
+    val_examples = [enc.example(val_split.texts[i][i % len(val_split.texts[i])], pose_for(val_split, i),
+                                val_split.tokens[i][:max_len]) for i in range(n_val)]
+    train_lengths = np.array([len(train_split.tokens[i][:max_len]) for i in range(n_train)])
+
+    def meta():
+        return {"vqvae_dir": portable_path(vqvae_dir), "vocab": vocab.to_dict(), "max_steps": max_len,
+                "pose_conditioning": bool(t["pose_conditioning"]), "stand_pose": stand.round(6).tolist(),
+                "stand_pose_tokens": [int(c) for c in stand_tokens], "fps": 20, "frames_per_step": 4,
+                "prompt_format": "<text> <|pose|> <to_a> <ll_b> <rl_c> <la_d> <ra_e> <|motion|>",
+                "generation": {"temperature": 1.0, "top_k": None, "top_p": None}}
+
+    def manifest(metrics):
+        return {"command": command, "config": cfg, "seed": t["seed"], "git_commit": git_commit(), "step": step,
+                "metrics": {"val": metrics}, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+    def save(path, metrics, with_state: bool):
+        if not accelerator.is_main_process:
+            return
+
+        def extra(tmp: Path):
+            if with_state:
+                from safetensors.torch import save_file
+
+                tensors, om = optimizer_to_flat(optimizer)
+                save_file(tensors, str(tmp / "optimizer.safetensors"))
+                (tmp / "optimizer.json").write_text(json.dumps(om))
+                (tmp / "trainer_state.json").write_text(json.dumps(
+                    {"step": step, "epoch": epoch, "batch_in_epoch": batch_in_epoch, "best_val_loss": best_val,
+                     "train_seconds": prior_s + time.time() - started, "config": cfg}, indent=2))
+
+        save_lm(path, raw, tok, meta(), manifest=manifest(metrics), extra=extra)
+
+    @torch.inference_mode()
+    def validate() -> dict:
+        raw.eval()
+        tot, n, correct = 0.0, 0, 0
+        order = np.argsort([len(e[0]) for e in val_examples])
+        for s in range(0, len(order), t["batch_size"]):
+            ids, labels = pad_batch([val_examples[i] for i in order[s:s + t["batch_size"]]], vocab.pad_id)
+            ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
+            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])):
+                hidden = raw.base_model(input_ids=ids).last_hidden_state[:, :-1]
+            target = labels[:, 1:]
+            keep = target != -100
+            logits = raw.get_output_embeddings()(hidden[keep].float())
+            tot += float(torch.nn.functional.cross_entropy(logits, target[keep], reduction="sum"))
+            correct += int((logits.argmax(-1) == target[keep]).sum())
+            n += int(keep.sum())
+        raw.train()
+        return {"val_loss": tot / max(n, 1), "val_token_acc": correct / max(n, 1), "val_tokens": n}
+
+    log_path = out / "log.jsonl"
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    deadline = started + 60 * float(t["max_minutes"]) if t["max_minutes"] else None
+    budget_s = 60 * float(t["time_budget_minutes"]) if t["time_budget_minutes"] else None
+
+    def time_progress() -> float:
+        return (prior_s + time.time() - started) / budget_s if budget_s else 0.0
+
+    def finished() -> bool:
+        return step >= t["max_steps"] or time_progress() >= 1.0
+    metrics: dict = {}
+    best_metrics: dict = {}
+    bar = tqdm(total=t["max_steps"], initial=step, desc="train-lm", disable=not progress or not accelerator.is_main_process)
+    model.train()
+    run_loss, run_n, tok_count = 0.0, 0, 0
+    while not finished():
+        rng = np.random.default_rng([t["seed"], epoch])  # the epoch's order and text picks, same on resume
+        text_pick = [int(rng.integers(len(train_split.texts[i]))) for i in range(n_train)]
+        batches = length_batches(train_lengths, t["batch_size"], rng)
+        while batch_in_epoch < len(batches) and not finished():
+            idx = batches[batch_in_epoch]
+            batch_in_epoch += 1
+            ex = [enc.example(train_split.texts[i][text_pick[i]], pose_for(train_split, i),
+                              train_split.tokens[i][:max_len]) for i in idx]
+            ids, labels = pad_batch(ex, vocab.pad_id)
+            ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
+            lr = lr_at(step, t, time_progress())
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])):
+                loss, total, n = motion_loss(model, ids, labels)
+            optimizer.zero_grad(set_to_none=True)
+            accelerator.backward(loss)
+            if t["grad_clip"]:
+                accelerator.clip_grad_norm_(model.parameters(), t["grad_clip"])
+            optimizer.step()
+            step += 1
+            run_loss, run_n, tok_count = run_loss + float(total), run_n + int(n), tok_count + ids.numel()
+            bar.update(1)
+            done_now = finished()
+            if step % t["log_every"] == 0 or done_now:
+                rec = {"step": step, "epoch": epoch, "lr": lr, "loss": run_loss / max(run_n, 1),
+                       "tokens_per_s": round(tok_count / max(time.time() - started, 1e-6), 1),
+                       "elapsed_s": round(time.time() - started, 1)}
+                run_loss, run_n = 0.0, 0
+                bar.set_postfix(loss=f"{rec['loss']:.3f}", ep=epoch)
+                if accelerator.is_main_process:
+                    with log_path.open("a") as f:
+                        f.write(json.dumps(rec) + "\n")
+            out_of_time = deadline is not None and time.time() > deadline
+            if step % t["eval_every"] == 0 or done_now or out_of_time:
+                metrics = validate()
+                metrics["epoch"] = epoch + batch_in_epoch / len(batches)
+                if accelerator.is_main_process:
+                    with log_path.open("a") as f:
+                        f.write(json.dumps({"step": step, "val": metrics}) + "\n")
+                    history.append({"step": step, **metrics})
+                    bar.write(f"step {step} (epoch {metrics['epoch']:.2f}): val loss {metrics['val_loss']:.4f}, "
+                              f"token acc {100 * metrics['val_token_acc']:.1f}%")
+                    if metrics["val_loss"] < best_val:
+                        best_val, best_metrics = metrics["val_loss"], dict(metrics)
+                        save(best, metrics, with_state=False)
+                save(last, metrics, with_state=True)
+            elif step % t["save_every"] == 0:
+                save(last, metrics or None, with_state=True)
+            if out_of_time:
+                break
+        if deadline is not None and time.time() > deadline:
+            accelerator.print(f"stopping at step {step}: max_minutes reached (re-run to resume)")
+            break
+        if batch_in_epoch >= len(batches):
+            epoch, batch_in_epoch = epoch + 1, 0
+    bar.close()
+    if finished() and t["export_dir"] and accelerator.is_main_process and (best / "motiongen.json").is_file():
+        export(best, Path(t["export_dir"]), fp16=bool(t["export_fp16"]))
+        accelerator.print(f"exported {best} -> {t['export_dir']}")
+    return best_metrics or metrics
+
+
+def export(src: Path, dst: Path, fp16: bool = False):
+    """Copy a checkpoint folder (model, tokenizer, motiongen.json, MANIFEST) to `dst`, optionally in fp16."""
+    from motiongen.lm.checkpoint import load_lm, save_lm
+
+    model, tok, _, meta = load_lm(src)
+    manifest = json.loads((src / "MANIFEST.json").read_text()) if (src / "MANIFEST.json").is_file() else {}
+    manifest["exported_from"] = str(src)
+    manifest["weights_dtype"] = "float16" if fp16 else "float32"
+    meta = {k: v for k, v in meta.items() if k != "format"}
+    save_lm(dst, model, tok, meta, manifest=manifest, fp16=fp16)

@@ -1,0 +1,141 @@
+"""`motiongen generate` and the MotionGenerator API on a tiny VQ-VAE + LM trained inside the test."""
+import numpy as np
+import pytest
+
+from motiongen.cli import main
+from motiongen.errors import MotionGenError
+from motiongen.geometry import heading
+from motiongen.skeleton import KP
+
+
+@pytest.fixture(scope="module")
+def tiny(tiny_corpus, tmp_path_factory):
+    from motiongen.lm.testing import train_tiny
+
+    return train_tiny(tmp_path_factory.mktemp("gen"), tiny_corpus, lm_steps=20)
+
+
+@pytest.fixture(scope="module")
+def gen(tiny):
+    from motiongen.generate import MotionGenerator
+
+    return MotionGenerator.from_pretrained(tiny[1])
+
+
+def test_cli_writes_npz_and_gif(tiny, tmp_path, capsys):
+    out, gif = tmp_path / "m.npz", tmp_path / "m.gif"
+    rc = main(["generate", "wave then squat", "--model", str(tiny[1]), "--out", str(out), "--render", str(gif),
+               "--seed", "3"])
+    assert rc == 0, capsys.readouterr().err
+    z = np.load(out)
+    kp = z["keypoints"]
+    assert kp.dtype == np.float32 and kp.ndim == 3 and kp.shape[1:] == (15, 3) and np.isfinite(kp).all()
+    assert int(z["fps"]) == 20 and list(z["texts"]) == ["wave", "squat"]
+    seg = z["segments"]
+    assert seg.shape == (2, 2) and seg[0, 0] == 0 and seg[0, 1] == seg[1, 0] and seg[1, 1] == len(kp)
+    assert z["tokens"].shape == (len(kp) // 4, 5) and z["tokens"].dtype == np.int64
+    assert gif.stat().st_size > 1000
+    assert "2 step(s)" in capsys.readouterr().out
+    # same seed, same motion; another seed, another one
+    out2 = tmp_path / "m2.npz"
+    assert main(["generate", "wave then squat", "--model", str(tiny[1]), "--out", str(out2), "--seed", "3"]) == 0
+    assert np.array_equal(np.load(out2)["keypoints"], kp)
+    assert main(["generate", "wave then squat", "--model", str(tiny[1]), "--out", str(out2), "--seed", "4"]) == 0
+    assert not np.array_equal(np.load(out2)["tokens"], z["tokens"])
+
+
+def test_steps_are_chained_in_the_world(gen, tmp_path):
+    """Each step starts where the previous ended (position, heading) and the first at the start pose."""
+    from motiongen.geometry import apply_placement, Placement
+
+    start = apply_placement(gen._stand()[None], Placement(1.5, -0.5, 2.0))[0]
+    res = gen.generate("walk forward then turn left, squat", start_pose=start, seed=1)
+    assert res.texts == ["walk forward", "turn left", "squat"]
+    kp = res.keypoints
+    assert np.allclose(kp[0, KP["pelvis"], :2], start[KP["pelvis"], :2], atol=1e-4)
+    # the decoder's frame 0 faces +x up to its own small hip-axis error
+    assert np.isclose(heading(kp[0]), heading(start), atol=0.02)
+    for (a, b), (c, _) in zip(res.segments[:-1], res.segments[1:]):
+        assert c == b
+        assert np.allclose(kp[c, KP["pelvis"], :2], kp[b - 1, KP["pelvis"], :2], atol=1e-4)
+        assert abs(np.sin(heading(kp[c]) - heading(kp[b - 1]))) < 0.02
+    assert np.array_equal(res.token_segments[-1], [res.token_segments[-1, 0], len(res.tokens)])
+
+
+def test_start_pose_file_and_greedy(gen, tiny, tmp_path):
+    prev = tmp_path / "prev.npz"
+    res = gen.generate("walk forward", seed=0)
+    res.save_npz(prev)
+    out = tmp_path / "next.npz"
+    assert main(["generate", "squat", "--model", str(tiny[1]), "--out", str(out), "--start-pose", str(prev),
+                 "--greedy"]) == 0
+    kp = np.load(out)["keypoints"]
+    assert np.allclose(kp[0, 0, :2], res.keypoints[-1, 0, :2], atol=1e-4)
+    a = gen.generate("squat", greedy=True, seed=0).tokens
+    b = gen.generate("squat", greedy=True, seed=99).tokens
+    assert np.array_equal(a, b)
+
+
+def test_generate_batch_canonical(gen):
+    motions, codes = gen.generate_batch(["squat", "wave your right hand", "bow"], seed=0, return_tokens=True,
+                                        max_steps=6)
+    assert len(motions) == 3
+    for m, c in zip(motions, codes):
+        assert m.shape == (4 * len(c), 15, 3) and 1 <= len(c) <= 6
+        assert np.allclose(m[0, KP["pelvis"], :2], 0, atol=1e-5) and abs(heading(m[0])) < 0.02
+    fixed = gen.generate_batch(["squat"] * 2, start_poses=[gen._stand(), gen._stand()], min_steps=5, max_steps=5)
+    assert [len(m) for m in fixed] == [20, 20]
+    assert gen.generate_batch([]) == []
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["   "], "empty prompt"),
+    (["squat " * 300], "too long"),
+    (["squat, " * 12], "steps, at most"),
+    (["squat <ll_3>"], "reserved token"),
+    (["squat", "--temperature", "0"], "temperature"),
+    (["squat", "--top-p", "1.5"], "top-p"),
+    (["squat", "--render", "x.avi"], "unsupported animation format"),
+    (["squat", "--start-pose", "missing.npz"], "start-pose file not found"),
+    (["squat", "--max-steps", "999"], "max_steps"),
+    (["zyzzyva quux"], "none of the prompt's words"),
+])
+def test_cli_bad_inputs(tiny, tmp_path, capsys, args, msg):
+    rc = main(["generate", *args, "--model", str(tiny[1]), "--out", str(tmp_path / "x.npz")])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and "Traceback" not in err
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_cli_unknown_words_reported(tiny, tmp_path, capsys):
+    assert main(["generate", "squat gracefully", "--model", str(tiny[1]), "--out", str(tmp_path / "x.npz")]) == 0
+    err = capsys.readouterr().err
+    assert "not in the model's vocabulary" in err and "gracefully" in err
+
+
+def test_cli_missing_or_bad_checkpoint(tiny, tmp_path, capsys):
+    assert main(["generate", "squat", "--model", str(tmp_path / "nope")]) == 2
+    assert "LM checkpoint folder not found" in capsys.readouterr().err
+    assert main(["generate", "squat", "--model", str(tiny[0])]) == 2  # a VQ-VAE folder is not an LM
+    assert "not a motiongen LM checkpoint" in capsys.readouterr().err
+    assert main(["generate", "squat", "--model", str(tiny[1]), "--vqvae", str(tmp_path)]) == 2
+    assert "not a VQ-VAE checkpoint" in capsys.readouterr().err
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, keypoints=np.zeros((3, 14, 3)))
+    assert main(["generate", "squat", "--model", str(tiny[1]), "--start-pose", str(bad)]) == 2
+    assert "expected shape" in capsys.readouterr().err
+
+
+def test_help(capsys):
+    with pytest.raises(SystemExit):
+        main(["generate", "--help"])
+    assert "--start-pose" in capsys.readouterr().out
+
+
+def test_api_errors(gen):
+    with pytest.raises(MotionGenError, match="empty prompt"):
+        gen.generate("")
+    with pytest.raises(MotionGenError, match="start poses"):
+        gen.generate_batch(["squat", "bow"], start_poses=[gen._stand()])
+    with pytest.raises(MotionGenError, match="NaN"):
+        gen.generate("squat", start_pose=np.full((15, 3), np.nan))

@@ -1,0 +1,264 @@
+"""Text-to-motion LM: vocabulary round trip, prompt format, the completion repair/reject rule, command
+splitting, the lean sampler against the HF forward, and SFT training (tiny model, resumable)."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from motiongen.errors import MotionGenError
+from motiongen.lm.data import PromptEncoder
+from motiongen.lm.model import MotionSampler, build_model
+from motiongen.lm.prompt import (build_prompt, check_text, completion_ids, completion_string, parse_completion,
+                                 split_command)
+from motiongen.lm.vocab import (END_MOTION, MOTION, PAD, POSE, MotionVocab, motion_token, parse_motion_token,
+                                train_text_tokenizer, unknown_words)
+
+TEXTS = ["a person waves with the right hand twice", "squat down slowly", "walk forward 0.5 meters",
+         "raise your left arm, then down", "bow politely", "jump in place x3"]
+K = 16
+
+
+@pytest.fixture(scope="module")
+def tok():
+    return train_text_tokenizer(TEXTS, code_num=K)
+
+
+@pytest.fixture(scope="module")
+def vocab(tok):
+    return MotionVocab.from_tokenizer(tok)
+
+
+def test_motion_token_strings():
+    assert motion_token(0, 5) == "<to_5>" and motion_token(1, 137) == "<ll_137>" and motion_token(4, 0) == "<ra_0>"
+    assert parse_motion_token("<rl_42>") == (2, 42)
+    assert parse_motion_token("<xx_1>") is None and parse_motion_token("squat") is None
+
+
+def test_vocab_layout(tok, vocab):
+    assert vocab.code_num == K and vocab.n_motion == 5 * K
+    for p in range(5):
+        for c in (0, 7, K - 1):
+            tid = tok.convert_tokens_to_ids(motion_token(p, c))
+            assert tid == vocab.token_id(p, c) and vocab.part_code(tid) == (p, c)
+    assert tok.eos_token == END_MOTION and tok.pad_token == PAD
+    assert tok.eos_token_id == vocab.end_id and tok.pad_token_id == vocab.pad_id
+    assert vocab.part_code(vocab.end_id) is None
+
+
+def test_tokenizer_round_trip(tok, vocab, tmp_path):
+    codes = np.array([[1, 2, 3, 4, 5], [15, 0, 9, 8, 7]])
+    text = build_prompt("Squat down  SLOWLY", [3, 1, 4, 1, 5]) + " " + completion_string(codes)
+    ids = tok(text, add_special_tokens=False)["input_ids"]
+    assert tok.decode(ids) == text
+    # motion tokens are ordinary tokens: skipping special tokens keeps them (only the end marker goes)
+    kept = tok.decode(ids, skip_special_tokens=True)
+    assert motion_token(1, 0) in kept and END_MOTION not in kept
+    assert parse_completion(tok.convert_ids_to_tokens(ids[ids.index(vocab.motion_id) + 1:]))[0].tolist() == codes.tolist()
+    # saved as a PreTrainedTokenizerFast: AutoTokenizer reproduces the same ids
+    from transformers import AutoTokenizer
+
+    tok.save_pretrained(str(tmp_path))
+    again = AutoTokenizer.from_pretrained(str(tmp_path))
+    assert again(text, add_special_tokens=False)["input_ids"] == ids
+    assert MotionVocab.from_tokenizer(again) == vocab
+
+
+def test_unknown_words_reported(tok):
+    assert unknown_words(tok, "Squat down slowly") == []
+    assert unknown_words(tok, "squat gracefully, then moonwalk") == ["gracefully", "moonwalk"]
+    ids = tok("squat gracefully", add_special_tokens=False)["input_ids"]
+    assert tok.convert_tokens_to_ids("<|unk|>") in ids  # kept as <|unk|>, not dropped
+
+
+def test_prompt_format(tok, vocab):
+    p = build_prompt("Wave  your right HAND", np.array([[0, 1, 2, 3, 4]]))
+    assert p == f"wave your right hand {POSE} <to_0> <ll_1> <rl_2> <la_3> <ra_4> {MOTION}"
+    # the fast id builder used in training/generation equals tokenising the prompt string (what TRL does)
+    enc = PromptEncoder(tok, vocab)
+    for text in TEXTS:
+        pose = np.array([3, 0, 15, 2, 9])
+        assert enc.prompt_ids(text, pose) == tok(build_prompt(text, pose), add_special_tokens=False)["input_ids"]
+    ids, labels = enc.example("bow politely", [1, 1, 1, 1, 1], np.array([[2, 3, 4, 5, 6]]))
+    n_prompt = len(enc.prompt_ids("bow politely", [1, 1, 1, 1, 1]))
+    assert labels[:n_prompt] == [-100] * n_prompt and labels[n_prompt:] == ids[n_prompt:]
+    assert ids[-1] == vocab.end_id and len(ids) == n_prompt + 6
+    assert completion_ids(np.array([[2, 3, 4, 5, 6]]), vocab) == ids[n_prompt:]
+
+
+@pytest.mark.parametrize("text, msg", [("", "empty prompt"), ("   ", "empty prompt"), ("x " * 400, "too long"),
+                                       ("wave <ll_3> now", "reserved token"), ("do <|endmotion|>", "reserved")])
+def test_prompt_bad_text(text, msg):
+    with pytest.raises(MotionGenError, match=msg):
+        check_text(text)
+    with pytest.raises(MotionGenError, match="pose tokens"):
+        build_prompt("squat", [1, 2, 3])
+
+
+def _ids(vocab, codes, end=True):
+    return completion_ids(np.asarray(codes), vocab, end=end)
+
+
+def test_parse_completion_ok_and_repairs(vocab):
+    codes = np.array([[1, 2, 3, 4, 5], [6, 7, 8, 9, 10], [11, 12, 13, 14, 15]])
+    ids = _ids(vocab, codes)
+    got, status = parse_completion(ids, vocab)
+    assert status == "ok" and got.dtype == np.int64 and np.array_equal(got, codes)
+    # numpy / torch ids, token strings and one string all parse the same
+    for form in (np.array(ids), torch.tensor(ids), completion_string(codes).split(), completion_string(codes)):
+        assert np.array_equal(parse_completion(form, vocab)[0], codes)
+    # everything after the first end marker is ignored; pads ignored; a leading <|motion|> is skipped
+    tail = ids + [vocab.token_id(0, 3), vocab.pose_id]
+    got, status = parse_completion(tail, vocab)
+    assert np.array_equal(got, codes) and status == "ok"
+    assert parse_completion([vocab.pad_id, vocab.motion_id] + ids + [vocab.pad_id] * 3, vocab)[1] == "ok"
+    # missing end marker (cut off) -> kept, flagged
+    got, status = parse_completion(_ids(vocab, codes, end=False), vocab)
+    assert np.array_equal(got, codes) and status == "repaired:no_end"
+    # trailing partial step dropped
+    got, status = parse_completion(_ids(vocab, codes, end=False) + _ids(vocab, [[1, 2, 3, 4, 5]], end=False)[:3], vocab)
+    assert np.array_equal(got, codes) and status == "repaired:partial_step,no_end"
+    # a step with each part once but out of order is put back in order
+    swapped = ids[:5] + [ids[6], ids[5]] + ids[7:]
+    got, status = parse_completion(swapped, vocab)
+    assert np.array_equal(got, codes) and status == "repaired:reordered"
+    # too long -> truncated to max_steps
+    got, status = parse_completion(ids, vocab, max_steps=2)
+    assert np.array_equal(got, codes[:2]) and status == "repaired:truncated"
+
+
+def test_parse_completion_rejects(vocab):
+    codes = np.array([[1, 2, 3, 4, 5], [6, 7, 8, 9, 10]])
+    ids = _ids(vocab, codes)
+    dup = ids[:5] + [ids[5], ids[5]] + ids[7:]  # the torso twice in step 2
+    assert parse_completion(dup, vocab) == (None, "rejected:part_order")
+    text_id = vocab.pad_id + 5  # the first word id
+    assert parse_completion(ids[:5] + [text_id] + ids[5:], vocab) == (None, "rejected:foreign_token")
+    assert parse_completion(ids[:5] + [vocab.pose_id] + ids[5:], vocab) == (None, "rejected:foreign_token")
+    assert parse_completion([vocab.end_id], vocab) == (None, "rejected:empty")
+    assert parse_completion(ids[:4] + [vocab.end_id], vocab) == (None, "rejected:empty")
+    assert parse_completion([], vocab) == (None, "rejected:empty")
+    assert parse_completion(ids, vocab, min_steps=3) == (None, "rejected:empty")
+    assert parse_completion(["<to_1>", "<ll_99>", "<rl_1>", "<la_1>", "<ra_1>"], vocab) == (None, "rejected:bad_code")
+    assert parse_completion("<to_1> <ll_2> hello <rl_1>") == (None, "rejected:foreign_token")
+    with pytest.raises(MotionGenError, match="MotionVocab"):
+        parse_completion(ids)
+
+
+@pytest.mark.parametrize("command, steps", [
+    ("wave then squat", ["wave", "squat"]),
+    ("Wave, then squat.", ["wave", "squat"]),
+    ("wave and then squat; bow. after that jump", ["wave", "squat", "bow", "jump"]),
+    ("walk forward, after that turn left", ["walk forward", "turn left"]),
+    ("raise your left arm, then down, then bow", ["raise your left arm, then down", "bow"]),
+    ("waving, right hand", ["waving, right hand"]),
+    ("the robot boxes, punching with the left fist", ["the robot boxes, punching with the left fist"]),
+    ("with the left arm, point up, then squat", ["with the left arm, point up", "squat"]),
+    ("squat", ["squat"]),
+])
+def test_split_command(command, steps):
+    assert split_command(command) == steps
+
+
+# ---------------------------------------------------------------------------------------- model and sampler
+@pytest.fixture(scope="module")
+def tiny_model(tok, vocab):
+    torch.manual_seed(0)
+    m = build_model({"n_layer": 2, "n_embd": 32, "n_head": 4, "n_positions": 128, "dropout": 0.0}, tok, vocab)
+    return m.eval()
+
+
+def test_fast_sampler_matches_hf_forward(tok, vocab, tiny_model):
+    """The KV-cache loop computes the same logits as the plain HF forward over the whole sequence."""
+    s = MotionSampler(tiny_model, vocab)
+    assert s.fast is not None
+    enc = PromptEncoder(tok, vocab)
+    codes = s.sample([enc.prompt_ids("squat down slowly", [1, 2, 3, 4, 5])], max_steps=6, min_steps=6, seed=3)[0]
+    assert codes.shape == (6, 5)
+    seq = torch.tensor([enc.prompt_ids("squat down slowly", [1, 2, 3, 4, 5]) + completion_ids(codes, vocab, end=False)])
+    with torch.no_grad():
+        ref = tiny_model(seq).logits[0]
+        cache = s.fast.new_cache(1, seq.shape[1], torch.float32)
+        n_prompt = seq.shape[1] - codes.size
+        h = [s.fast.forward(seq[:, :n_prompt], torch.arange(n_prompt)[None], cache, 0, None)[:, -1]]
+        for j in range(n_prompt, seq.shape[1]):
+            h.append(s.fast.forward(seq[:, j:j + 1], torch.tensor([[j]]), cache, j, None)[:, -1])
+        fast = torch.cat(h) @ tiny_model.lm_head.weight.T
+    assert torch.allclose(fast, ref[n_prompt - 1:], atol=1e-4)
+
+
+def test_sampler_constraints_and_determinism(tok, vocab, tiny_model):
+    s = MotionSampler(tiny_model, vocab)
+    enc = PromptEncoder(tok, vocab)
+    prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS]  # different lengths -> left padding
+    a = s.sample(prompts, max_steps=8, seed=1)
+    assert a and all(1 <= len(c) <= 8 and c.shape[1] == 5 and c.min() >= 0 and c.max() < K for c in a)
+    b = s.sample(prompts, max_steps=8, seed=1)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    # greedy: batched (padded) equals one by one; top-k=1 sampling equals greedy
+    g = s.sample(prompts, max_steps=8, greedy=True)
+    assert all(np.array_equal(x, s.sample([p], max_steps=8, greedy=True)[0]) for x, p in zip(g, prompts))
+    k1 = s.sample(prompts, max_steps=8, top_k=1, seed=5)
+    assert all(np.array_equal(x, y) for x, y in zip(g, k1))
+    forced = s.sample(prompts[:2], max_steps=5, min_steps=5, top_p=0.9, temperature=0.7, seed=2)
+    assert [len(c) for c in forced] == [5, 5]
+
+
+def test_sampler_hf_fallback_agrees(tok, vocab, tiny_model):
+    fast = MotionSampler(tiny_model, vocab)
+    slow = MotionSampler(tiny_model, vocab)
+    slow.fast = None
+    enc = PromptEncoder(tok, vocab)
+    prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS[:3]]
+    for x, y in zip(fast.sample(prompts, 6, greedy=True), slow.sample(prompts, 6, greedy=True)):
+        assert np.array_equal(x, y)
+
+
+# ---------------------------------------------------------------------------------------- training
+def test_train_lm_tiny_resumes_and_loads(tiny_corpus, tmp_path):
+    from transformers import AutoModelForCausalLM, AutoTokenizer
+
+    from motiongen.lm.checkpoint import load_lm
+    from motiongen.lm.testing import train_tiny
+    from motiongen.train_lm import load_config, train
+
+    vq_dir, lm_dir = train_tiny(tmp_path, tiny_corpus, lm_steps=20)
+    manifest = json.loads((lm_dir / "MANIFEST.json").read_text())
+    assert {"command", "config", "seed", "git_commit", "metrics"} <= set(manifest)
+    assert np.isfinite(manifest["metrics"]["val"]["val_loss"])
+    meta = json.loads((lm_dir / "motiongen.json").read_text())
+    assert meta["pose_conditioning"] is False and len(meta["stand_pose_tokens"]) == 5
+    # a plain HF folder: AutoModel / AutoTokenizer load it (what TRL does)
+    tok = AutoTokenizer.from_pretrained(str(lm_dir))
+    model = AutoModelForCausalLM.from_pretrained(str(lm_dir))
+    assert model.get_input_embeddings().num_embeddings == len(tok)
+    assert MotionVocab.from_tokenizer(tok).code_num == 32  # configs/vqvae_tiny.yaml
+    # resume: the same run continued to more steps starts at the saved step, does not restart
+    log = tmp_path / "lm_run" / "log.jsonl"
+    cfg = load_config("configs/lm_tiny.yaml")
+    cfg["train"].update(corpus=str(tiny_corpus), vqvae_dir=str(vq_dir), cache_dir=str(tmp_path / "cache"),
+                        output_dir=str(tmp_path / "lm_run"), max_steps=30, export_dir=None)
+    train(cfg, progress=False)
+    steps = [json.loads(line)["step"] for line in log.read_text().splitlines()]
+    assert steps == sorted(steps) and steps[-1] == 30 and steps.count(20) <= 2
+    state = json.loads((tmp_path / "lm_run" / "last" / "trainer_state.json").read_text())
+    assert state["step"] == 30
+    # the token cache was reused (one folder)
+    assert len(list((tmp_path / "cache").iterdir())) == 1
+    # a model config change is refused instead of silently mixing runs
+    cfg["model"]["n_layer"] = 3
+    with pytest.raises(MotionGenError, match="different model config"):
+        train(cfg, progress=False)
+    with pytest.raises(MotionGenError, match="not found"):
+        load_lm(tmp_path / "nope")
+
+
+def test_train_lm_config_errors(tmp_path):
+    from motiongen.train_lm import load_config
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("model:\n  n_layers: 2\n")
+    with pytest.raises(MotionGenError, match="unknown keys n_layers"):
+        load_config(bad)
+    with pytest.raises(MotionGenError, match="not found"):
+        load_config(tmp_path / "missing.yaml")
