@@ -79,7 +79,7 @@ def load_start_pose(path) -> np.ndarray:
 class MotionGenerator:
     """Text -> motion with a trained LM checkpoint and its VQ-VAE."""
 
-    def __init__(self, model, tokenizer, vocab, meta: dict, vq, model_dir=None):
+    def __init__(self, model, tokenizer, vocab, meta: dict, vq, model_dir=None, sampler_threads: int | None = 1):
         import torch
 
         from motiongen.lm.data import PromptEncoder
@@ -90,15 +90,17 @@ class MotionGenerator:
         if vq.code_num != vocab.code_num:
             raise MotionGenError(f"the LM has {vocab.code_num} codes per part but the VQ-VAE {vq.code_num}")
         self.max_steps = int(meta.get("max_steps", 50))
-        self.sampler = MotionSampler(model, vocab)
+        self.sampler = MotionSampler(model, vocab, threads=sampler_threads)
         self.encoder = PromptEncoder(tokenizer, vocab)
         self.stand_pose = np.asarray(meta["stand_pose"], dtype=np.float32) if "stand_pose" in meta else None
         self._torch = torch
 
     @classmethod
-    def from_pretrained(cls, model_dir=None, vqvae_dir=None, threads: int | None = None) -> "MotionGenerator":
+    def from_pretrained(cls, model_dir=None, vqvae_dir=None, threads: int | None = None,
+                        sampler_threads: int | None = 1) -> "MotionGenerator":
         """Load an LM folder (default: the shipped checkpoints/lm-base) and the VQ-VAE recorded in its
-        motiongen.json (or `vqvae_dir`)."""
+        motiongen.json (or `vqvae_dir`). `threads` sets torch's thread count (None: unchanged); the token
+        loop itself runs on `sampler_threads` (default 1, see MotionSampler)."""
         import torch
 
         from motiongen.lm.checkpoint import load_lm, resolve_path
@@ -113,7 +115,7 @@ class MotionGenerator:
                 raise MotionGenError(f"{model_dir}: motiongen.json names no VQ-VAE; pass vqvae_dir")
             vqvae_dir = resolve_path(meta["vqvae_dir"], model_dir)
         vq = MotionVQVAE.from_pretrained(vqvae_dir)
-        return cls(model, tok, vocab, meta, vq, model_dir)
+        return cls(model, tok, vocab, meta, vq, model_dir, sampler_threads=sampler_threads)
 
     # ------------------------------------------------------------------ helpers
     def _stand(self) -> np.ndarray:
@@ -240,11 +242,12 @@ def add_arguments(parser):
     parser.add_argument("--top-p", type=float, help="nucleus sampling: smallest token set with this probability")
     parser.add_argument("--greedy", action="store_true", help="always take the most likely token")
     parser.add_argument("--max-steps", type=int, help="at most this many 4-frame steps per command step")
-    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch CPU threads (default 1: generation is a chain of tiny ops)")
 
 
 def run(args):
-    gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads)
+    gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads, sampler_threads=args.threads)
     if args.render:
         from motiongen.render import _check_format
 

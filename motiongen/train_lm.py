@@ -203,6 +203,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     if vocab.code_num != vq.code_num:
         raise MotionGenError(f"tokenizer has {vocab.code_num} codes per part, the VQ-VAE {vq.code_num}")
     enc = PromptEncoder(tok, vocab)
+    n_pos = getattr(model.config, "n_positions", None) or getattr(model.config, "max_position_embeddings", None)
     decay = [p for n, p in model.named_parameters() if p.dim() >= 2]
     no_decay = [p for n, p in model.named_parameters() if p.dim() < 2]
     optimizer = torch.optim.AdamW([{"params": decay, "weight_decay": t["weight_decay"]},
@@ -217,7 +218,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
 
     # validation examples: one fixed text per clip (text index = clip index mod #texts)
     val_examples = [enc.example(val_split.texts[i][i % len(val_split.texts[i])], pose_for(val_split, i),
-                                val_split.tokens[i][:max_len]) for i in range(n_val)]
+                                val_split.tokens[i][:max_len], n_pos) for i in range(n_val)]
     train_lengths = np.array([len(train_split.tokens[i][:max_len]) for i in range(n_train)])
 
     def meta():
@@ -291,7 +292,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
             idx = batches[batch_in_epoch]
             batch_in_epoch += 1
             ex = [enc.example(train_split.texts[i][text_pick[i]], pose_for(train_split, i),
-                              train_split.tokens[i][:max_len]) for i in idx]
+                              train_split.tokens[i][:max_len], n_pos) for i in idx]
             ids, labels = pad_batch(ex, vocab.pad_id)
             ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
             lr = lr_at(step, t, time_progress())

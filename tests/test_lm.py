@@ -262,3 +262,41 @@ def test_train_lm_config_errors(tmp_path):
         load_config(bad)
     with pytest.raises(MotionGenError, match="not found"):
         load_config(tmp_path / "missing.yaml")
+
+
+def test_init_from_local_checkpoints(tiny_corpus, tmp_path):
+    """model.init_from: any local HF causal LM (its tokenizer gets our tokens, embeddings resized) and a
+    motiongen LM (the pose-aware variant fine-tuned from the base model, same vocabulary)."""
+    from tokenizers import Tokenizer, models, pre_tokenizers, trainers
+    from transformers import GPT2Config, GPT2LMHeadModel, PreTrainedTokenizerFast
+
+    from motiongen.lm.checkpoint import load_lm
+    from motiongen.lm.testing import train_tiny
+    from motiongen.train_lm import load_config, train
+
+    # a stand-in "pretrained" LM with a BPE tokenizer that knows nothing of motion tokens
+    bpe = Tokenizer(models.BPE(unk_token="[UNK]"))
+    bpe.pre_tokenizer = pre_tokenizers.ByteLevel(add_prefix_space=False)
+    bpe.train_from_iterator(TEXTS * 5, trainers.BpeTrainer(vocab_size=300, special_tokens=["[UNK]"],
+                                                           initial_alphabet=pre_tokenizers.ByteLevel.alphabet()))
+    hf_tok = PreTrainedTokenizerFast(tokenizer_object=bpe, unk_token="[UNK]")
+    pre = tmp_path / "pretrained"
+    GPT2LMHeadModel(GPT2Config(vocab_size=len(hf_tok), n_positions=320, n_embd=32, n_layer=1, n_head=2)).save_pretrained(pre)
+    hf_tok.save_pretrained(pre)
+
+    vq_dir, base = train_tiny(tmp_path / "base", tiny_corpus, lm_steps=4)
+    for src, pose in ((pre, False), (base, True)):
+        cfg = load_config("configs/lm_tiny.yaml")
+        cfg["model"]["init_from"] = str(src)
+        out = tmp_path / f"from_{src.name}"
+        cfg["train"].update(corpus=str(tiny_corpus), vqvae_dir=str(vq_dir), cache_dir=str(tmp_path / "cache"),
+                            output_dir=str(out / "run"), export_dir=str(out / "lm"), max_steps=3, eval_every=3,
+                            pose_conditioning=pose)
+        train(cfg, progress=False)
+        model, tok, vocab, meta = load_lm(out / "lm")
+        assert vocab.code_num == 32 and model.get_input_embeddings().num_embeddings >= len(tok)
+        assert meta["pose_conditioning"] is pose
+        from motiongen.generate import MotionGenerator
+
+        gen = MotionGenerator(model, tok, vocab, meta, __import__("tokenizer_vqvae").MotionVQVAE.from_pretrained(vq_dir))
+        assert gen.generate_batch(["squat"], max_steps=3)[0].shape[1:] == (15, 3)

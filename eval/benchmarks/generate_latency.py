@@ -1,6 +1,7 @@
 """Generation latency on CPU: text -> a 4-second motion (20 steps x 5 part tokens, KV cache, constrained
 sampling) -> VQ-VAE decode to (80, 15, 3) keypoints, through `MotionGenerator.generate` (prompt building,
-pose tokens, placement included). Median of 20 runs after 3 warm-ups; target <= 150 ms on 2 threads.
+pose tokens, placement included). Median of 20 runs after 3 warm-ups; target <= 150 ms with 2 torch threads
+(the token loop itself runs on `--sampler-threads`, default 1: see motiongen.lm.model.MotionSampler).
 Also sampling throughput (tokens/s) at batch 16 via `generate_batch`. Prints JSON.
 
     python eval/benchmarks/generate_latency.py [--model checkpoints/lm-base] [--threads 2]
@@ -24,7 +25,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
     p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--threads", type=int, default=2, help="torch threads for the process (VQ-VAE decode)")
+    p.add_argument("--sampler-threads", type=int, default=1, help="threads of the token loop (MotionSampler)")
     p.add_argument("--runs", type=int, default=20)
     p.add_argument("--steps", type=int, default=20, help="4-frame steps per motion (20 = 4 s at 20 fps)")
     p.add_argument("--batch", type=int, default=16)
@@ -35,7 +37,7 @@ def main(argv=None):
     from motiongen.generate import MotionGenerator
 
     torch.set_num_threads(args.threads)
-    gen = MotionGenerator.from_pretrained(args.model, args.vqvae)
+    gen = MotionGenerator.from_pretrained(args.model, args.vqvae, sampler_threads=args.sampler_threads)
     text = "wave your right hand"
     kw = dict(min_steps=args.steps, max_steps=args.steps)  # a fixed length, so every run does the same work
 
@@ -78,6 +80,7 @@ def main(argv=None):
         "model_params": n_params,
         "fast_kv_path": gen.sampler.fast is not None,
         "threads": args.threads,
+        "sampler_threads": args.sampler_threads,
         "cpu": platform.processor() or platform.machine(),
         "motion_frames": frames,
         "motion_tokens": args.steps * 5,

@@ -126,10 +126,12 @@ class PromptEncoder:
         pose = (v.motion_offset + np.arange(NUM_PARTS) * v.code_num + np.asarray(pose_codes).reshape(-1)).tolist()
         return self.text_ids(text) + [v.pose_id] + pose + [v.motion_id]
 
-    def example(self, text: str, pose_codes, codes) -> tuple[list[int], list[int]]:
+    def example(self, text: str, pose_codes, codes, max_positions: int | None = None) -> tuple[list[int], list[int]]:
         """(input ids, labels): labels are -100 on the prompt (only the motion tokens and the end marker are
-        learnt, eq. 3)."""
+        learnt, eq. 3). With max_positions, whole steps are cut from the end so the example fits the model."""
         p = self.prompt_ids(text, pose_codes)
+        if max_positions is not None:
+            codes = codes[:max(1, (max_positions - len(p) - 1) // NUM_PARTS)]
         c = completion_ids(codes, self.vocab)
         return p + c, [-100] * len(p) + c
 

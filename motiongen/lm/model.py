@@ -152,21 +152,42 @@ class MotionSampler:
     at max_steps the motion ends. Deterministic for a given torch.Generator seed and batch.
     """
 
-    def __init__(self, model, vocab: MotionVocab):
-        self.model, self.vocab = model, vocab
+    def __init__(self, model, vocab: MotionVocab, threads: int | None = 1):
+        # Each decoding step is a chain of tiny ops: intra-op threads only add synchronisation, and on a
+        # busy CPU two OpenMP threads made a 4 s motion take seconds instead of ~0.1 s. So the loop runs on
+        # `threads` threads (None = leave torch's setting alone) and restores the setting afterwards.
+        self.model, self.vocab, self.threads = model, vocab, threads
         try:
             self.fast = _FastGPT2(model)
         except (ValueError, AttributeError):
             self.fast = None
 
-    @torch.inference_mode()
     def sample(self, prompts: list[list[int]], max_steps: int, min_steps: int = 1, temperature: float = 1.0,
                top_k: int | None = None, top_p: float | None = None, greedy: bool = False, seed: int = 0):
+        prev = torch.get_num_threads()
+        if self.threads is not None and self.threads != prev:
+            torch.set_num_threads(self.threads)
+        try:
+            return self._sample(prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed)
+        finally:
+            if torch.get_num_threads() != prev:
+                torch.set_num_threads(prev)
+
+    @torch.inference_mode()
+    def _sample(self, prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed):
         v = self.vocab
         B = len(prompts)
         K = v.code_num
         lens = torch.tensor([len(p) for p in prompts])
         P = int(lens.max())
+        runner = self.fast or _HFStep(self.model)
+        room = (runner.max_pos - P - 1) // NUM_PARTS  # whole steps that still fit the context
+        if room < max(1, min_steps):
+            from motiongen.errors import MotionGenError
+
+            raise MotionGenError(f"prompt ({P} tokens) leaves no room for {max(1, min_steps)} motion step(s) in the "
+                                 f"model's context ({runner.max_pos} positions)")
+        max_steps = min(max_steps, room)
         n_new = max_steps * NUM_PARTS + 1
         gen = torch.Generator().manual_seed(int(seed))
         # Gumbel-max: argmax(logits + Gumbel noise) is a sample of softmax(logits); drawing all the noise up
@@ -181,12 +202,6 @@ class MotionSampler:
             ids[b, P - len(p):] = torch.tensor(p)
             valid[b, P - len(p):] = True
         pos = (valid[:, :P].long().cumsum(-1) - 1).clamp(min=0)
-        runner = self.fast or _HFStep(self.model)
-        if P + n_new > runner.max_pos:
-            from motiongen.errors import MotionGenError
-
-            raise MotionGenError(f"prompt ({P} tokens) + {max_steps} steps exceeds the model's context "
-                                 f"({runner.max_pos} positions)")
         head = runner.head
         dtype = head.dtype
         part_w = head[v.motion_offset:v.motion_offset + NUM_PARTS * K].view(NUM_PARTS, K, -1)
