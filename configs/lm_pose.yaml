@@ -20,14 +20,14 @@ train:
   lr: 1.0e-3
   weight_decay: 0.01
   warmup_steps: 20
-  max_steps: 600           # upper bound; the time budget below usually ends the run
+  max_steps: 1000           # upper bound; the time budget below usually ends the run
   min_lr_ratio: 0.05
   grad_clip: 1.0
   log_every: 20
-  eval_every: 125
+  eval_every: 200
   save_every: 50
   val_clips: 320
   max_steps_per_motion: 50
   num_threads: 1       # 1 thread beats 2 on this shared 2-core CPU
-  time_budget_minutes: 7  # cosine schedule over this much wall time (see train_lm.DEFAULT_TRAIN)
+  time_budget_minutes: 14  # cosine schedule over this much wall time (see train_lm.DEFAULT_TRAIN)
   bf16: true
