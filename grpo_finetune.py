@@ -200,6 +200,11 @@ def build_trainer(cfg: dict, output_dir: Path):
     trainer = GRPOTrainer(model=model, reward_funcs=suite.reward_funcs(), args=args, train_dataset=dataset,
                           processing_class=tok, peft_config=peft_config,
                           callbacks=[_jsonl_callback(output_dir / "log.jsonl"), _timing_callback(timer)])
+    if cfg.get("constrained_sampling", True):
+        # sample within the motion grammar (see motiongen.lm.grammar); rewards still parse every completion
+        from motiongen.lm.grammar import constrain_generate
+
+        constrain_generate(trainer.model, vocab, min_steps=1, max_steps=max_steps_motion)
     return trainer, suite, tok, timer
 
 

@@ -25,6 +25,7 @@ per_device_train_batch_size: 16     # completions per step per process (= 2 prom
 gradient_accumulation_steps: 1
 max_completion_length: 251          # 50 steps x 5 parts + end marker (10 s)
 temperature: 1.0
+constrained_sampling: true        # sample only well-formed motion (motiongen.lm.grammar); false = raw LM sampling
 top_k: null
 beta: 0.04                          # KL to the reference model (> 0 so KL is measured and logged)
 num_iterations: 1

@@ -20,6 +20,7 @@ per_device_train_batch_size: 4
 gradient_accumulation_steps: 1
 max_completion_length: 41
 temperature: 1.0
+constrained_sampling: true        # sample only well-formed motion (motiongen.lm.grammar); false = raw LM sampling
 top_k: null
 beta: 0.04
 num_iterations: 1

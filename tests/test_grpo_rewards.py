@@ -90,3 +90,29 @@ def test_normalized_variant(suite):
     r = norm.smooth(completion_ids=[completion_ids(codes, vocab)])[0]
     assert r == pytest.approx(F.normalized_smoothness(motion, 0.08, 0.104177))
     assert 0 < r <= 1
+
+
+def test_grammar_constrained_hf_generate_is_always_parseable():
+    """An untrained LM sampled through HF generate (as TRL does) still yields well-formed motion."""
+    import torch
+    from transformers import GPT2Config, GPT2LMHeadModel
+
+    from motiongen.lm.grammar import constrain_generate
+    from motiongen.lm.prompt import parse_completion
+
+    tok = train_text_tokenizer(["wave your hand", "squat down"], code_num=CODE_NUM)
+    vocab = MotionVocab.from_tokenizer(tok)
+    torch.manual_seed(0)
+    model = GPT2LMHeadModel(GPT2Config(vocab_size=len(tok), n_positions=128, n_embd=16, n_layer=1, n_head=2))
+    model.generation_config.eos_token_id = vocab.end_id
+    model.generation_config.pad_token_id = vocab.pad_id
+    constrain_generate(model, vocab, min_steps=1, max_steps=6)
+    enc = tok(["wave your hand <|pose|> <to_1> <ll_2> <rl_3> <la_4> <ra_5> <|motion|>"] * 16, return_tensors="pt")
+    out = model.generate(**enc, do_sample=True, max_new_tokens=40)
+    statuses = []
+    for row in out[:, enc.input_ids.shape[1]:].tolist():
+        codes, status = parse_completion(row, vocab, max_steps=6)
+        assert codes is not None and codes.shape[1] == 5, status
+        statuses.append(status)
+    assert all(s in ("ok", "repaired:no_end") for s in statuses)
+    assert "ok" in statuses  # the end marker is reachable (at step boundaries, at the latest at max_steps)

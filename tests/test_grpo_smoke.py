@@ -43,6 +43,7 @@ def test_grpo_one_process_then_resume_and_select(tiny_corpus, tiny_models, tmp_p
     for key in ("kl", "completions/mean_length", "rewards/smooth/mean", "rewards/skeleton/mean",
                 "rewards/consistency/mean", "rewards/sft/mean", "invalid_rate"):
         assert key in steps[-1], key
+    assert steps[-1]["invalid_rate"] == 0.0  # grammar-constrained sampling
     assert (out / "checkpoint-2").is_dir() and (out / "final" / "model.safetensors").exists()
     assert (out / "best" / "MANIFEST.json").exists() and (out / "curves.png").exists()
     # re-running with more steps resumes from checkpoint-2 instead of starting over
