@@ -13,7 +13,7 @@ loss:
   feat: 1.0            # smooth-L1 on standardised features
   pos: 1.0             # L1 on integrated canonical keypoints (x pos_scale)
   vel: 0.5             # L1 on per-frame keypoint displacement (x pos_scale)
-  bone: 1.0            # L1 on the six checked bone lengths (x pos_scale)
+  bone: 4.0            # L1 on the six checked bone lengths (x pos_scale); 1.0 for steps 0-1750 of the shipped run
   pos_scale: 10.0
 train:
   corpus: /work/data/corpus

@@ -20,18 +20,22 @@ import numpy as np
 
 
 def invariance(vq, clips, dx=3.0, dy=-2.0, yaw=np.pi / 2) -> dict:
+    """Tokens of each clip vs. the clip moved by (dx, dy) and turned by yaw about z. Reported twice: with the
+    moved clip kept in float64 (the tokenizer's own invariance) and rounded to float32 (adds ~1e-7 m of input
+    rounding, which can tip a rare near-tie between two codes)."""
     from motiongen.geometry import rot_z
 
     R = rot_z(yaw)
-    same = 0
-    moved = [(c.astype(np.float64) @ R.T + np.array([dx, dy, 0.0])).astype(np.float32) for c in clips]
-    a, b = vq.encode_batch(clips), vq.encode_batch(moved)
-    diff_tokens = 0
-    for ta, tb in zip(a, b):
-        same += int(np.array_equal(ta, tb))
-        diff_tokens += int((ta != tb).sum())
-    return {"clips": len(clips), "identical_clips": same, "fraction_identical": same / max(1, len(clips)),
-            "differing_tokens": diff_tokens, "shift_m": [dx, dy], "yaw_deg": float(np.degrees(yaw))}
+    base = vq.encode_batch(clips)
+    moved64 = [c.astype(np.float64) @ R.T + np.array([dx, dy, 0.0]) for c in clips]
+    out = {"clips": len(clips), "shift_m": [dx, dy], "yaw_deg": float(np.degrees(yaw))}
+    for name, moved in (("float64", moved64), ("float32", [m.astype(np.float32) for m in moved64])):
+        other = vq.encode_batch(moved)
+        same = sum(int(np.array_equal(a, b)) for a, b in zip(base, other))
+        diff = sum(int((a != b).sum()) for a, b in zip(base, other))
+        out[name] = {"identical_clips": same, "fraction_identical": same / max(1, len(clips)),
+                     "differing_tokens": diff, "tokens": int(sum(a.size for a in base))}
+    return out
 
 
 def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, progress=True) -> dict:
@@ -53,7 +57,8 @@ def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, prog
         "mpjpe_mm<=25": rec["mpjpe_mm"] <= 25.0,
         "bone_frames_within_1cm>=0.95": rec["bone_frames_within_1cm"] >= 0.95,
         "codebook_usage_min>=0.40": code["usage_min"] >= 0.40,
-        "invariance_identical": inv["fraction_identical"] == 1.0,
+        "invariance_identical_float64": inv["float64"]["fraction_identical"] == 1.0,
+        "invariance_identical_float32": inv["float32"]["fraction_identical"] == 1.0,
     }
     return {"checkpoint": str(checkpoint), "corpus": str(corpus), "split": split, "reconstruction": rec,
             "codebook_train": {**code, "clips": len(train)}, "invariance": inv, "targets_met": targets,

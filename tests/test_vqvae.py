@@ -83,6 +83,9 @@ def test_invariance_to_placement(vq, clips):
         np.testing.assert_array_equal(tok, tok2)
         # decoding in each world frame gives the same motion, moved the same way
         np.testing.assert_allclose(vq.decode(tok2, pl2), moved(vq.decode(tok, pl)), atol=1e-4)
+        # kept in float64, the moved motion carries no extra rounding and the tokens match exactly too
+        moved64 = kp.astype(np.float64) @ rot_z(np.pi / 2).T + np.array([3.0, -2.0, 0.0])
+        np.testing.assert_array_equal(tok, vq.encode(moved64))
     assert pl2.yaw == pytest.approx(np.arctan2(np.sin(pl.yaw + np.pi / 2), np.cos(pl.yaw + np.pi / 2)), abs=1e-5)
 
 

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from motiongen.errors import MotionGenError
-from motiongen.geometry import Placement, apply_placement, canonicalize
+from motiongen.geometry import Placement, apply_placement, placement_of
 from motiongen.skeleton import NUM_KEYPOINTS, NUM_PARTS, PART_NAMES, check_keypoints
 from tokenizer_vqvae.features import keypoints_to_features, features_to_keypoints
 from tokenizer_vqvae.model import DOWNSAMPLE, VQVAE, VQVAEConfig
@@ -91,7 +91,11 @@ class MotionVQVAE:
     # ---------------------------------------------------------------- validation
     @staticmethod
     def _check_motion(kp, what="keypoints") -> np.ndarray:
-        return check_keypoints(kp, what, min_frames=1)
+        """Validate (shape, finite) and return as float64, keeping all the precision the caller gave:
+        a float64 motion moved/turned in float64 encodes to exactly the same tokens; a float32 copy of it
+        has ~1e-7 m rounding that can (rarely, ~1e-5 per token) tip a near-tie between two codes."""
+        check_keypoints(kp, what, min_frames=1)
+        return np.asarray(kp, dtype=np.float64)
 
     def _check_tokens(self, tokens, what="tokens") -> np.ndarray:
         try:
@@ -110,11 +114,14 @@ class MotionVQVAE:
 
     # ---------------------------------------------------------------- encode / decode
     def _features(self, motions: list[np.ndarray]) -> tuple[torch.Tensor, list[Placement]]:
-        """Equal-length (padded) motions -> (B, T, 46) float32 features and their placements."""
-        canon, placements = zip(*(canonicalize(pad_to_multiple(kp)) for kp in motions))
-        # float64 until the features exist, so moving/turning the input cannot flip a token.
-        feat = keypoints_to_features(torch.from_numpy(np.stack(canon).astype(np.float64)))
-        return feat.float(), list(placements)
+        """Equal-length (padded) motions -> (B, T, 46) float32 features and their placements.
+        The features are built from the world-frame input directly: they are placement-free by construction
+        (see tokenizer_vqvae.features), equal to those of the canonicalised motion, and skipping the float32
+        canonical copy halves the rounding noise that could otherwise flip a borderline token."""
+        placements = [placement_of(kp) for kp in motions]
+        world = np.stack([pad_to_multiple(kp) for kp in motions]).astype(np.float64)
+        feat = keypoints_to_features(torch.from_numpy(world))
+        return feat.float(), placements
 
     @torch.inference_mode()
     def encode_batch(self, motions, return_placement: bool = False):

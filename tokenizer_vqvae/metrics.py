@@ -11,7 +11,9 @@ from motiongen.skeleton import PART_NAMES, PARTS, SEGMENT_NAMES, segment_lengths
 def reconstruction_metrics(vq, clips: list[np.ndarray], batch_size: int = 256, bone_tol: float = 0.01) -> dict:
     """Encode+decode every clip (in the world frame) and compare with the original, frame by frame."""
     per_frame, per_part, bone_err, rel = [], {p: [] for p in PART_NAMES}, [], []
-    nominal = skeleton_profile("g1").nominal
+    prof = skeleton_profile("g1")
+    nominal = prof.nominal
+    band_err = []
     for s in range(0, len(clips), batch_size):
         chunk = clips[s : s + batch_size]
         tokens, placements = vq.encode_batch(chunk, return_placement=True)
@@ -24,7 +26,9 @@ def reconstruction_metrics(vq, clips: list[np.ndarray], batch_size: int = 256, b
             rel.append(np.linalg.norm((rc - rc[:, :1]).astype(np.float64) - (kp - kp[:, :1]), axis=-1).mean(1))
             for p in PART_NAMES:
                 per_part[p].append(d[:, list(PARTS[p])].mean(1))
-            bone_err.append(np.abs(segment_lengths(rc.astype(np.float64)) - nominal))  # (T, 6)
+            seg = segment_lengths(rc.astype(np.float64))
+            bone_err.append(np.abs(seg - nominal))  # (T, 6)
+            band_err.append(np.maximum(prof.lo - seg, 0) + np.maximum(seg - prof.hi, 0))  # outside [lo, hi]
     frame = np.concatenate(per_frame) * 1000
     bones = np.concatenate(bone_err)
     clip_means = np.array([f.mean() * 1000 for f in per_frame])
@@ -38,6 +42,9 @@ def reconstruction_metrics(vq, clips: list[np.ndarray], batch_size: int = 256, b
         "root_relative_mpjpe_mm": float(np.concatenate(rel).mean() * 1000),
         "mpjpe_per_part_mm": {p: float(np.concatenate(v).mean() * 1000) for p, v in per_part.items()},
         "bone_frames_within_1cm": float((bones <= bone_tol).all(1).mean()),
+        # looser reading: within 1 cm of the profile's valid band [nominal - 5 mm, nominal + 5 mm]
+        "bone_frames_within_1cm_of_band": float((np.concatenate(band_err) <= bone_tol).all(1).mean()),
+        "bone_frames_in_band": float((np.concatenate(band_err) <= 0).all(1).mean()),
         "bone_within_1cm_per_segment": {n: float((bones[:, i] <= bone_tol).mean()) for i, n in enumerate(SEGMENT_NAMES)},
         "bone_mean_abs_error_mm": float(bones.mean() * 1000),
     }

@@ -121,8 +121,10 @@ class Quantizer(nn.Module):
         self.register_buffer("initialized", torch.zeros((), dtype=torch.bool))
 
     def nearest(self, z: torch.Tensor) -> torch.Tensor:
-        """(N, D) -> (N,) index of the nearest code (squared Euclidean distance)."""
-        cb = self.codebook
+        """(N, D) -> (N,) index of the nearest code (squared Euclidean distance). Computed in float64: the
+        expanded form |z|^2 - 2 z.e + |e|^2 cancels badly in float32, and near-ties between two codes are
+        then decided by rounding (which would break exact placement invariance more often)."""
+        z, cb = z.double(), self.codebook.double()
         dist_ = (z * z).sum(1, keepdim=True) - 2 * z @ cb.t() + (cb * cb).sum(1)[None]
         return dist_.argmin(1)
 

@@ -8,12 +8,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+# The CPU here is shared: with OpenMP's default busy-waiting, 2 torch threads competing with other jobs run
+# 10-25x slower; passive waiting is what the training and eval jobs use too. Set before torch is imported.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 def clips_for_benchmark(corpus: str, n: int, frames: int) -> tuple[list[np.ndarray], str]:
@@ -70,6 +75,8 @@ def main(argv=None) -> int:
         "checkpoint": source,
         "data": data,
         "threads": args.threads,
+        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
+        "load_average_1min": os.getloadavg()[0],
         "batch": args.batch,
         "frames_per_clip": frames,
         "encode_frames_per_s": n_frames / enc,
