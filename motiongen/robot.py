@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from motiongen.errors import MotionGenError
-from motiongen.skeleton import KEYPOINT_NAMES, NUM_KEYPOINTS, SEGMENT_INDEX
+from motiongen.skeleton import KEYPOINT_NAMES, SEGMENT_INDEX
 
 NUM_JOINTS = 29
 ROOT_BODY = "pelvis"

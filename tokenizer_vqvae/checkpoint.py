@@ -4,9 +4,6 @@ mid-save never leaves a half-written checkpoint. Nothing is ever pickled."""
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import torch
@@ -16,23 +13,7 @@ from motiongen.errors import MotionGenError
 MODEL_TYPE = "motiongen-vqvae"
 
 
-def _write_atomic_dir(path: Path, write_fn) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
-    try:
-        write_fn(tmp)
-        if path.exists():
-            old = path.with_name(f".{path.name}.old-{os.getpid()}")
-            shutil.rmtree(old, ignore_errors=True)
-            path.rename(old)
-            tmp.rename(path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(path)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return path
+from motiongen.io import write_atomic_dir as _write_atomic_dir  # noqa: E402  (shared atomic folder write)
 
 
 # Quantizer buffers needed only to continue EMA training; an inference checkpoint may leave them out.

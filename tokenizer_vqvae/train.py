@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
 import sys
 import time
 from dataclasses import asdict, fields
@@ -88,13 +87,7 @@ def load_config(path) -> dict:
     return {"model": model.to_dict(), "loss": asdict(LossWeights(**(raw.get("loss") or {}))), "train": train}
 
 
-def git_commit() -> str:
-    try:
-        root = Path(__file__).resolve().parents[1]
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except Exception:
-        return "unknown"
+from motiongen.io import git_commit  # noqa: E402  (shared)
 
 
 def lr_at(step: int, t: dict) -> float:

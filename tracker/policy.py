@@ -8,10 +8,6 @@ Everything is written to a temporary folder and renamed into place; loading neve
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -23,12 +19,7 @@ from motiongen.errors import MotionGenError
 CKPT_PREFIX = "ckpt_"
 
 
-def git_commit() -> str | None:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=Path(__file__).resolve().parent).stdout.strip()
-    except Exception:
-        return None
+from motiongen.io import git_commit, write_atomic_dir  # noqa: E402  (shared)
 
 
 def _flatten_optimizer(opt_state: dict):
@@ -51,9 +42,8 @@ def save_checkpoint(path, config: dict, actor: torch.nn.Module, critic: torch.nn
                     optimizer: torch.optim.Optimizer | None = None, trainer_state: dict | None = None,
                     manifest: dict | None = None) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".tmp_" + path.name, dir=path.parent))
-    try:
+
+    def write(tmp: Path):
         tensors = {f"actor.{k}": v.detach().cpu().contiguous() for k, v in actor.state_dict().items()}
         if critic is not None:
             tensors.update({f"critic.{k}": v.detach().cpu().contiguous() for k, v in critic.state_dict().items()})
@@ -67,16 +57,8 @@ def save_checkpoint(path, config: dict, actor: torch.nn.Module, critic: torch.nn
             (tmp / "trainer_state.json").write_text(json.dumps(trainer_state, default=_json_default))
         man = {"git_commit": git_commit(), **(manifest or {})}
         (tmp / "MANIFEST.json").write_text(json.dumps(man, indent=1, default=_json_default))
-        if path.exists():
-            old = path.with_name(path.name + ".old")
-            path.rename(old)
-            tmp.rename(path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(path)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return path
+
+    return write_atomic_dir(path, write)
 
 
 def _json_default(o):

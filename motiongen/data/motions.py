@@ -160,7 +160,7 @@ class Script:
         self.add_upper("right_shoulder_pitch", amp * np.sin(phase))
 
     def build(self) -> Segment:
-        st, T = self.state, self.T
+        st = self.state
         c, s = np.cos(st.yaw), np.sin(st.yaw)
         Rz = np.array([[c, -s], [s, c]])
         pelvis = self.pelvis.copy()
@@ -637,7 +637,6 @@ def cat_kick(rng, rest, state, short):
     sc = Script(rest, state, dur)
     t = sc.t
     _one_leg(sc, i, 0.1, sc.duration - 0.1, shift)
-    y = SIGN[side] * rest.half_width
     reach, height = rng.uniform(0.25, 0.4), rng.uniform(0.15, 0.3)
     w = bump(t, t0, t0 + kick)
     sc.feet[:, i, 0] += reach * w
@@ -703,7 +702,6 @@ def _jump(rng, rest, state, short, forward: bool):
         sc.feet[:, :, 0] = np.where((t > takeoff)[:, None], moved[:, None], sc.feet[:, :, 0])
         sc.contact[fl] = False
         x_off += dist
-        arm = bump(t, c0, touchdown + 0.2)
         for s2 in SIDES:
             sc.add_upper(f"{s2}_shoulder_pitch", 0.5 * bump(t, c0, takeoff) - 0.9 * bump(t, takeoff - 0.1, touchdown + 0.1))
     sc.pelvis[:, 0] = smooth_series(sc.pelvis[:, 0], 1.0) if forward else sc.pelvis[:, 0]
