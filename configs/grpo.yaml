@@ -29,7 +29,7 @@ constrained_sampling: true        # sample only well-formed motion (motiongen.lm
 top_k: null
 beta: 0.04                          # KL to the reference model (> 0 so KL is measured and logged)
 num_iterations: 1
-learning_rate: 5.0e-6
+learning_rate: 3.0e-5
 lr_scheduler_type: constant_with_warmup
 warmup_steps: 5
 scale_rewards: group
@@ -43,5 +43,5 @@ lora_r: 16
 lora_alpha: 32
 use_cpu: true                       # multi-GPU: false, with bf16: true and an accelerate/DeepSpeed config
 bf16: false
-num_threads: 2
+num_threads: 1                      # 1 beats 2 on a shared 2-core CPU; raise on an idle machine
 report_to: [tensorboard]
