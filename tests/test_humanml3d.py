@@ -171,3 +171,21 @@ def test_missing_folders(tmp_path):
     with pytest.raises(MotionGenError, match="texts"):
         import_humanml3d(tmp_path / "h3d", tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_cli_import_humanml3d(tmp_path):
+    import subprocess
+    import sys
+
+    root = tmp_path / "h3d"
+    standard_fixture(root)
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "motiongen.cli", "data", "import-humanml3d", "--root", str(root),
+                        "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    from motiongen.data.schema import load_corpus
+    dd = load_corpus(out)
+    assert len(dd["train"]) > 0 and dd["train"][0]["keypoints"].shape[1:] == (15, 3)
+    r = subprocess.run([sys.executable, "-m", "motiongen.cli", "data", "import-humanml3d", "--root",
+                        str(tmp_path / "nope"), "--out", str(tmp_path / "o2")], capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and not (tmp_path / "o2").exists()
