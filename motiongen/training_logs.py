@@ -88,6 +88,14 @@ def checkpoint_before(output_dir: str | Path, step: int | None) -> Path | None:
     return ckpts[-1][1] if ckpts else None
 
 
+def _running_mean(v: np.ndarray, k: int) -> np.ndarray:
+    """Centred moving average whose window shrinks at the ends (no zero-padding dips at the edges)."""
+    c = np.concatenate([[0.0], np.cumsum(v)])
+    i = np.arange(len(v))
+    lo, hi = np.clip(i - k // 2, 0, len(v)), np.clip(i + k - k // 2, 0, len(v))
+    return (c[hi] - c[lo]) / (hi - lo)
+
+
 def plot_curves(rows: list[dict], keys: list[str], out: str | Path, title: str = "", mark_step: int | None = None) -> Path:
     import matplotlib
 
@@ -103,8 +111,7 @@ def plot_curves(rows: list[dict], keys: list[str], out: str | Path, title: str =
         s, v = series(rows, key)
         ax.plot(s, v, lw=0.8, alpha=0.5)
         if len(v) >= 5:
-            k = max(len(v) // 20, 1)
-            ax.plot(s, np.convolve(v, np.ones(k) / k, mode="same"), lw=1.6)
+            ax.plot(s, _running_mean(v, max(len(v) // 20, 1)), lw=1.6)
         if mark_step is not None:
             ax.axvline(mark_step, color="r", ls="--", lw=1)
         ax.set_title(key, fontsize=9)
