@@ -72,8 +72,10 @@ def main(argv=None):
     p.add_argument("--max-clips", type=int, default=0, help="0 = all clips of the split")
     p.add_argument("--compositions", type=int, default=150, help="composition texts to check (0 = none)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--temperature", type=float, default=1.0)
-    p.add_argument("--top-k", type=int)
+    p.add_argument("--temperature", type=float, help="default: the checkpoint's (motiongen.json)")
+    p.add_argument("--top-k", type=int, help="default: the checkpoint's; 0 = none")
+    p.add_argument("--guidance", type=float, help="default: the checkpoint's; 1 = none")
+    p.add_argument("--plain", action="store_true", help="plain sampling: temperature 1, no top-k, no guidance")
     p.add_argument("--greedy", action="store_true")
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--threads", type=int, default=2)
@@ -111,7 +113,11 @@ def main(argv=None):
     ceiling = judge.predict(vq.decode_batch([test.tokens[i] for i in clips]))
     ceiling_acc = float(np.mean([a == test.categories[i] for a, i in zip(ceiling, clips)]))
 
-    kw = dict(temperature=args.temperature, top_k=args.top_k, greedy=args.greedy)
+    if args.plain:
+        args.temperature, args.top_k, args.guidance = 1.0, 0, 1.0
+    kw = dict(temperature=args.temperature, top_k=args.top_k, greedy=args.greedy, guidance=args.guidance)
+    used = gen.sampling_defaults()
+    used.update({k: v for k, v in kw.items() if v is not None and k != "greedy"})
     preds, lengths = [], []
     t_gen = time.time()
     for s in tqdm(range(0, len(texts), args.batch_size), desc="generate", leave=False):
@@ -157,7 +163,7 @@ def main(argv=None):
         "top_confusions": dict(sorted(confusions.items(), key=lambda kv: -kv[1])[:10]),
         "mean_generated_frames": float(np.mean(lengths)),
         "compositions": comp,
-        "sampling": {"temperature": args.temperature, "top_k": args.top_k, "greedy": args.greedy, "seed": args.seed},
+        "sampling": {**used, "greedy": args.greedy, "seed": args.seed},
         "judge": "1-NN over VQ-decoded single-category train motions (descriptor in eval/lm_category_check.py)",
         "generation_s": round(gen_s, 1), "total_s": round(time.time() - t0, 1),
     }

@@ -156,10 +156,27 @@ class MotionGenerator:
             raise MotionGenError(f"top-p must be in (0, 1], got {top_p}")
 
     # ------------------------------------------------------------------ API
-    def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float = 1.0,
-                     top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None) -> list[np.ndarray]:
-        """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting)."""
+    def sampling_defaults(self) -> dict:
+        """The checkpoint's recommended sampling (motiongen.json "generation"): used for every argument left
+        at None. Plain sampling is temperature=1, top_k=None, top_p=None, guidance=1."""
+        d = {"temperature": 1.0, "top_k": None, "top_p": None, "guidance": 1.0}
+        d.update({k: v for k, v in (self.meta.get("generation") or {}).items() if k in d})
+        return d
+
+    def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
+                     top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
+                     guidance: float | None = None) -> list[np.ndarray]:
+        """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
+        guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
+        same pose slot under a content-free text (`<|unk|>`), see MotionSampler.sample."""
+        dflt = self.sampling_defaults()
+        temperature = dflt["temperature"] if temperature is None else temperature
+        top_k = dflt["top_k"] if top_k is None else (None if int(top_k) == 0 else top_k)
+        top_p = dflt["top_p"] if top_p is None else (None if float(top_p) == 1.0 else top_p)
+        guidance = float(dflt["guidance"] or 1.0) if guidance is None else float(guidance)
         self._check_sampling(temperature, top_k, top_p)
+        if not np.isfinite(guidance) or guidance < 0:
+            raise MotionGenError(f"guidance must be >= 0, got {guidance}")
         max_steps, min_steps = self._limits(max_steps, min_steps)
         if isinstance(texts, str):
             texts = [texts]
@@ -174,24 +191,32 @@ class MotionGenerator:
         from motiongen.lm.prompt import check_text
 
         prompts = [self.encoder.prompt_ids(check_text(t), pc) for t, pc in zip(texts, pose_codes)]
+        uncond = None
+        if guidance != 1.0:
+            v = self.vocab
+            uncond = [[v.unk_id, v.pose_id] + [v.token_id(p, int(c)) for p, c in enumerate(pc)] + [v.motion_id]
+                      for pc in pose_codes]
         return self.sampler.sample(prompts, max_steps=max_steps, min_steps=min_steps, temperature=temperature,
-                                   top_k=top_k, top_p=top_p, greedy=greedy, seed=seed)
+                                   top_k=top_k, top_p=top_p, greedy=greedy, seed=seed, uncond_prompts=uncond,
+                                   guidance=guidance)
 
-    def generate_batch(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float = 1.0,
+    def generate_batch(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                        top_k=None, top_p=None, greedy: bool = False, return_tokens: bool = False,
-                       max_steps=None, min_steps=None):
+                       max_steps=None, min_steps=None, guidance: float | None = None):
         """Single-step texts (no splitting) -> list of (4 L_i, 15, 3) float32 motions.
 
         Frame: the VQ-VAE's canonical frame, i.e. frame 0's pelvis at x = y = 0 facing +x -- which is also the
         canonical frame of the start pose (`motiongen.geometry.canonicalize(start_pose[None])[0][0]`), since
         each motion is placed where its start pose stands and then expressed relative to it. Start poses
         default to the stand pose. With return_tokens, returns (motions, list of (L_i, 5) codes)."""
-        codes = self.sample_codes(texts, start_poses, seed, temperature, top_k, top_p, greedy, max_steps, min_steps)
+        codes = self.sample_codes(texts, start_poses, seed, temperature, top_k, top_p, greedy, max_steps, min_steps,
+                                  guidance)
         motions = self.vq.decode_batch(codes) if codes else []
         return (motions, codes) if return_tokens else motions
 
-    def generate(self, text: str, start_pose=None, seed: int = 0, temperature: float = 1.0, top_k=None,
-                 top_p=None, greedy: bool = False, max_steps=None, min_steps=None) -> GenerationResult:
+    def generate(self, text: str, start_pose=None, seed: int = 0, temperature: float | None = None, top_k=None,
+                 top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
+                 guidance: float | None = None) -> GenerationResult:
         """A possibly multi-step command -> one world-frame motion (see the module docstring)."""
         from motiongen.geometry import apply_placement, placement_of
         from motiongen.lm.prompt import check_text, split_command
@@ -213,7 +238,7 @@ class MotionGenerator:
         for k, step_text in enumerate(steps):
             codes = self.sample_codes([step_text], [pose], seed=seed + 1000003 * k, temperature=temperature,
                                       top_k=top_k, top_p=top_p, greedy=greedy, max_steps=max_steps,
-                                      min_steps=min_steps)[0]
+                                      min_steps=min_steps, guidance=guidance)[0]
             canon = self.vq.decode(codes)
             world = apply_placement(canon, placement_of(pose[None]))
             pieces.append(world)
@@ -237,9 +262,13 @@ def add_arguments(parser):
     parser.add_argument("--start-pose", metavar="NPZ", help="start from the last frame of this file's keypoints "
                         "(default: the G1 stand pose at the origin facing +x)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same motion); default 0")
-    parser.add_argument("--temperature", type=float, default=1.0, help="sampling temperature (default 1.0)")
-    parser.add_argument("--top-k", type=int, help="sample only among the k most likely tokens")
-    parser.add_argument("--top-p", type=float, help="nucleus sampling: smallest token set with this probability")
+    parser.add_argument("--temperature", type=float, help="sampling temperature (default: the checkpoint's, 1.0)")
+    parser.add_argument("--top-k", type=int, help="sample only among the k most likely tokens (default: the "
+                        "checkpoint's; 0 = no limit)")
+    parser.add_argument("--top-p", type=float, help="nucleus sampling: smallest token set with this probability "
+                        "(default: the checkpoint's; 1 = off)")
+    parser.add_argument("--guidance", type=float, help="contrast with a content-free prompt: logits_u + g (logits_c"
+                        " - logits_u); 1 = off (default: the checkpoint's)")
     parser.add_argument("--greedy", action="store_true", help="always take the most likely token")
     parser.add_argument("--max-steps", type=int, help="at most this many 4-frame steps per command step")
     parser.add_argument("--threads", type=int, default=1,
@@ -263,7 +292,7 @@ def run(args):
                                  + ", ".join(unknown))
     start = load_start_pose(args.start_pose) if args.start_pose else None
     res = gen.generate(args.text, start_pose=start, seed=args.seed, temperature=args.temperature, top_k=args.top_k,
-                       top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps)
+                       top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps, guidance=args.guidance)
     res.save_npz(args.out)
     secs = len(res.keypoints) / FPS
     print(f"wrote {args.out}: {len(res.keypoints)} frames ({secs:.1f} s) in {len(res.texts)} step(s): "

@@ -139,3 +139,14 @@ def test_api_errors(gen):
         gen.generate_batch(["squat", "bow"], start_poses=[gen._stand()])
     with pytest.raises(MotionGenError, match="NaN"):
         gen.generate("squat", start_pose=np.full((15, 3), np.nan))
+
+
+def test_sampling_defaults_and_guidance(gen, tiny, tmp_path):
+    assert gen.sampling_defaults()["guidance"] >= 1.0
+    a = gen.generate_batch(["squat"], seed=2, guidance=2.0, top_k=5, return_tokens=True)[1][0]
+    b = gen.generate_batch(["squat"], seed=2, guidance=2.0, top_k=5, return_tokens=True)[1][0]
+    assert np.array_equal(a, b)
+    assert main(["generate", "squat", "--model", str(tiny[1]), "--out", str(tmp_path / "g.npz"), "--guidance", "1.5",
+                 "--top-k", "0", "--top-p", "1"]) == 0
+    with pytest.raises(MotionGenError, match="guidance"):
+        gen.generate("squat", guidance=-1)

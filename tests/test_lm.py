@@ -300,3 +300,20 @@ def test_init_from_local_checkpoints(tiny_corpus, tmp_path):
 
         gen = MotionGenerator(model, tok, vocab, meta, __import__("tokenizer_vqvae").MotionVQVAE.from_pretrained(vq_dir))
         assert gen.generate_batch(["squat"], max_steps=3)[0].shape[1:] == (15, 3)
+
+
+def test_sampler_guidance(tok, vocab, tiny_model):
+    s = MotionSampler(tiny_model, vocab)
+    enc = PromptEncoder(tok, vocab)
+    prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS[:3]]
+    uncond = [[vocab.unk_id] + p[-7:] for p in prompts]  # same pose slot, content-free text
+    plain = s.sample(prompts, 6, seed=4)
+    assert all(np.array_equal(a, b) for a, b in zip(plain, s.sample(prompts, 6, seed=4, uncond_prompts=uncond,
+                                                                      guidance=1.0)))
+    g = s.sample(prompts, 6, seed=4, uncond_prompts=uncond, guidance=2.5)
+    assert all(np.array_equal(a, b) for a, b in zip(g, s.sample(prompts, 6, seed=4, uncond_prompts=uncond,
+                                                                  guidance=2.5)))
+    assert all(1 <= len(c) <= 6 and c.max() < K for c in g)
+    # guidance 0 samples from the unconditional prompt alone
+    g0 = s.sample(prompts, 6, greedy=True, uncond_prompts=uncond, guidance=0.0)
+    assert all(np.array_equal(a, b) for a, b in zip(g0, s.sample(uncond, 6, greedy=True)))

@@ -163,22 +163,34 @@ class MotionSampler:
             self.fast = None
 
     def sample(self, prompts: list[list[int]], max_steps: int, min_steps: int = 1, temperature: float = 1.0,
-               top_k: int | None = None, top_p: float | None = None, greedy: bool = False, seed: int = 0):
+               top_k: int | None = None, top_p: float | None = None, greedy: bool = False, seed: int = 0,
+               uncond_prompts: list[list[int]] | None = None, guidance: float = 1.0):
+        """`guidance` > 1 with `uncond_prompts` (one per prompt, e.g. the same pose slot with a content-free
+        text) samples from logits_u + guidance * (logits_c - logits_u) (classifier-free-style guidance): both
+        prompts are run side by side and fed the same sampled tokens."""
         prev = torch.get_num_threads()
         if self.threads is not None and self.threads != prev:
             torch.set_num_threads(self.threads)
         try:
-            return self._sample(prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed)
+            if uncond_prompts is None or guidance == 1.0:
+                uncond_prompts = None
+            elif len(uncond_prompts) != len(prompts):
+                raise ValueError("one unconditional prompt per prompt")
+            return self._sample(prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed,
+                                uncond_prompts, float(guidance))
         finally:
             if torch.get_num_threads() != prev:
                 torch.set_num_threads(prev)
 
     @torch.inference_mode()
-    def _sample(self, prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed):
+    def _sample(self, prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed, uncond=None,
+                guidance=1.0):
         v = self.vocab
         B = len(prompts)
         K = v.code_num
-        lens = torch.tensor([len(p) for p in prompts])
+        rows = list(prompts) + list(uncond or [])  # guided: conditional rows, then their unconditional twins
+        R = len(rows)
+        lens = torch.tensor([len(p) for p in rows])
         P = int(lens.max())
         runner = self.fast or _HFStep(self.model)
         room = (runner.max_pos - P - 1) // NUM_PARTS  # whole steps that still fit the context
@@ -196,9 +208,9 @@ class MotionSampler:
         if not greedy:
             u = torch.rand((max_steps * NUM_PARTS, B, K + 1), generator=gen).clamp_(min=1e-20, max=1 - 1e-7)
             noise = -torch.log(-torch.log(u))
-        ids = torch.full((B, P), v.pad_id, dtype=torch.long)
-        valid = torch.zeros((B, P + n_new), dtype=torch.bool)
-        for b, p in enumerate(prompts):  # left padding: every prompt ends at column P - 1
+        ids = torch.full((R, P), v.pad_id, dtype=torch.long)
+        valid = torch.zeros((R, P + n_new), dtype=torch.bool)
+        for b, p in enumerate(rows):  # left padding: every prompt ends at column P - 1
             ids[b, P - len(p):] = torch.tensor(p)
             valid[b, P - len(p):] = True
         pos = (valid[:, :P].long().cumsum(-1) - 1).clamp(min=0)
@@ -210,7 +222,7 @@ class MotionSampler:
 
         # prefill
         if self.fast is not None:
-            cache = self.fast.new_cache(B, P + n_new, dtype)
+            cache = self.fast.new_cache(R, P + n_new, dtype)
             mask = None
             if padded:
                 causal = torch.ones(P, P, dtype=torch.bool).tril()
@@ -234,6 +246,8 @@ class MotionSampler:
             if may_end:
                 logits = torch.cat([logits, (h @ end_w)[:, None]], -1)
             logits = logits.float()
+            if uncond is not None:
+                logits = logits[B:] + guidance * (logits[:B] - logits[B:])
             if greedy:
                 choice = logits.argmax(-1)
             else:
@@ -249,7 +263,9 @@ class MotionSampler:
             codes = choice.clamp(max=K - 1)
             out[:, step, part] = codes
             tok = torch.where(done, torch.full_like(codes, v.end_id), v.motion_offset + part * K + codes)
-            valid[:, col] = ~done
+            if uncond is not None:
+                tok = torch.cat([tok, tok])
+            valid[:, col] = ~done.repeat(R // B)
             if self.fast is not None:
                 mask = valid[:, None, None, :col + 1] if padded or (step >= min_steps and bool(done.any())) else None
                 if mask is not None:
