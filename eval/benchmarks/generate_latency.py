@@ -30,6 +30,8 @@ def main(argv=None):
     p.add_argument("--runs", type=int, default=20)
     p.add_argument("--steps", type=int, default=20, help="4-frame steps per motion (20 = 4 s at 20 fps)")
     p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--plain", action="store_true", help="plain sampling (no top-k, no guidance) instead of the "
+                   "checkpoint's defaults")
     args = p.parse_args(argv)
 
     import torch
@@ -40,6 +42,10 @@ def main(argv=None):
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae, sampler_threads=args.sampler_threads)
     text = "wave your right hand"
     kw = dict(min_steps=args.steps, max_steps=args.steps)  # a fixed length, so every run does the same work
+    if args.plain:
+        kw.update(temperature=1.0, top_k=0, guidance=1.0)
+    sampling = gen.sampling_defaults()
+    sampling.update({k: v for k, v in kw.items() if k in sampling})
 
     for s in range(3):
         gen.generate(text, seed=s, **kw)
@@ -79,6 +85,7 @@ def main(argv=None):
         "model": str(args.model),
         "model_params": n_params,
         "fast_kv_path": gen.sampler.fast is not None,
+        "sampling": sampling,
         "threads": args.threads,
         "sampler_threads": args.sampler_threads,
         "cpu": platform.processor() or platform.machine(),
