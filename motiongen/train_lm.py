@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -88,13 +87,7 @@ def load_config(path) -> dict:
     return {"model": {**DEFAULT_MODEL, **(raw.get("model") or {})}, "train": {**DEFAULT_TRAIN, **(raw.get("train") or {})}}
 
 
-def git_commit() -> str:
-    try:
-        root = Path(__file__).resolve().parents[1]
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except Exception:
-        return "unknown"
+from motiongen.io import git_commit  # noqa: E402  (shared)
 
 
 def lr_at(step: int, t: dict, time_progress: float = 0.0) -> float:

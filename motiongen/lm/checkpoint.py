@@ -12,9 +12,6 @@ Everything is written to a temporary sibling folder and renamed into place.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 from motiongen.errors import MotionGenError
@@ -32,24 +29,7 @@ def quiet_transformers():
     logging.disable_progress_bar()
 
 
-def write_atomic_dir(path, write_fn) -> Path:
-    """Call write_fn(tmp_folder), then swap the folder into `path` (old one removed after the rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent))
-    try:
-        write_fn(tmp)
-        if path.exists():
-            old = path.with_name(f".{path.name}.old-{os.getpid()}")
-            shutil.rmtree(old, ignore_errors=True)
-            path.rename(old)
-            tmp.rename(path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(path)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return path
+from motiongen.io import write_atomic_dir  # noqa: E402,F401  (shared; re-exported for callers)
 
 
 def portable_path(p) -> str:
