@@ -115,13 +115,7 @@ def build_sim_spec(sim_dt: float) -> mujoco.MjSpec:
     return spec
 
 
-def quat_to_mat(q):
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+from motiongen.robot import _quat_to_mat as quat_to_mat  # noqa: E402  (one implementation, in the robot module)
 
 
 def yaw_of(q):
