@@ -185,6 +185,7 @@ def build_trainer(cfg: dict, output_dir: Path):
         num_iterations=int(cfg.get("num_iterations", 1)),
         reward_weights=suite.reward_weights(),
         scale_rewards=cfg.get("scale_rewards", "group"),
+        multi_objective_aggregation=cfg.get("multi_objective_aggregation", "sum_then_normalize"),
         loss_type=cfg.get("loss_type", "dapo"),
         logging_steps=1,
         save_steps=int(cfg["save_steps"]),

@@ -11,7 +11,7 @@ grpo:
   overrides:
     max_steps: 30
     save_steps: 10
-    corpus: /work/data/corpus
+    corpus: data/corpus
   note: "30 GRPO steps per run from the SFT model (the paper trains far longer); measured wall time per run is in the table JSON (train_s)"
 runs:
   # plain smooth reward R_smooth = -s (paper eq. 5)
@@ -27,7 +27,7 @@ runs:
   - {w_sft: 1.5, smooth_variant: normalized}
 eval:
   evaluator: checkpoints/evaluator
-  corpus: /work/data/corpus
+  corpus: data/corpus
   base_model: checkpoints/lm-base   # the SFT model the runs start from (a reference row); null to skip
   repeats: 5                        # repetitions per run (Table 1 uses 20); the table says how many
   max_clips: null                   # all 640 test clips

@@ -9,7 +9,7 @@ model:
   embed_scale: 10.0      # embeddings are unit vectors times this (distances in [0, 20])
   init_temperature: 0.07 # InfoNCE temperature at the start (learned)
 train:
-  corpus: /work/data/corpus
+  corpus: data/corpus
   output_dir: checkpoints/evaluator   # the shipped checkpoint (best val epoch)
   work_dir: runs/evaluator            # MiniLM cache + resume state (not committed)
   seed: 0

@@ -8,7 +8,7 @@ model:
   embed_scale: 10.0
   init_temperature: 0.07
 train:
-  corpus: /work/data/corpus
+  corpus: data/corpus
   output_dir: runs/evaluator_tiny
   work_dir: runs/evaluator_tiny_work
   seed: 0

@@ -33,6 +33,9 @@ learning_rate: 3.0e-5
 lr_scheduler_type: constant_with_warmup
 warmup_steps: 5
 scale_rewards: group
+# sum_then_normalize (TRL default): advantage of the weighted sum, so the component with the largest spread
+# (R_SFT here) decides the ranking; normalize_then_sum: each component standardised within its group first
+multi_objective_aggregation: sum_then_normalize
 loss_type: dapo
 max_steps: 150
 save_steps: 10

@@ -7,7 +7,7 @@ model:
   n_positions: 320     # 30 text + 7 pose/marker + 250 motion (50 steps = 200 frames) + end
   dropout: 0.1
 train:
-  corpus: /work/data/corpus
+  corpus: data/corpus
   vqvae_dir: checkpoints/vqvae
   cache_dir: runs/lm_cache
   output_dir: runs/lm-base

@@ -9,7 +9,7 @@ model:
   dropout: 0.1
   init_from: checkpoints/lm-base
 train:
-  corpus: /work/data/corpus
+  corpus: data/corpus
   vqvae_dir: checkpoints/vqvae
   cache_dir: runs/lm_cache
   output_dir: runs/lm-pose-sft

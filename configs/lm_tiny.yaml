@@ -6,7 +6,7 @@ model:
   n_positions: 320
   dropout: 0.0
 train:
-  corpus: /work/data/corpus
+  corpus: data/corpus
   vqvae_dir: checkpoints/vqvae
   cache_dir: runs/lm_cache
   output_dir: runs/lm_tiny

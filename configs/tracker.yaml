@@ -1,7 +1,7 @@
 # PPO motion tracker for the G1 (motiongen train-tracker --config configs/tracker.yaml).
 # Keys not given here take the defaults in tracker/train.py (DEFAULT_CONFIG) and tracker/env.py (DEFAULT_ENV_CONFIG).
 seed: 0
-corpus: /work/data/corpus
+corpus: data/corpus
 split: train
 max_clips: null
 run_dir: runs/tracker

@@ -16,7 +16,7 @@ loss:
   bone: 4.0            # L1 on the six checked bone lengths (x pos_scale); 1.0 for steps 0-1750 of the shipped run
   pos_scale: 10.0
 train:
-  corpus: /work/data/corpus
+  corpus: data/corpus
   output_dir: runs/vqvae
   seed: 0
   window: 64

@@ -16,7 +16,7 @@ loss:
   bone: 1.0
   pos_scale: 10.0
 train:
-  corpus: /work/data/corpus
+  corpus: data/corpus
   output_dir: runs/vqvae_tiny
   seed: 0
   window: 32

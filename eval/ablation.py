@@ -184,7 +184,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(int(e.get("threads", 1)))
     t1 = time.time()
     ev = Evaluator.from_pretrained(_resolve(e.get("evaluator", "checkpoints/evaluator")))
-    data = load_eval_data(e.get("corpus", "/work/data/corpus"), ev, e.get("max_clips"), not args.no_progress)
+    data = load_eval_data(e.get("corpus", "data/corpus"), ev, e.get("max_clips"), not args.no_progress)
     repeats, seed = int(e.get("repeats", 5)), int(e.get("seed", 0))
     real = real_reference(ev, data["test"], repeats=repeats, seed=seed, reference_emb=data["reference_emb"])
     rows = [{"name": "Real", "metrics": _flat_to_metrics(real)}]

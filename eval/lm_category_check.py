@@ -65,7 +65,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
     p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
-    p.add_argument("--corpus", default="/work/data/corpus")
+    p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
     p.add_argument("--split", default="test")
     p.add_argument("--texts-per-clip", type=int, default=0, help="0 = all texts of every clip")

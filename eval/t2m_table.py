@@ -246,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="generator checkpoint folders (none: only the Real row, i.e. the evaluator's own quality)")
     p.add_argument("--names", nargs="+", help="row names (default: folder names)")
     p.add_argument("--evaluator", default="checkpoints/evaluator", help="evaluator checkpoint folder")
-    p.add_argument("--corpus", default="/work/data/corpus", help="corpus folder (its test split is used)")
+    p.add_argument("--corpus", default="data/corpus", help="corpus folder (its test split is used)")
     p.add_argument("--out", default="eval/results/table1", help="output stem (.md/.csv/.json/.png)")
     p.add_argument("--repeats", type=int, default=20, help="repetitions (default 20, as the field)")
     p.add_argument("--mm-texts", type=int, default=100, help="texts for MultiModality")

@@ -50,7 +50,7 @@ def format_table(tables: dict) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--corpus", default="/work/data/corpus")
+    p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--split", default="test")
     p.add_argument("--policy", default=None, help="tracker checkpoint or run folder (omit: replay baseline only)")
     p.add_argument("--config", default="configs/tracker.yaml", help="env config for the replay baseline without a policy")

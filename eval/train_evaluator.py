@@ -36,7 +36,7 @@ from motiongen.errors import MotionGenError
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 DEFAULT_TRAIN = {
-    "corpus": "/work/data/corpus",
+    "corpus": "data/corpus",
     "output_dir": "checkpoints/evaluator",
     "work_dir": "runs/evaluator",
     "seed": 0,

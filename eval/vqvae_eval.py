@@ -6,7 +6,7 @@ checkpoint's MANIFEST.json):
 - codebook usage (fraction of codes used) and perplexity per part, on the training split;
 - invariance: tokens of every test clip moved by (+3 m, -2 m) and turned 90 degrees about z are identical.
 
-    python eval/vqvae_eval.py --checkpoint checkpoints/vqvae --corpus /work/data/corpus [--manifest]
+    python eval/vqvae_eval.py --checkpoint checkpoints/vqvae --corpus data/corpus [--manifest]
 """
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, prog
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", default="checkpoints/vqvae")
-    p.add_argument("--corpus", default="/work/data/corpus")
+    p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--split", default="test")
     p.add_argument("--train-limit", type=int, default=None, help="use only the first N training clips for usage")
     p.add_argument("--threads", type=int, default=2)

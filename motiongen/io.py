@@ -32,6 +32,21 @@ def write_atomic_dir(path, write_fn) -> Path:
     return path
 
 
+def write_atomic_file(path, text: str) -> Path:
+    """Write `text` to a temp file beside `path`, then rename it over `path` (readers see old or new, never half)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
 def git_commit() -> str:
     """HEAD of the repository this package runs from ("unknown" outside a git checkout)."""
     try:

@@ -25,7 +25,7 @@ import torch
 from motiongen.errors import MotionGenError
 
 DEFAULT_TRAIN = {
-    "corpus": "/work/data/corpus",
+    "corpus": "data/corpus",
     "vqvae_dir": "checkpoints/vqvae",
     "cache_dir": "runs/lm_cache",
     "output_dir": "runs/lm-base",
@@ -219,12 +219,20 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
                 "pose_conditioning": bool(t["pose_conditioning"]), "stand_pose": stand.round(6).tolist(),
                 "stand_pose_tokens": [int(c) for c in stand_tokens], "fps": 20, "frames_per_step": 4,
                 "prompt_format": "<text> <|pose|> <to_a> <ll_b> <rl_c> <la_d> <ra_e> <|motion|>",
-                # recommended sampling, chosen on a 200-text subset of the test split (eval/lm_category_check.py)
-                "generation": {"temperature": 1.0, "top_k": 10, "top_p": None, "guidance": 2.0}}
+                # plain sampling until `python eval/select_sampling.py --model DIR --write` picks top-k and
+                # guidance on the val split
+                "generation": {"temperature": 1.0, "top_k": None, "top_p": None, "guidance": 1.0}}
+
+    init_from = cfg["model"].get("init_from")
+    init_manifest = None
+    if init_from and (Path(init_from) / "MANIFEST.json").is_file():
+        # the model this run starts from: keep its history, since `init_from` may later be overwritten
+        init_manifest = json.loads((Path(init_from) / "MANIFEST.json").read_text())
 
     def manifest(metrics):
         return {"command": command, "config": cfg, "seed": t["seed"], "git_commit": git_commit(), "step": step,
-                "metrics": {"val": metrics}, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+                "metrics": {"val": metrics}, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                **({"init_from_manifest": init_manifest} if init_manifest else {})}
 
     def save(path, metrics, with_state: bool):
         if not accelerator.is_main_process:

@@ -150,3 +150,23 @@ def test_sampling_defaults_and_guidance(gen, tiny, tmp_path):
                  "--top-k", "0", "--top-p", "1"]) == 0
     with pytest.raises(MotionGenError, match="guidance"):
         gen.generate("squat", guidance=-1)
+
+
+def test_select_sampling_picks_best_on_val_and_writes_it(tiny, tiny_corpus, tmp_path):
+    import json
+    import shutil
+
+    from eval.select_sampling import main as select
+
+    model = tmp_path / "lm"
+    shutil.copytree(tiny[1], model)
+    res = select(["--model", str(model), "--corpus", str(tiny_corpus), "--cache-dir", str(tmp_path / "cache"),
+                  "--top-k", "0", "3", "--guidance", "1", "2", "--write"])
+    assert res["split"] == "val" and len(res["grid"]) == 4
+    best = max(r["category_match"] for r in res["grid"])
+    assert res["chosen_val_category_match"] == best
+    written = json.loads((model / "motiongen.json").read_text())["generation"]
+    assert written == res["chosen"]
+    assert written["top_k"] in (None, 3) and written["guidance"] in (1.0, 2.0)
+    # the copy was changed, the shared fixture folder was not
+    assert "generation_selected_by" not in json.loads((tiny[1] / "motiongen.json").read_text())

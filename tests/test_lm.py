@@ -214,6 +214,21 @@ def test_sampler_hf_fallback_agrees(tok, vocab, tiny_model):
         assert np.array_equal(x, y)
 
 
+def test_sampler_dropping_finished_rows_keeps_samples(tok, vocab, tiny_model):
+    # the fast path drops finished rows from the batch; the fallback keeps them: same samples either way
+    fast = MotionSampler(tiny_model, vocab)
+    slow = MotionSampler(tiny_model, vocab)
+    slow.fast = None
+    enc = PromptEncoder(tok, vocab)
+    prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS[:4]] * 3
+    uncond = [enc.prompt_ids("", [0, 1, 2, 3, 4])] * len(prompts)
+    for kw in ({}, {"uncond_prompts": uncond, "guidance": 2.0, "top_k": 20}):
+        a = fast.sample(prompts, 12, temperature=1.5, seed=4, **kw)
+        b = slow.sample(prompts, 12, temperature=1.5, seed=4, **kw)
+        assert len({len(c) for c in a}) >= 3  # rows really finish at different steps
+        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
 # ---------------------------------------------------------------------------------------- training
 def test_train_lm_tiny_resumes_and_loads(tiny_corpus, tmp_path):
     from transformers import AutoModelForCausalLM, AutoTokenizer

@@ -28,7 +28,7 @@ from motiongen.errors import MotionGenError
 from motiongen.skeleton import PART_NAMES
 
 DEFAULT_TRAIN = {
-    "corpus": "/work/data/corpus",
+    "corpus": "data/corpus",
     "output_dir": "runs/vqvae",
     "seed": 0,
     "window": 64,

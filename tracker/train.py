@@ -28,7 +28,7 @@ from tracker.vecenv import RslVecEnv
 
 DEFAULT_CONFIG: dict = {
     "seed": 0,
-    "corpus": "/work/data/corpus",
+    "corpus": "data/corpus",
     "split": "train",
     "max_clips": None,
     "run_dir": "runs/tracker",

@@ -37,7 +37,7 @@ def clips_for_benchmark(corpus: str, n: int, frames: int) -> tuple[list[np.ndarr
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", default="checkpoints/vqvae")
-    p.add_argument("--corpus", default="/work/data/corpus")
+    p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--batch", type=int, default=64)
     p.add_argument("--seconds", type=float, default=4.0)

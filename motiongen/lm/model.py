@@ -235,6 +235,11 @@ class MotionSampler:
         out = torch.zeros((B, max_steps, NUM_PARTS), dtype=torch.long)
         length = torch.full((B,), max_steps, dtype=torch.long)
         done = torch.zeros(B, dtype=torch.bool)
+        # Rows still decoding (original indices). Finished rows are dropped from the batch once they are a
+        # quarter of it, so a batch is not paced by its longest motion; the noise is indexed by original row,
+        # so the samples are the same as without dropping.
+        alive = torch.arange(B)
+        compact = self.fast is not None
         col = P
         for t in range(max_steps * NUM_PARTS + 1):
             step, part = divmod(t, NUM_PARTS)
@@ -242,32 +247,42 @@ class MotionSampler:
             must_end = step >= max_steps
             if must_end:
                 break
-            logits = h @ part_w[part].T  # (B, K)
+            n = len(alive)
+            logits = h @ part_w[part].T  # (rows, K)
             if may_end:
                 logits = torch.cat([logits, (h @ end_w)[:, None]], -1)
             logits = logits.float()
             if uncond is not None:
-                logits = logits[B:] + guidance * (logits[:B] - logits[B:])
+                logits = logits[n:] + guidance * (logits[:n] - logits[n:])
             if greedy:
                 choice = logits.argmax(-1)
             else:
                 if temperature != 1.0 or top_k is not None or top_p is not None:
                     logits = _filter_logits(logits, temperature, top_k, top_p)
-                choice = (logits + noise[t, :, :logits.shape[-1]]).argmax(-1)
+                choice = (logits + noise[t, alive, :logits.shape[-1]]).argmax(-1)
             if may_end:
                 ended = choice == K
-                length[ended & ~done] = step
-                done |= ended
+                newly = alive[ended & ~done[alive]]
+                length[newly] = step
+                done[newly] = True
                 if bool(done.all()):
                     break
+                finished = done[alive]
+                if compact and int(finished.sum()) >= max(1, n // 4):
+                    keep = (~finished).nonzero().squeeze(1)
+                    rows_kept = torch.cat([keep, keep + n]) if uncond is not None else keep
+                    alive, choice = alive[keep], choice[keep]
+                    h, valid, next_pos = h[rows_kept], valid[rows_kept], next_pos[rows_kept]
+                    cache = cache[:, :, rows_kept]
+            done_now = done[alive]
             codes = choice.clamp(max=K - 1)
-            out[:, step, part] = codes
-            tok = torch.where(done, torch.full_like(codes, v.end_id), v.motion_offset + part * K + codes)
+            out[alive, step, part] = codes
+            tok = torch.where(done_now, torch.full_like(codes, v.end_id), v.motion_offset + part * K + codes)
             if uncond is not None:
                 tok = torch.cat([tok, tok])
-            valid[:, col] = ~done.repeat(R // B)
+            valid[:, col] = ~done_now.repeat(len(tok) // len(alive))
             if self.fast is not None:
-                mask = valid[:, None, None, :col + 1] if padded or (step >= min_steps and bool(done.any())) else None
+                mask = valid[:, None, None, :col + 1] if padded or bool(done_now.any()) else None
                 if mask is not None:
                     mask = mask.clone()
                     mask[:, :, :, col] = True  # a finished row still attends to itself (no all-masked rows)

@@ -1,0 +1,68 @@
+"""Choose an LM checkpoint's sampling defaults (top-k, classifier-free guidance) on the *validation* split.
+
+    python eval/select_sampling.py --model checkpoints/lm-base [--top-k 0 5 10 20] [--guidance 1 1.5 2 3] [--write]
+
+Every (top-k, guidance) pair runs the category check of eval/lm_category_check.py on the val split (one text
+per single-category clip, same seed for every pair); the pair with the highest category match wins (ties: the
+smaller guidance, then the larger top-k, i.e. the milder change to plain sampling). `--write` stores the winner
+in the checkpoint's motiongen.json ("generation"), which `motiongen generate` uses. The test split is never
+touched, so test-split numbers measured afterwards stay honest. Prints one JSON object (also --out).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
+    p.add_argument("--corpus", default="data/corpus")
+    p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"), help="token cache of the corpus")
+    p.add_argument("--top-k", type=int, nargs="+", default=[0, 5, 10, 20], help="0 = no top-k")
+    p.add_argument("--guidance", type=float, nargs="+", default=[1.0, 1.5, 2.0, 3.0], help="1 = no guidance")
+    p.add_argument("--texts-per-clip", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--write", action="store_true", help="store the winner in MODEL/motiongen.json")
+    p.add_argument("--out", help="also write the JSON here")
+    args = p.parse_args(argv)
+
+    from eval.lm_category_check import main as category_check
+    from motiongen.io import write_atomic_file
+
+    rows = []
+    for k in args.top_k:
+        for g in args.guidance:
+            r = category_check(["--model", args.model, "--corpus", args.corpus, "--cache-dir", args.cache_dir, "--split", "val",
+                                "--texts-per-clip", str(args.texts_per_clip), "--compositions", "0",
+                                "--seed", str(args.seed), "--threads", str(args.threads),
+                                "--temperature", "1.0", "--top-k", str(k), "--guidance", str(g)])
+            rows.append({"top_k": k, "guidance": g, "category_match": r["category_match"],
+                         "mean_generated_frames": r["mean_generated_frames"], "texts": r["texts"]})
+            print(f"top_k={k} guidance={g}: {r['category_match']:.3f}", file=sys.stderr)
+    best = max(rows, key=lambda r: (r["category_match"], -r["guidance"], r["top_k"]))
+    result = {"model": args.model, "split": "val", "seed": args.seed, "grid": rows,
+              "chosen": {"temperature": 1.0, "top_k": best["top_k"] or None, "top_p": None,
+                         "guidance": best["guidance"]},
+              "chosen_val_category_match": best["category_match"]}
+    if args.write:
+        meta_path = Path(args.model) / "motiongen.json"
+        meta = json.loads(meta_path.read_text())
+        meta["generation"] = result["chosen"]
+        meta["generation_selected_by"] = "python eval/select_sampling.py (val split, category match)"
+        write_atomic_file(meta_path, json.dumps(meta, indent=2) + "\n")
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text + "\n")
+    return result
+
+
+if __name__ == "__main__":
+    main()
