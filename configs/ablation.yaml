@@ -28,8 +28,8 @@ runs:
 eval:
   evaluator: checkpoints/evaluator
   corpus: data/corpus
-  base_model: checkpoints/lm-base   # the SFT model the runs start from (a reference row); null to skip
-  repeats: 5                        # repetitions per run (Table 1 uses 20); the table says how many
+  base_model: checkpoints/lm-pose-sft   # the SFT model the runs start from (configs/grpo.yaml model) (a reference row); null to skip
+  repeats: 3                        # repetitions per run (sized for this CPU; Table 1 uses more); the table says how many
   max_clips: null                   # all 640 test clips
   gen_batch_size: 64
   temperature: 1.0

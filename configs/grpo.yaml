@@ -1,5 +1,6 @@
 # Humanoid-R0 GRPO fine-tuning: `accelerate launch grpo_finetune.py --config configs/grpo.yaml [key=value ...]`
-model: checkpoints/lm-base          # the base SFT LM (HumanoidVLA role); any LM folder from `motiongen train-lm`
+model: checkpoints/lm-pose-sft      # the SFT LM GRPO starts from: base SFT -> pose-aware SFT (configs/lm_pose.yaml)
+                                    # -> GRPO; any LM folder from `motiongen train-lm` (e.g. checkpoints/lm-base)
 vqvae: checkpoints/vqvae            # decoder used by every reward
 corpus: data/corpus                 # `motiongen data build --out data/corpus`
 output_dir: runs/grpo
@@ -26,7 +27,7 @@ gradient_accumulation_steps: 1
 max_completion_length: 251          # 50 steps x 5 parts + end marker (10 s)
 temperature: 1.0
 constrained_sampling: true        # sample only well-formed motion (motiongen.lm.grammar); false = raw LM sampling
-top_k: null
+top_k: 10                           # sample as `motiongen generate` does (its shipped top-k), so GRPO trains what ships
 beta: 0.04                          # KL to the reference model (> 0 so KL is measured and logged)
 num_iterations: 1
 learning_rate: 3.0e-5
@@ -35,7 +36,7 @@ warmup_steps: 5
 scale_rewards: group
 # sum_then_normalize (TRL default): advantage of the weighted sum, so the component with the largest spread
 # (R_SFT here) decides the ranking; normalize_then_sum: each component standardised within its group first
-multi_objective_aggregation: sum_then_normalize
+multi_objective_aggregation: normalize_then_sum   # R_SFT spread is ~15x R_cons and ~60x R_smooth
 loss_type: dapo
 max_steps: 150
 save_steps: 10

@@ -292,7 +292,7 @@ def main(argv=None) -> int:
                           reference_emb=data["reference_emb"])
     rows = [{"name": "Real", "metrics": {**_flat_to_metrics(real), "mmodality": None}, "wall_s": real["wall_s"]}]
     names = args.names or [Path(m).name for m in args.models]
-    results = {}
+    results, sampling_used = {}, {}
     for name, path in zip(names, args.models):
         gen = load_generator(path)
         res = evaluate_generator(gen, ev, data["test"], data["reference_emb"], repeats=args.repeats,
@@ -301,6 +301,8 @@ def main(argv=None) -> int:
                                  gen_kwargs=gen_kwargs_from(args), with_start_pose=args.with_start_pose,
                                  progress=not args.no_progress, name=name)
         results[name] = res
+        if hasattr(gen, "sampling_defaults"):  # what was actually used: the checkpoint's defaults + flags
+            sampling_used[name] = {**gen.sampling_defaults(), **gen_kwargs_from(args)}
         rows.append({"name": name, "model": str(path), "metrics": res["metrics"], "counts": res["counts"],
                      "timing_s": res["timing_s"]})
         print(f"t2m_table: {name}: {json.dumps({k: v and round(v['mean'], 4) for k, v in res['metrics'].items()})} "
@@ -318,7 +320,9 @@ def main(argv=None) -> int:
         "train, a single number); Diversity over 300 pairs.",
         "Skeleton: rewards.skeleton (G1 bone-length band, 1 = always inside); Smooth: rewards.smoothness "
         "(mean per-frame step of the 45-d pose, m/frame at 20 fps).",
-        f"Evaluator: {args.evaluator}; sampling: {json.dumps(gen_kwargs_from(args))}; seed {args.seed}.",
+        f"Evaluator: {args.evaluator}; seed {args.seed}; sampling (each checkpoint's motiongen.json defaults, "
+        f"overridden by flags {json.dumps(gen_kwargs_from(args))}): "
+        + ("; ".join(f"{k}: {json.dumps(v)}" for k, v in sampling_used.items()) or "none") + ".",
         f"Wall time: {wall / 60:.1f} min for the whole table on this machine "
         f"({per_model or 'no models'}).",
     ]
