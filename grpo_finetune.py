@@ -264,7 +264,9 @@ def _run(cfg: dict, out: Path, args) -> int:
     from motiongen.training_logs import checkpoint_before, detect_surge, plot_curves, read_jsonl
 
     model_dir = Path(cfg["model"])
-    command = "accelerate launch grpo_finetune.py " + " ".join(sys.argv[1:])
+    launcher = "accelerate launch" if "ACCELERATE_CONFIG_DS_FIELDS" in os.environ or "WORLD_SIZE" in os.environ \
+        else "python"  # accelerate launch sets WORLD_SIZE for its workers
+    command = f"{launcher} grpo_finetune.py " + " ".join(sys.argv[1:])
     trainer = None
     if not args.no_train:
         trainer, suite, tok, timer = build_trainer(cfg, out)

@@ -21,13 +21,14 @@ gradient_accumulation_steps: 1
 max_completion_length: 41
 temperature: 1.0
 constrained_sampling: true        # sample only well-formed motion (motiongen.lm.grammar); false = raw LM sampling
-top_k: null
+top_k: 10                          # as configs/grpo.yaml
 beta: 0.04
 num_iterations: 1
 learning_rate: 1.0e-4
 lr_scheduler_type: constant
 warmup_steps: 0
 scale_rewards: group
+multi_objective_aggregation: normalize_then_sum
 loss_type: dapo
 max_steps: 2
 save_steps: 1

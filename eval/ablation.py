@@ -222,7 +222,8 @@ def main(argv=None) -> int:
         f"GRPO runs: {g.get('script', 'grpo_finetune.py')} --config {g.get('config')} with "
         f"{json.dumps(g.get('overrides') or {})} plus each run's w_sft / smooth_variant"
         + (f"; {g['note']}" if g.get("note") else "") + ".",
-        f"Wall time: training {train_wall / 60:.1f} min (runs already finished are reused), "
+        f"Wall time: training {sum(float(t.get('train_s') or 0) for t in trained.values()) / 60:.1f} min over the "
+        f"runs (their train_s; {train_wall / 60:.1f} min in this invocation, finished runs are reused), "
         f"evaluation {eval_wall / 60:.1f} min.",
     ]
     meta = {"command": "python eval/ablation.py " + " ".join(sys.argv[1:] if argv is None else argv),

@@ -1,7 +1,7 @@
 """`motiongen generate "wave then squat"`: text in, a 15-keypoint G1 motion out (and the Python API).
 
     from motiongen.generate import MotionGenerator
-    gen = MotionGenerator.from_pretrained()                    # checkpoints/lm-base + the VQ-VAE it names
+    gen = MotionGenerator.from_pretrained()                    # checkpoints/lm-r0 + the VQ-VAE it names
     res = gen.generate("wave then squat", seed=0)              # GenerationResult(keypoints, texts, segments, tokens)
     motions = gen.generate_batch(["squat", "bow"], seed=0)     # one step each, canonical frame (see there)
 
@@ -22,7 +22,7 @@ import numpy as np
 from motiongen.errors import MotionGenError
 from motiongen.skeleton import FPS, check_keypoints
 
-DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "lm-base"
+DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "lm-r0"  # Humanoid-R0: pose-aware + GRPO
 MAX_COMMAND_STEPS = 8
 MAX_COMMAND_CHARS = 1000
 
@@ -98,7 +98,7 @@ class MotionGenerator:
     @classmethod
     def from_pretrained(cls, model_dir=None, vqvae_dir=None, threads: int | None = None,
                         sampler_threads: int | None = 1) -> "MotionGenerator":
-        """Load an LM folder (default: the shipped checkpoints/lm-base) and the VQ-VAE recorded in its
+        """Load an LM folder (default: the shipped checkpoints/lm-r0) and the VQ-VAE recorded in its
         motiongen.json (or `vqvae_dir`). `threads` sets torch's thread count (None: unchanged); the token
         loop itself runs on `sampler_threads` (default 1, see MotionSampler)."""
         import torch
@@ -135,7 +135,14 @@ class MotionGenerator:
 
         text = check_text(text)
         pose = check_keypoints(np.asarray(pose)[None], "start pose")[0] if np.asarray(pose).ndim == 2 else pose
-        return self.encoder.prompt_ids(text, self.vq.pose_tokens(pose)[0])
+        pose = np.ascontiguousarray(pose, dtype=np.float32)
+        key = pose.tobytes()
+        cache = self.__dict__.setdefault("_pose_token_cache", {})
+        if key not in cache:  # the same pose is encoded for the prompt and its guidance twin, call after call
+            if len(cache) > 256:
+                cache.clear()
+            cache[key] = self.vq.pose_tokens(pose)[0]
+        return self.encoder.prompt_ids(text, cache[key])
 
     def _limits(self, max_steps, min_steps):
         max_steps = self.max_steps if max_steps is None else int(max_steps)

@@ -4,7 +4,7 @@ pose tokens, placement included). Median of 20 runs after 3 warm-ups; target <= 
 (the token loop itself runs on `--sampler-threads`, default 1: see motiongen.lm.model.MotionSampler).
 Also sampling throughput (tokens/s) at batch 16 via `generate_batch`. Prints JSON.
 
-    python eval/benchmarks/generate_latency.py [--model checkpoints/lm-base] [--threads 2]
+    python eval/benchmarks/generate_latency.py [--model checkpoints/lm-r0] [--threads 2]
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
+    p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-r0"))
     p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
     p.add_argument("--threads", type=int, default=2, help="torch threads for the process (VQ-VAE decode)")
     p.add_argument("--sampler-threads", type=int, default=1, help="threads of the token loop (MotionSampler)")

@@ -74,6 +74,10 @@ class _FastGPT2:
         t = model.transformer
         self.wte, self.wpe, self.ln_f, self.blocks = t.wte.weight, t.wpe.weight, t.ln_f, list(t.h)
         self.head = model.lm_head.weight
+        # plain tensors per layer: attribute lookups through nn.Module cost more than the tiny matmuls
+        self.layers = [(b.ln_1.weight, b.ln_1.bias, b.attn.c_attn.weight, b.attn.c_attn.bias, b.attn.c_proj.weight,
+                        b.attn.c_proj.bias, b.ln_2.weight, b.ln_2.bias, b.mlp.c_fc.weight, b.mlp.c_fc.bias,
+                        b.mlp.c_proj.weight, b.mlp.c_proj.bias) for b in self.blocks]
         self.d, self.H = c.n_embd, c.n_head
         self.eps = c.layer_norm_epsilon
         self.max_pos = c.n_positions
@@ -89,9 +93,10 @@ class _FastGPT2:
         d, H = self.d, self.H
         x = self.wte[ids] + self.wpe[pos_ids]
         end = start + T
-        for i, blk in enumerate(self.blocks):
-            h = F.layer_norm(x, (d,), blk.ln_1.weight, blk.ln_1.bias, self.eps)
-            qkv = torch.addmm(blk.attn.c_attn.bias, h.view(B * T, d), blk.attn.c_attn.weight)
+        for i, (ln1_w, ln1_b, attn_w, attn_b, aproj_w, aproj_b, ln2_w, ln2_b, fc_w, fc_b, mproj_w,
+                mproj_b) in enumerate(self.layers):
+            h = F.layer_norm(x, (d,), ln1_w, ln1_b, self.eps)
+            qkv = torch.addmm(attn_b, h.view(B * T, d), attn_w)
             qkv = qkv.view(B, T, 3, H, d // H).permute(2, 0, 3, 1, 4)
             q = qkv[0]
             cache[i, :, :, :, start:end] = qkv[1:]  # k and v in one copy
@@ -101,10 +106,10 @@ class _FastGPT2:
             else:
                 y = F.scaled_dot_product_attention(q, kk, vv, attn_mask=mask)
             y = y.transpose(1, 2).reshape(B * T, d)
-            x = x + torch.addmm(blk.attn.c_proj.bias, y, blk.attn.c_proj.weight).view(B, T, d)
-            h = F.layer_norm(x, (d,), blk.ln_2.weight, blk.ln_2.bias, self.eps)
-            h = F.gelu(torch.addmm(blk.mlp.c_fc.bias, h.view(B * T, d), blk.mlp.c_fc.weight), approximate="tanh")
-            x = x + torch.addmm(blk.mlp.c_proj.bias, h, blk.mlp.c_proj.weight).view(B, T, d)
+            x = x + torch.addmm(aproj_b, y, aproj_w).view(B, T, d)
+            h = F.layer_norm(x, (d,), ln2_w, ln2_b, self.eps)
+            h = F.gelu(torch.addmm(fc_b, h.view(B * T, d), fc_w), approximate="tanh")
+            x = x + torch.addmm(mproj_b, h, mproj_w).view(B, T, d)
         return F.layer_norm(x, (d,), self.ln_f.weight, self.ln_f.bias, self.eps)
 
 
