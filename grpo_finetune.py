@@ -264,8 +264,9 @@ def _run(cfg: dict, out: Path, args) -> int:
     from motiongen.training_logs import checkpoint_before, detect_surge, plot_curves, read_jsonl
 
     model_dir = Path(cfg["model"])
-    launcher = "accelerate launch" if "ACCELERATE_CONFIG_DS_FIELDS" in os.environ or "WORLD_SIZE" in os.environ \
-        else "python"  # accelerate launch sets WORLD_SIZE for its workers
+    # `accelerate launch` sets ACCELERATE_* variables (and WORLD_SIZE) for its workers
+    launcher = "accelerate launch" if any(k.startswith("ACCELERATE_") for k in os.environ) or "WORLD_SIZE" in os.environ \
+        else "python"
     command = f"{launcher} grpo_finetune.py " + " ".join(sys.argv[1:])
     trainer = None
     if not args.no_train:

@@ -86,6 +86,7 @@ class MotionGenerator:
         from motiongen.lm.model import MotionSampler
 
         self.model, self.tokenizer, self.vocab, self.meta, self.vq = model, tokenizer, vocab, meta, vq
+        self._pose_tokens: dict[bytes, list[int]] = {}  # pose bytes -> its 5 pose-slot tokens
         self.model_dir = model_dir
         if vq.code_num != vocab.code_num:
             raise MotionGenError(f"the LM has {vocab.code_num} codes per part but the VQ-VAE {vq.code_num}")
@@ -137,7 +138,7 @@ class MotionGenerator:
         pose = check_keypoints(np.asarray(pose)[None], "start pose")[0] if np.asarray(pose).ndim == 2 else pose
         pose = np.ascontiguousarray(pose, dtype=np.float32)
         key = pose.tobytes()
-        cache = self.__dict__.setdefault("_pose_token_cache", {})
+        cache = self._pose_tokens
         if key not in cache:  # the same pose is encoded for the prompt and its guidance twin, call after call
             if len(cache) > 256:
                 cache.clear()
