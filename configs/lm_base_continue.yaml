@@ -13,7 +13,7 @@ train:
   vqvae_dir: checkpoints/vqvae
   cache_dir: runs/lm_cache
   output_dir: runs/lm-base-continue
-  export_dir: null          # exported by hand after the category check on val
+  export_dir: checkpoints/lm-base   # best val step replaces stage 1 at the end (its MANIFEST is kept inside)
   pose_conditioning: false
   seed: 2
   batch_size: 32

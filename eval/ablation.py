@@ -32,6 +32,7 @@ from pathlib import Path
 
 from eval.tables import Column, scatter_plot, write_table
 from motiongen.errors import MotionGenError
+from motiongen.io import write_atomic_file
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -114,10 +115,7 @@ def train_runs(cfg: dict, only: list[str] | None = None, dry_run: bool = False) 
         if proc.returncode != 0:
             raise MotionGenError(f"ablation run {name} failed (exit {proc.returncode}): {' '.join(cmd)}")
         info = {"command": cmd, "train_s": round(time.time() - t0, 1)}
-        runs_dir.mkdir(parents=True, exist_ok=True)
-        tmp = marker.with_name(f".{marker.name}.tmp")
-        tmp.write_text(json.dumps(info, indent=2))
-        os.replace(tmp, marker)
+        write_atomic_file(marker, json.dumps(info, indent=2))
         out[name] = {"dir": out_dir, **info, "skipped": False}
     return out
 

@@ -17,6 +17,7 @@ category has parts and the judge labels every step with its part, in order. Prin
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -61,6 +62,24 @@ class NearestNeighbour:
         return [str(x) for x in self.labels[d.argmin(1)]]
 
 
+@functools.lru_cache(maxsize=1)
+def _load(model, vqvae, corpus, cache_dir, split):
+    """The generator, the token-encoded train and `split` splits and the 1-NN judge, cached so that repeated
+    checks of one checkpoint (eval/select_sampling.py's grid) load and decode the corpus once."""
+    from motiongen.generate import MotionGenerator
+    from motiongen.lm.checkpoint import resolve_path
+    from motiongen.lm.data import encode_corpus
+
+    gen = MotionGenerator.from_pretrained(model, vqvae)
+    vq_dir = vqvae or str(resolve_path(gen.meta["vqvae_dir"], model))
+    data = encode_corpus(corpus, vq_dir, cache_dir, progress=False)
+    train = data["train"]
+    single = [i for i, c in enumerate(train.categories) if "+" not in c]
+    judge = NearestNeighbour(gen.vq.decode_batch([train.tokens[i] for i in single]),
+                             [train.categories[i] for i in single])
+    return gen, train, data[split], judge
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
@@ -85,19 +104,10 @@ def main(argv=None):
     import torch
     from tqdm.auto import tqdm
 
-    from motiongen.generate import MotionGenerator
-    from motiongen.lm.data import encode_corpus
-
     torch.set_num_threads(args.threads)
     t0 = time.time()
-    gen = MotionGenerator.from_pretrained(args.model, args.vqvae)
+    gen, train, test, judge = _load(args.model, args.vqvae, args.corpus, args.cache_dir, args.split)
     vq = gen.vq
-    vq_dir = args.vqvae or str(__import__("motiongen.lm.checkpoint", fromlist=["x"]).resolve_path(gen.meta["vqvae_dir"], args.model))
-    data = encode_corpus(args.corpus, vq_dir, args.cache_dir, progress=False)
-    train, test = data["train"], data[args.split]
-    single = [i for i, c in enumerate(train.categories) if "+" not in c]
-    ref = vq.decode_batch([train.tokens[i] for i in single])
-    judge = NearestNeighbour(ref, [train.categories[i] for i in single])
 
     rng = np.random.default_rng(args.seed)
     clips = [i for i, c in enumerate(test.categories) if "+" not in c]

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from motiongen.errors import MotionGenError
+from motiongen.io import write_atomic_file
 
 ARROWS = {"higher": "↑", "lower": "↓", "real": "→", None: ""}
 
@@ -98,11 +99,6 @@ def csv_table(rows: list[dict], columns: list[Column], extra_keys: tuple[str, ..
     return buf.getvalue()
 
 
-def _atomic_write(path: Path, text: str):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def write_table(out_stem, rows: list[dict], columns: list[Column], title: str, notes: list[str] = (),
@@ -117,11 +113,11 @@ def write_table(out_stem, rows: list[dict], columns: list[Column], title: str, n
         md += "\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     paths = {"md": out_stem.with_suffix(".md"), "csv": out_stem.with_suffix(".csv"),
              "json": out_stem.with_suffix(".json")}
-    _atomic_write(paths["md"], md)
-    _atomic_write(paths["csv"], csv_table(rows, columns, extra_keys))
+    write_atomic_file(paths["md"], md)
+    write_atomic_file(paths["csv"], csv_table(rows, columns, extra_keys))
     payload = {"title": title, "columns": [asdict(c) for c in columns], "rows": rows, "notes": list(notes),
                "meta": meta or {}}
-    _atomic_write(paths["json"], json.dumps(payload, indent=2, default=_json_default))
+    write_atomic_file(paths["json"], json.dumps(payload, indent=2, default=_json_default))
     return paths
 
 

@@ -35,6 +35,7 @@ def write_atomic_dir(path, write_fn) -> Path:
 def write_atomic_file(path, text: str) -> Path:
     """Write `text` to a temp file beside `path`, then rename it over `path` (readers see old or new, never half)."""
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as f:
