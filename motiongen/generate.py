@@ -131,19 +131,19 @@ class MotionGenerator:
 
         return unknown_words(self.tokenizer, text)
 
-    def _prompt(self, text: str, pose) -> list[int]:
-        from motiongen.lm.prompt import check_text
-
-        text = check_text(text)
-        pose = check_keypoints(np.asarray(pose)[None], "start pose")[0] if np.asarray(pose).ndim == 2 else pose
-        pose = np.ascontiguousarray(pose, dtype=np.float32)
-        key = pose.tobytes()
+    def _pose_codes(self, poses: np.ndarray) -> list[np.ndarray]:
+        """(N, 15, 3) checked poses -> their 5 pose-slot codes each. Cached by pose: a chained command and the
+        guidance twin reuse them, and encoding costs more than a tenth of a short generation."""
         cache = self._pose_tokens
-        if key not in cache:  # the same pose is encoded for the prompt and its guidance twin, call after call
-            if len(cache) > 256:
+        keys = [np.ascontiguousarray(p, dtype=np.float32).tobytes() for p in poses]
+        missing = [i for i, k in enumerate(keys) if k not in cache]
+        if missing:
+            if len(cache) + len(missing) > 256:
                 cache.clear()
-            cache[key] = self.vq.pose_tokens(pose)[0]
-        return self.encoder.prompt_ids(text, cache[key])
+            coded = self.vq.encode_batch([np.repeat(poses[i][None], 4, 0) for i in missing])
+            for i, c in zip(missing, coded):
+                cache[keys[i]] = c[0]
+        return [cache[k] for k in keys]
 
     def _limits(self, max_steps, min_steps):
         max_steps = self.max_steps if max_steps is None else int(max_steps)
@@ -195,7 +195,7 @@ class MotionGenerator:
         if len(start_poses) != len(texts):
             raise MotionGenError(f"got {len(start_poses)} start poses for {len(texts)} texts")
         poses = check_keypoints(np.stack([np.asarray(p, dtype=np.float32).reshape(15, 3) for p in start_poses]), "start poses")
-        pose_codes = np.concatenate(self.vq.encode_batch([np.repeat(p[None], 4, 0) for p in poses]), 0)
+        pose_codes = self._pose_codes(poses)
         from motiongen.lm.prompt import check_text
 
         prompts = [self.encoder.prompt_ids(check_text(t), pc) for t, pc in zip(texts, pose_codes)]

@@ -112,6 +112,24 @@ class _FastGPT2:
             x = x + torch.addmm(mproj_b, h, mproj_w).view(B, T, d)
         return F.layer_norm(x, (d,), self.ln_f.weight, self.ln_f.bias, self.eps)
 
+    def decode(self, x, cache, col: int, mask):
+        """One new token per row: x (R, d) its token + position embedding, written at cache slot `col`;
+        mask: bool (R, 1, 1, col + 1) or None. The same maths as `forward` with T = 1, in fewer ops: at this
+        size every op's dispatch costs about as much as its arithmetic. Returns (R, d)."""
+        R, d, H = x.shape[0], self.d, self.H
+        end = col + 1
+        for i, (ln1_w, ln1_b, attn_w, attn_b, aproj_w, aproj_b, ln2_w, ln2_b, fc_w, fc_b, mproj_w,
+                mproj_b) in enumerate(self.layers):
+            qkv = torch.addmm(attn_b, F.layer_norm(x, (d,), ln1_w, ln1_b, self.eps), attn_w)
+            c = cache[i]
+            c[:, :, :, col] = qkv[:, d:].view(R, 2, H, d // H).transpose(0, 1)
+            y = F.scaled_dot_product_attention(qkv[:, :d].view(R, H, 1, d // H), c[0, :, :, :end], c[1, :, :, :end],
+                                               attn_mask=mask)
+            x = x + torch.addmm(aproj_b, y.view(R, d), aproj_w)
+            h = F.gelu(torch.addmm(fc_b, F.layer_norm(x, (d,), ln2_w, ln2_b, self.eps), fc_w), approximate="tanh")
+            x = x + torch.addmm(mproj_b, h, mproj_w)
+        return F.layer_norm(x, (d,), self.ln_f.weight, self.ln_f.bias, self.eps)
+
 
 class _HFStep:
     """Fallback for any causal LM: its own forward with past_key_values (slower, same results)."""
@@ -197,7 +215,8 @@ class MotionSampler:
         R = len(rows)
         lens = torch.tensor([len(p) for p in rows])
         P = int(lens.max())
-        runner = self.fast or _HFStep(self.model)
+        fast = self.fast
+        runner = fast or _HFStep(self.model)
         room = (runner.max_pos - P - 1) // NUM_PARTS  # whole steps that still fit the context
         if room < max(1, min_steps):
             from motiongen.errors import MotionGenError
@@ -205,66 +224,67 @@ class MotionSampler:
             raise MotionGenError(f"prompt ({P} tokens) leaves no room for {max(1, min_steps)} motion step(s) in the "
                                  f"model's context ({runner.max_pos} positions)")
         max_steps = min(max_steps, room)
-        n_new = max_steps * NUM_PARTS + 1
+        n_tok = max_steps * NUM_PARTS
         gen = torch.Generator().manual_seed(int(seed))
         # Gumbel-max: argmax(logits + Gumbel noise) is a sample of softmax(logits); drawing all the noise up
         # front costs one RNG call instead of one multinomial per token.
         noise = None
         if not greedy:
-            u = torch.rand((max_steps * NUM_PARTS, B, K + 1), generator=gen).clamp_(min=1e-20, max=1 - 1e-7)
+            u = torch.rand((n_tok, B, K + 1), generator=gen).clamp_(min=1e-20, max=1 - 1e-7)
             noise = -torch.log(-torch.log(u))
         ids = torch.full((R, P), v.pad_id, dtype=torch.long)
-        valid = torch.zeros((R, P + n_new), dtype=torch.bool)
+        # generated slots are always attended: a row that has ended is never read again, so what it attends
+        # to no longer matters
+        valid = torch.ones((R, P + n_tok), dtype=torch.bool)
+        valid[:, :P] = False
         for b, p in enumerate(rows):  # left padding: every prompt ends at column P - 1
             ids[b, P - len(p):] = torch.tensor(p)
-            valid[b, P - len(p):] = True
+            valid[b, P - len(p):P] = True
         pos = (valid[:, :P].long().cumsum(-1) - 1).clamp(min=0)
         head = runner.head
-        dtype = head.dtype
-        part_w = head[v.motion_offset:v.motion_offset + NUM_PARTS * K].view(NUM_PARTS, K, -1)
-        end_w = head[v.end_id]
+        # the logit weights of each part's K codes, then <|endmotion|> (allowed at step boundaries only)
+        part_w = torch.cat([head[v.motion_offset:v.motion_offset + NUM_PARTS * K].view(NUM_PARTS, K, -1),
+                            head[v.end_id].expand(NUM_PARTS, 1, -1)], 1)
         padded = bool((lens != P).any())
 
-        # prefill
-        if self.fast is not None:
-            cache = self.fast.new_cache(R, P + n_new, dtype)
-            mask = None
+        mask = None
+        if fast is not None:
+            cache = fast.new_cache(R, P + n_tok, head.dtype)
+            pmask = None
             if padded:
                 causal = torch.ones(P, P, dtype=torch.bool).tril()
-                mask = (causal[None] & valid[:, None, :P]) | torch.eye(P, dtype=torch.bool)[None]
-                mask = mask[:, None]
-            h = self.fast.forward(ids, pos, cache, 0, mask)[:, -1]
+                pmask = ((causal[None] & valid[:, None, :P]) | torch.eye(P, dtype=torch.bool)[None])[:, None]
+                # additive and precomputed: a bool mask would be converted inside every attention call
+                mask = torch.zeros(valid.shape, dtype=head.dtype).masked_fill_(~valid, -math.inf)[:, None, None]
+            h = fast.forward(ids, pos, cache, 0, pmask)[:, -1]
+            pe = fast.wpe[lens[:, None] + torch.arange(n_tok)]  # position embeddings of the tokens to come
         else:
             h = runner.hidden(ids, pos, valid[:, :P].long())[:, -1]
-        next_pos = lens.clone()  # position id of the next token
-        out = torch.zeros((B, max_steps, NUM_PARTS), dtype=torch.long)
+            next_pos = lens.clone()
         length = torch.full((B,), max_steps, dtype=torch.long)
         done = torch.zeros(B, dtype=torch.bool)
         # Rows still decoding (original indices). Finished rows are dropped from the batch once they are a
         # quarter of it, so a batch is not paced by its longest motion; the noise is indexed by original row,
         # so the samples are the same as without dropping.
-        alive = torch.arange(B)
-        compact = self.fast is not None
+        alive, dropped = torch.arange(B), False
+        picks = []  # per token: (rows it was sampled for, or None = all, codes)
+        filtered = temperature != 1.0 or top_k is not None or top_p is not None
         col = P
-        for t in range(max_steps * NUM_PARTS + 1):
+        for t in range(n_tok):
             step, part = divmod(t, NUM_PARTS)
             may_end = part == 0 and step >= min_steps
-            must_end = step >= max_steps
-            if must_end:
-                break
             n = len(alive)
-            logits = h @ part_w[part].T  # (rows, K)
-            if may_end:
-                logits = torch.cat([logits, (h @ end_w)[:, None]], -1)
-            logits = logits.float()
-            if uncond is not None:
-                logits = logits[n:] + guidance * (logits[:n] - logits[n:])
+            # guidance mixes the hidden states: the logits are linear in them, so this is
+            # logits_u + guidance * (logits_c - logits_u) with one matmul instead of two
+            hs = h if uncond is None else torch.lerp(h[n:], h[:n], guidance)
+            logits = hs @ part_w[part, :K + may_end].T
             if greedy:
                 choice = logits.argmax(-1)
             else:
-                if temperature != 1.0 or top_k is not None or top_p is not None:
+                if filtered:
                     logits = _filter_logits(logits, temperature, top_k, top_p)
-                choice = (logits + noise[t, alive, :logits.shape[-1]]).argmax(-1)
+                nz = noise[t] if not dropped else noise[t, alive]
+                choice = (logits + nz[:, :K + may_end]).argmax(-1)
             if may_end:
                 ended = choice == K
                 newly = alive[ended & ~done[alive]]
@@ -273,27 +293,30 @@ class MotionSampler:
                 if bool(done.all()):
                     break
                 finished = done[alive]
-                if compact and int(finished.sum()) >= max(1, n // 4):
+                if fast is not None and int(finished.sum()) >= max(1, n // 4):
                     keep = (~finished).nonzero().squeeze(1)
                     rows_kept = torch.cat([keep, keep + n]) if uncond is not None else keep
-                    alive, choice = alive[keep], choice[keep]
-                    h, valid, next_pos = h[rows_kept], valid[rows_kept], next_pos[rows_kept]
-                    cache = cache[:, :, rows_kept]
-            done_now = done[alive]
-            codes = choice.clamp(max=K - 1)
-            out[alive, step, part] = codes
-            tok = torch.where(done_now, torch.full_like(codes, v.end_id), v.motion_offset + part * K + codes)
+                    alive, choice, dropped = alive[keep], choice[keep], True
+                    h, cache, pe = h[rows_kept], cache[:, :, rows_kept], pe[rows_kept]
+                    mask = None if mask is None else mask[rows_kept]
+            picks.append((alive if dropped else None, choice))
+            if t == n_tok - 1:
+                break  # the last token's successor is never sampled
+            # an ended row's token is a dummy (its outputs are never read)
+            tok = choice + (v.motion_offset + part * K)
             if uncond is not None:
-                tok = torch.cat([tok, tok])
-            valid[:, col] = ~done_now.repeat(len(tok) // len(alive))
-            if self.fast is not None:
-                mask = valid[:, None, None, :col + 1] if padded or bool(done_now.any()) else None
-                if mask is not None:
-                    mask = mask.clone()
-                    mask[:, :, :, col] = True  # a finished row still attends to itself (no all-masked rows)
-                h = self.fast.forward(tok[:, None], next_pos[:, None], cache, col, mask)[:, -1]
+                tok = tok.expand(2, len(tok)).reshape(-1)
+            if fast is not None:
+                h = fast.decode(fast.wte[tok] + pe[:, t], cache, col, None if mask is None else mask[..., :col + 1])
             else:
                 h = runner.hidden(tok[:, None], next_pos[:, None], valid[:, :col + 1].long())[:, -1]
-            next_pos += 1
+                next_pos += 1
             col += 1
+        out = torch.zeros((B, n_tok), dtype=torch.long)
+        n_full = next((j for j, (r, _) in enumerate(picks) if r is not None), len(picks))
+        if n_full:
+            out[:, :n_full] = torch.stack([c for _, c in picks[:n_full]], 1)
+        for j in range(n_full, len(picks)):
+            out[picks[j][0], j] = picks[j][1]
+        out = out.clamp_(max=K - 1).view(B, max_steps, NUM_PARTS)
         return [out[b, :int(length[b])].numpy().copy() for b in range(B)]
