@@ -88,7 +88,9 @@ def main(argv=None):
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
     p.add_argument("--split", default="test")
     p.add_argument("--texts-per-clip", type=int, default=0, help="0 = all texts of every clip")
-    p.add_argument("--max-clips", type=int, default=0, help="0 = all clips of the split")
+    p.add_argument("--max-clips", type=int, default=0, help="at most this many single-category clips (0 = all)")
+    p.add_argument("--split-clips", type=int, default=0,
+                   help="use only the first N clips of the split (0 = all; 640 = the test split before it grew)")
     p.add_argument("--compositions", type=int, default=150, help="composition texts to check (0 = none)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--temperature", type=float, help="default: the checkpoint's (motiongen.json)")
@@ -107,6 +109,11 @@ def main(argv=None):
     torch.set_num_threads(args.threads)
     t0 = time.time()
     gen, train, test, judge = _load(args.model, args.vqvae, args.corpus, args.cache_dir, args.split)
+    if args.split_clips:
+        from motiongen.lm.data import TokenSplit
+
+        n = args.split_clips
+        test = TokenSplit(test.ids[:n], test.texts[:n], test.categories[:n], test.tokens[:n], test.first_pose[:n])
     vq = gen.vq
 
     rng = np.random.default_rng(args.seed)

@@ -30,6 +30,8 @@ def main(argv=None) -> int:
     p.add_argument("--corpus", default=str(ROOT / "data" / "corpus"))
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
     p.add_argument("--clips", type=int, default=200)
+    p.add_argument("--split-clips", type=int, default=0,
+                   help="draw from the first N test clips only (0 = all; 640 = the test split before it grew)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--temperature", type=float, default=1.0)
     p.add_argument("--batch-size", type=int, default=50)
@@ -51,6 +53,8 @@ def main(argv=None) -> int:
     t0 = time.time()
     dd = load_corpus(args.corpus)
     test = dd["test"]
+    if args.split_clips:
+        test = test.select(range(min(args.split_clips, len(test))))
     rng = np.random.default_rng(args.seed)
     single = [i for i, c in enumerate(test["category"]) if "+" not in str(c)]
     clips = [int(i) for i in rng.choice(single, size=min(args.clips, len(single)), replace=False)]

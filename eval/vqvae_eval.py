@@ -38,7 +38,7 @@ def invariance(vq, clips, dx=3.0, dy=-2.0, yaw=np.pi / 2) -> dict:
     return out
 
 
-def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, progress=True) -> dict:
+def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, progress=True, split_clips=None) -> dict:
     import torch
 
     from tokenizer_vqvae import MotionVQVAE
@@ -48,7 +48,7 @@ def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, prog
     torch.set_num_threads(threads)
     t0 = time.time()
     vq = MotionVQVAE.from_pretrained(checkpoint)
-    test = load_split_keypoints(corpus, split)
+    test = load_split_keypoints(corpus, split, split_clips or None)
     train = load_split_keypoints(corpus, "train", train_limit)
     rec = reconstruction_metrics(vq, test)
     code = codebook_metrics(vq, train)
@@ -71,6 +71,8 @@ def main(argv=None) -> int:
     p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--split", default="test")
     p.add_argument("--train-limit", type=int, default=None, help="use only the first N training clips for usage")
+    p.add_argument("--split-clips", type=int, default=0,
+                   help="use only the first N clips of --split (0 = all; 640 = the test split before it grew)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", help="also write the JSON here")
     p.add_argument("--manifest", action="store_true", help="store the metrics in the checkpoint's MANIFEST.json")
@@ -78,7 +80,8 @@ def main(argv=None) -> int:
     from motiongen.errors import MotionGenError
 
     try:
-        res = evaluate(args.checkpoint, args.corpus, args.split, args.train_limit, args.threads)
+        res = evaluate(args.checkpoint, args.corpus, args.split, args.train_limit, args.threads,
+                       split_clips=args.split_clips)
     except MotionGenError as exc:
         print(f"vqvae_eval: error: {exc}", file=sys.stderr)
         return 2

@@ -74,13 +74,15 @@ def test_build_is_deterministic_and_has_schema(tiny_corpus, tmp_path):
     assert row["keypoints"].shape == (T, 15, 3) and row["keypoints"].dtype == np.float32
     assert row["joint_pos"].shape == (T, 29) and row["root_pos"].shape == (T, 3) and row["root_quat"].shape == (T, 4)
     assert int(row["fps"]) == 20
-    # same seed -> byte-identical keypoints
-    again = build_corpus(tmp_path / "again", n_clips=90, seed=1, workers=1, progress=False)
+    # same seed -> byte-identical keypoints; extra test clips are appended to test and change nothing else
+    again = build_corpus(tmp_path / "again", n_clips=90, seed=1, workers=1, progress=False, extra_test=3)
     dd2 = load_corpus(again)
     for split in dd:
-        assert list(dd[split]["id"]) == list(dd2[split]["id"])
+        assert list(dd[split]["id"]) == list(dd2[split]["id"])[:len(dd[split])]
         for a, b in zip(dd[split]["keypoints"], dd2[split]["keypoints"]):
             assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+    assert len(dd2["train"]) == 72 and len(dd2["val"]) == 9
+    assert list(dd2["test"]["id"])[9:] == ["g1_1_000090", "g1_1_000091", "g1_1_000092"]
     # a different seed gives different clips
     other = make_clips(2, [0], Solver())[0]
     assert other.keypoints.shape != np.asarray(dd["train"][0]["keypoints"]).shape or not np.allclose(

@@ -10,7 +10,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     b = sub.add_parser("build", help="generate the embedded G1 text-motion corpus")
     b.add_argument("--out", required=True, help="output folder (a datasets.DatasetDict, written atomically)")
     b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--clips", type=int, default=None, help="number of clips (default 6400)")
+    b.add_argument("--clips", type=int, default=None, help="number of clips split 80/10/10 (default 6400)")
+    b.add_argument("--extra-test", type=int, default=None,
+                   help="more clips for the test split only (default 1920, so test has 2560 clips)")
     b.add_argument("--workers", type=int, default=None, help="processes (default: all cores, at most 4)")
     b.add_argument("--stats", action="store_true", help="also measure and print the corpus checks (slower)")
     p = sub.add_parser("preview", help="stick-figure GIF of some clips with their first text")
@@ -60,9 +62,11 @@ def _find_rows(dd, ids=None, categories=None, split=None, limit=8):
 
 def run(args) -> int:
     if args.action == "build":
-        from motiongen.data.corpus import DEFAULT_CLIPS, build_corpus
+        from motiongen.data.corpus import DEFAULT_CLIPS, DEFAULT_EXTRA_TEST, build_corpus
 
-        out = build_corpus(args.out, n_clips=args.clips or DEFAULT_CLIPS, seed=args.seed, workers=args.workers)
+        extra = DEFAULT_EXTRA_TEST if args.extra_test is None else args.extra_test
+        out = build_corpus(args.out, n_clips=args.clips or DEFAULT_CLIPS, seed=args.seed, workers=args.workers,
+                           extra_test=extra)
         from motiongen.data.schema import load_corpus
         from motiongen.data.stats import corpus_stats
 

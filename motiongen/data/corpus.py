@@ -22,6 +22,10 @@ from motiongen.skeleton import FPS
 
 MIN_FRAMES, MAX_FRAMES = 40, 200
 DEFAULT_CLIPS = 6400
+# Extra clips for the test split only (indices after the 80/10/10 clips, so train/val/test of those stay the
+# same): FID of 512-d evaluator embeddings is biased by ~450/N, which at 640 test clips hid the real-vs-train
+# floor (0.72) in the same range as a model's FID.
+DEFAULT_EXTRA_TEST = 1920
 COMPOSITION_RATE = 0.28
 MAX_POS_RESIDUAL = 1e-3  # m: a planted foot must be where the script put it
 MAX_ROT_RESIDUAL = 3e-2  # rad: a planted foot may tilt up to ~5 mm at its toe where the ankle runs out of range
@@ -252,12 +256,15 @@ def _make_range(args):
     return make_clips(seed, list(range(start, stop)), _SOLVER)
 
 
-def generate_clips(n_clips: int, seed: int = 0, workers: int | None = None, progress: bool = True) -> list[Clip]:
+def generate_clips(n_clips: int, seed: int = 0, workers: int | None = None, progress: bool = True,
+                   start: int = 0) -> list[Clip]:
+    """Clips with indices start .. start + n_clips - 1 (each one deterministic in (seed, index))."""
     from tqdm.auto import tqdm
 
     workers = workers or min(os.cpu_count() or 1, 4)
     chunk = 50
-    jobs = [(seed, s, min(s + chunk, n_clips)) for s in range(0, n_clips, chunk)]
+    stop = start + n_clips
+    jobs = [(seed, s, min(s + chunk, stop)) for s in range(start, stop, chunk)]
     clips: list[Clip] = []
     bar = tqdm(total=n_clips, desc="generating clips", unit="clip", disable=not progress)
     if workers <= 1:
@@ -299,14 +306,21 @@ def to_columns(clips: list[Clip]) -> dict:
 
 
 def build_corpus(out: str | os.PathLike, n_clips: int = DEFAULT_CLIPS, seed: int = 0, workers: int | None = None,
-                 progress: bool = True) -> Path:
-    """Generate, split and save the corpus as a `datasets.DatasetDict` at `out` (atomically)."""
+                 progress: bool = True, extra_test: int = 0) -> Path:
+    """Generate, split (80/10/10) and save the corpus as a `datasets.DatasetDict` at `out` (atomically).
+    `extra_test` more clips (indices n_clips ..) are appended to the test split, after its 80/10/10 clips."""
     if n_clips < 3:
         from motiongen.errors import MotionGenError
 
         raise MotionGenError(f"--clips must be at least 3 (one per split), got {n_clips}")
+    if extra_test < 0:
+        from motiongen.errors import MotionGenError
+
+        raise MotionGenError(f"--extra-test must be >= 0, got {extra_test}")
     clips = generate_clips(n_clips, seed, workers, progress)
     splits = split_clips(clips, seed)
+    if extra_test:
+        splits["test"] = splits["test"] + generate_clips(extra_test, seed, workers, progress, start=n_clips)
     return save_corpus_atomic({k: to_columns(v) for k, v in splits.items()}, out)
 
 
@@ -323,4 +337,4 @@ def category_counts(categories) -> dict[str, int]:
     return counts
 
 
-__all__ = ["build_corpus", "generate_clips", "make_clip", "make_clips", "Solver", "split_clips", "category_counts", "SPLITS"]
+__all__ = ["DEFAULT_CLIPS", "DEFAULT_EXTRA_TEST", "build_corpus", "generate_clips", "make_clip", "make_clips", "Solver", "split_clips", "category_counts", "SPLITS"]
