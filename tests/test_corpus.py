@@ -132,10 +132,10 @@ def _cli(*args, check=True):
 
 def test_cli_build_stats_preview(tmp_path):
     out = tmp_path / "c"
-    _cli("data", "build", "--out", str(out), "--clips", "12", "--workers", "1")
+    _cli("data", "build", "--out", str(out), "--clips", "12", "--extra-test", "2", "--workers", "1")
     r = _cli("data", "stats", str(out), "--json", str(tmp_path / "s.json"))
     stats = json.loads((tmp_path / "s.json").read_text())
-    assert stats["clips"] == 12
+    assert stats["clips"] == 14 and stats["splits"]["test"] == 1 + 2
     r = _cli("data", "preview", str(out), "--out", str(tmp_path / "p.gif"), "--max-frames", "10")
     assert (tmp_path / "p.gif").stat().st_size > 1000
     r = _cli("data", "preview", str(out), "--ids", "nope", "--out", str(tmp_path / "q.gif"), check=False)

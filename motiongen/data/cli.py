@@ -12,7 +12,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--clips", type=int, default=None, help="number of clips split 80/10/10 (default 6400)")
     b.add_argument("--extra-test", type=int, default=None,
-                   help="more clips for the test split only (default 1920, so test has 2560 clips)")
+                   help="more clips for the test split only (default: 1920 with the default --clips, so "
+                   "test has 2560 clips; 0 when --clips is given)")
     b.add_argument("--workers", type=int, default=None, help="processes (default: all cores, at most 4)")
     b.add_argument("--stats", action="store_true", help="also measure and print the corpus checks (slower)")
     p = sub.add_parser("preview", help="stick-figure GIF of some clips with their first text")
@@ -64,7 +65,7 @@ def run(args) -> int:
     if args.action == "build":
         from motiongen.data.corpus import DEFAULT_CLIPS, DEFAULT_EXTRA_TEST, build_corpus
 
-        extra = DEFAULT_EXTRA_TEST if args.extra_test is None else args.extra_test
+        extra = args.extra_test if args.extra_test is not None else (0 if args.clips else DEFAULT_EXTRA_TEST)
         out = build_corpus(args.out, n_clips=args.clips or DEFAULT_CLIPS, seed=args.seed, workers=args.workers,
                            extra_test=extra)
         from motiongen.data.schema import load_corpus

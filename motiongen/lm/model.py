@@ -154,7 +154,8 @@ class _HFStep:
 
 
 def _filter_logits(logits, temperature: float, top_k: int | None, top_p: float | None):
-    logits = logits / max(float(temperature), 1e-5)
+    if temperature != 1.0:
+        logits = logits / max(float(temperature), 1e-5)
     if top_k is not None and 0 < top_k < logits.shape[-1]:
         kth = torch.topk(logits, top_k, dim=-1).values[..., -1:]
         logits = logits.masked_fill(logits < kth, -math.inf)
