@@ -30,7 +30,7 @@ eval:
   corpus: data/corpus
   base_model: checkpoints/lm-pose-sft   # the SFT model the runs start from (configs/grpo.yaml model) (a reference row); null to skip
   repeats: 3                        # repetitions per run (sized for this CPU; Table 1 uses more); the table says how many
-  max_clips: 320                    # the first 320 test clips (sized for this CPU; Table 1 uses all 640)
+  max_clips: 320                    # the first 320 test clips (sized for this CPU; Table 1 uses all 2,560)
   gen_batch_size: 64
   temperature: 1.0
   top_k: null
