@@ -114,7 +114,7 @@ class _FastGPT2:
 
     def decode(self, x, cache, col: int, mask):
         """One new token per row: x (R, d) its token + position embedding, written at cache slot `col`;
-        mask: bool (R, 1, 1, col + 1) or None. The same maths as `forward` with T = 1, in fewer ops: at this
+        mask: additive float (R, 1, 1, col + 1) or None. The same maths as `forward` with T = 1, in fewer ops: at this
         size every op's dispatch costs about as much as its arithmetic. Returns (R, d)."""
         R, d, H = x.shape[0], self.d, self.H
         end = col + 1
