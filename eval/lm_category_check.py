@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import sys
 import time
 from pathlib import Path
@@ -184,10 +183,9 @@ def main(argv=None):
         "judge": "1-NN over VQ-decoded single-category train motions (descriptor in eval/lm_category_check.py)",
         "generation_s": round(gen_s, 1), "total_s": round(time.time() - t0, 1),
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    from motiongen.io import print_json
+
+    print_json(result, args.out)
     return result
 
 

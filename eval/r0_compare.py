@@ -13,7 +13,6 @@ as `eval/lm_category_check.py` (generation from the stand pose, the LM issue's c
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -96,16 +95,17 @@ def main(argv=None) -> int:
             "consistency_error_change_pct": 100 * (r["consistency_error_mm"] - b["consistency_error_mm"]) / b["consistency_error_mm"],
             "category_match_change_points": 100 * (r["category_match"] - b["category_match"]),
         }
+    from motiongen.io import print_json, write_atomic_file
+
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(res, indent=1) + "\n")
     lines = ["| model | Smooth s ↓ | Skeleton ↑ | consistency error (mm) ↓ | category match (stand start) | category match (given start) |",
              "|:--|:--:|:--:|:--:|:--:|:--:|"]
     for m, v in results.items():
         lines.append(f"| {m} | {v['smooth']:.4f} | {v['skeleton']:.4f} | {v['consistency_error_mm']:.1f} | "
                      f"{100 * v['category_match']:.1f}% | {100 * v['category_match_nonstandard_start']:.1f}% |")
-    out.with_suffix(".md").write_text("\n".join(lines) + f"\n\n{len(clips)} test clips, non-standard start poses, seed {args.seed}, wall {res['wall_time_s']} s.\n")
-    print(json.dumps(res, indent=1))
+    write_atomic_file(out.with_suffix(".md"), "\n".join(lines) + f"\n\n{len(clips)} test clips, non-standard start poses, "
+                      f"seed {args.seed}, wall {res['wall_time_s']} s.\n")
+    print_json(res, out.with_suffix(".json"), indent=1)
     return 0
 
 

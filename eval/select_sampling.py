@@ -57,10 +57,9 @@ def main(argv=None):
         meta["generation"] = result["chosen"]
         meta["generation_selected_by"] = "python eval/select_sampling.py (val split, category match)"
         write_atomic_file(meta_path, json.dumps(meta, indent=2) + "\n")
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    from motiongen.io import print_json
+
+    print_json(result, args.out)
     return result
 
 

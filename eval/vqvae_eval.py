@@ -85,10 +85,9 @@ def main(argv=None) -> int:
     except MotionGenError as exc:
         print(f"vqvae_eval: error: {exc}", file=sys.stderr)
         return 2
-    text = json.dumps(res, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    from motiongen.io import print_json
+
+    print_json(res, args.out)
     if args.manifest:
         mpath = Path(args.checkpoint) / "MANIFEST.json"
         manifest = json.loads(mpath.read_text()) if mpath.is_file() else {}

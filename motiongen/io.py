@@ -1,4 +1,4 @@
-"""Small shared I/O helpers: atomic folder writes and the git commit recorded in manifests."""
+"""Small shared I/O helpers: atomic folder and file writes, JSON results, and the git commit recorded in manifests."""
 from __future__ import annotations
 
 import os
@@ -46,6 +46,17 @@ def write_atomic_file(path, text: str) -> Path:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def print_json(result, out=None, indent: int = 2) -> str:
+    """The scripts' JSON result: printed to stdout and, with `out`, written there atomically."""
+    import json
+
+    text = json.dumps(result, indent=indent)
+    print(text)
+    if out:
+        write_atomic_file(out, text + "\n")
+    return text
 
 
 def git_commit() -> str:

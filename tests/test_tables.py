@@ -69,6 +69,17 @@ def test_write_table_files(tmp_path):
         write_table(tmp_path / "e", [], COLS, "x")
 
 
+def test_print_json_prints_and_writes_the_same(tmp_path, capsys):
+    from motiongen.io import print_json
+
+    out = tmp_path / "sub" / "r.json"
+    print_json({"a": 1.5, "b": [1, 2]}, out)
+    assert json.loads(capsys.readouterr().out) == json.loads(out.read_text()) == {"a": 1.5, "b": [1, 2]}
+    assert [p.name for p in out.parent.iterdir()] == ["r.json"]  # no temp file left behind
+    print_json({"c": 0})
+    assert json.loads(capsys.readouterr().out) == {"c": 0}
+
+
 # --------------------------------------------------------------------------------------------------
 # Table 1 loop with fake generators
 
