@@ -5,11 +5,14 @@ corpus: data/corpus
 split: train
 max_clips: null
 run_dir: runs/tracker
-iterations: 20000          # ~hours on 2 cores; resumable, stop with Ctrl-C or --max-minutes
+iterations: 8000           # ~5 h on 2 cores (~2.3 s/iteration); resumable, stop with Ctrl-C or --max-minutes
 keep_checkpoints: 3
 torch_threads: 1
+eval_interval: 50          # success on 100 fixed val clips every 50 iterations (progress.jsonl, TensorBoard Val/)
+eval_split: val
+eval_clips: 100
 env:
-  num_envs: 1024
+  num_envs: 512            # with the small update below: ~2.3 s/iteration (the 25-minute pilots of issue 13)
   threads: 2               # mujoco.rollout thread pool (the 2 cores)
   sim_dt: 0.004            # 5 substeps per 50 Hz control step; 0.005 diverges on RSI starts (measured)
   ctrl_dt: 0.02
@@ -43,14 +46,16 @@ env:
   sampling: {alpha: 1.0, eps: 0.1, eta: 0.99}
 ppo:
   num_steps_per_env: 24
-  save_interval: 25        # ~every 3-5 minutes at 1024 envs on 2 cores
-  algorithm: {class_name: PPO, num_learning_epochs: 5, num_mini_batches: 4, clip_param: 0.2, gamma: 0.99,
+  save_interval: 25        # ~every minute
+  # An update sized to 2 cores: 3 epochs x 2 mini-batches of a 256-128-64 network (5 x 4 with 512-256-128 made
+  # the update the bottleneck: ~3 days for the configured budget).
+  algorithm: {class_name: PPO, num_learning_epochs: 3, num_mini_batches: 2, clip_param: 0.2, gamma: 0.99,
               lam: 0.95, value_loss_coef: 1.0, entropy_coef: 0.005, learning_rate: 1.0e-3, max_grad_norm: 1.0,
               schedule: adaptive, desired_kl: 0.01}
   actor:
     class_name: MLPModel
-    hidden_dims: [512, 256, 128]
+    hidden_dims: [256, 128, 64]
     activation: elu
     obs_normalization: true
     distribution_cfg: {class_name: GaussianDistribution, init_std: 0.5, std_type: scalar}
-  critic: {class_name: MLPModel, hidden_dims: [512, 256, 128], activation: elu, obs_normalization: true}
+  critic: {class_name: MLPModel, hidden_dims: [256, 128, 64], activation: elu, obs_normalization: true}

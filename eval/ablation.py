@@ -158,6 +158,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     cfg = load_config(_resolve(args.config))
+    from motiongen.io import check_output_path
+
+    # fails now, not after the trainings
+    check_output_path(_resolve(args.out or cfg.get("out", "eval/results/table2")).with_suffix(".json"), what="table")
     e = cfg["eval"]
     if args.repeats is not None:
         e["repeats"] = args.repeats

@@ -101,6 +101,10 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", help="also write the JSON here")
     args = p.parse_args(argv)
+    if args.out:
+        from motiongen.io import check_output_path
+
+        check_output_path(args.out, what="result")  # fails now, not after the work
 
     import torch
     from tqdm.auto import tqdm

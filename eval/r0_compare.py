@@ -37,6 +37,9 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", default=str(ROOT / "eval" / "results" / "r0_compare"))
     args = p.parse_args(argv)
+    from motiongen.io import check_output_path
+
+    check_output_path(Path(args.out).with_suffix(".json"), what="result")  # fails now, not after the work
 
     import torch
 

@@ -32,6 +32,10 @@ def main(argv=None):
     p.add_argument("--write", action="store_true", help="store the winner in MODEL/motiongen.json")
     p.add_argument("--out", help="also write the JSON here")
     args = p.parse_args(argv)
+    if args.out:
+        from motiongen.io import check_output_path
+
+        check_output_path(args.out, what="result")  # fails now, not after the work
 
     from eval.lm_category_check import main as category_check
     from motiongen.io import write_atomic_file

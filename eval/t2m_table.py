@@ -64,8 +64,9 @@ CONSISTENCY_COLUMN = Column("consistency_mm", "Consist. (mm)", "lower", digits=1
 
 
 def _stat(values) -> dict:
+    """Mean and 95% interval over the repetitions; no interval (None, printed "–") from a single value."""
     m, c = mean_ci(np.asarray(values, dtype=np.float64))
-    return {"mean": float(m), "ci": float(c)}
+    return {"mean": float(m), "ci": float(c) if len(values) > 1 else None}
 
 
 def _rp_stats(rows) -> dict:
@@ -120,9 +121,10 @@ def real_reference(evaluator, test: dict, train: dict | None = None, repeats: in
         mmd.append(d)
         div.append(diversity(test_emb, seed=seed + r))
     skel, smooth = _motion_scores(test["keypoints"])
-    metrics = {**_rp_stats(rp), "fid": {"mean": fid(test_emb, reference_emb), "ci": 0.0},
-               "mm_dist": _stat(mmd), "diversity": _stat(div), "skeleton": {"mean": skel, "ci": 0.0},
-               "smooth": {"mean": smooth, "ci": 0.0}}
+    # FID, Skeleton and Smooth of the real motions are single numbers (nothing varies between repetitions).
+    metrics = {**_rp_stats(rp), "fid": {"mean": fid(test_emb, reference_emb), "ci": None},
+               "mm_dist": _stat(mmd), "diversity": _stat(div), "skeleton": {"mean": skel, "ci": None},
+               "smooth": {"mean": smooth, "ci": None}}
     flat = {}
     for k, v in metrics.items():
         flat[k] = v["mean"]
@@ -133,7 +135,7 @@ def real_reference(evaluator, test: dict, train: dict | None = None, repeats: in
 
 
 def _flat_to_metrics(flat: dict) -> dict:
-    return {k: {"mean": flat[k], "ci": flat.get(f"{k}_ci", 0.0)} for k in
+    return {k: {"mean": flat[k], "ci": flat.get(f"{k}_ci")} for k in
             ("top1", "top2", "top3", "fid", "mm_dist", "diversity", "skeleton", "smooth") if k in flat}
 
 
@@ -280,6 +282,9 @@ def main(argv=None) -> int:
     from eval.evaluator import Evaluator
 
     args = build_parser().parse_args(argv)
+    from motiongen.io import check_output_path
+
+    check_output_path(Path(args.out).with_suffix(".json"), what="table")  # fails now, not after the evaluation
     if args.names and len(args.names) != len(args.models):
         raise MotionGenError(f"--names has {len(args.names)} entries for {len(args.models)} models")
     if args.repeats < 1:

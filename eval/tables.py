@@ -1,7 +1,7 @@
 """Writers for the result tables (Markdown + CSV + JSON) and their PNG plots.
 
-A table is a list of rows `{"name": str, "metrics": {key: {"mean": float, "ci": float} | None}, **extra}`
-and a list of `Column`s. Each metric is printed as "mean ± ci" (95% interval over the repetitions); the best
+A table is a list of rows `{"name": str, "metrics": {key: {"mean": float, "ci": float | None} | None}, **extra}`
+and a list of `Column`s. Each metric is printed as "mean ± ci" (95% interval over the repetitions; "–" for a figure computed once); the best
 row per column is bold (when at least two rows compete), where "best" follows the column's direction: higher, lower, or closest to the Real
 row ("real", e.g. Diversity). Reference rows (the Real row) never count as best.
 """
@@ -34,8 +34,8 @@ def _cell(m: dict | None, digits: int) -> str:
         return "-"
     mean, ci = m["mean"], m.get("ci")
     s = f"{mean:.{digits}f}"
-    if ci is not None:
-        s += f" ± {ci:.{digits}f}"
+    # A figure computed once has no interval: "–" rather than a "± 0.000" that looks like a measured one.
+    s += f" ± {ci:.{digits}f}" if ci is not None else " ± –"
     return s
 
 
@@ -94,7 +94,7 @@ def csv_table(rows: list[dict], columns: list[Column], extra_keys: tuple[str, ..
         vals = []
         for c in columns:
             m = r["metrics"].get(c.key) or {}
-            vals += [m.get("mean", ""), m.get("ci", "")]
+            vals += [m.get("mean", ""), "" if m.get("ci") is None else m["ci"]]
         w.writerow([r["name"], *[r.get(k, "") for k in extra_keys]] + ["" if v is None else v for v in vals])
     return buf.getvalue()
 

@@ -64,6 +64,10 @@ def main(argv=None) -> int:
                    "(e.g. checkpoints/tracker), only if it meets the success targets unless --force")
     p.add_argument("--force", action="store_true", help="export even below the acceptance targets")
     args = p.parse_args(argv)
+    from motiongen.io import check_output_path, write_atomic_file
+
+    if args.out:
+        check_output_path(args.out, what="result")  # fails now, not after the evaluation
 
     import torch
 
@@ -106,7 +110,7 @@ def main(argv=None) -> int:
                      | {k: {"non_jump": summary[k]["non_jump"], "jump": summary[k]["jump"], "all": summary[k]["all"]}
                         for k in runs}, indent=1))
     if args.out:
-        Path(args.out).write_text(json.dumps(out, indent=1))
+        write_atomic_file(args.out, json.dumps(out, indent=1) + "\n")
     if args.export:
         from tracker.policy import export_policy
 

@@ -6,8 +6,9 @@ early; the test split is used once at the end for the Real row (R-Precision, FID
 Diversity over `final_repeats` repetitions), written into MANIFEST.json.
 
 MiniLM sentence embeddings of all corpus texts are computed once and cached in `work_dir`
-(`minilm_cache.safetensors`); the last epoch's weights and optimizer are kept there too, so an interrupted
-run resumes where it stopped (`--fresh` ignores them).
+(`minilm_cache.safetensors`); the last epoch's weights, optimizer, bookkeeping and RNG states are kept there
+too, so an interrupted (even killed) run resumes exactly where it stopped and ends with the same weights as an
+uninterrupted one (`--fresh` ignores them).
 """
 from __future__ import annotations
 
@@ -101,7 +102,7 @@ def load_config(path, overrides=()) -> dict:
     return cfg
 
 
-from motiongen.io import git_commit  # noqa: E402  (shared)
+from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state  # noqa: E402
 
 
 def _resolve(p) -> Path:
@@ -195,7 +196,7 @@ def lr_at(step: int, total: int, t: dict) -> float:
     return t["lr"] * (t["min_lr_ratio"] + (1 - t["min_lr_ratio"]) * 0.5 * (1 + math.cos(math.pi * frac)))
 
 
-def _save_resume(work_dir: Path, model, optimizer, state: dict, best_state: dict):
+def _save_resume(work_dir: Path, model, optimizer, state: dict, best_state: dict, rng):
     from safetensors.torch import save_file
 
     def write(tmp: Path):
@@ -212,11 +213,12 @@ def _save_resume(work_dir: Path, model, optimizer, state: dict, best_state: dict
         save_file(tensors, str(tmp / "optimizer.safetensors"))
         (tmp / "state.json").write_text(json.dumps({**state, "param_groups": sd["param_groups"],
                                                     "opt_scalars": scalars}, indent=2, default=str))
+        save_rng_state(tmp, {"data": rng})  # the next epoch's order and text picks, and torch's (dropout)
 
     write_atomic_dir(work_dir / "last", write)
 
 
-def _load_resume(work_dir: Path, model, optimizer, cfg: dict):
+def _load_resume(work_dir: Path, model, optimizer, cfg: dict, rng):
     from safetensors.torch import load_file
 
     folder = work_dir / "last"
@@ -236,6 +238,7 @@ def _load_resume(work_dir: Path, model, optimizer, cfg: dict):
         opt_state.setdefault(int(pid), {})[k] = v
     optimizer.load_state_dict({"state": opt_state, "param_groups": state["param_groups"]})
     state["best_state"] = load_file(str(folder / "best.safetensors"))
+    state["rng_restored"] = load_rng_state(folder, {"data": rng})
     return state
 
 
@@ -251,6 +254,8 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
     torch.manual_seed(int(t["seed"]))
     rng = np.random.default_rng(int(t["seed"]))
     out_dir, work_dir = _resolve(t["output_dir"]), _resolve(t["work_dir"])
+    for d in (work_dir / "last", out_dir, work_dir / "minilm_cache.safetensors"):
+        recover_atomic_dir(d)  # what a kill in the middle of a save left behind (never read)
     t0 = time.time()
 
     corpus = load_corpus(t["corpus"])
@@ -283,16 +288,19 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
 
     start_epoch, step, best, best_epoch, bad_epochs, history = 0, 0, -1.0, -1, 0, []
     best_state = model_state(model)
-    resumed = None if fresh else _load_resume(work_dir, model, optimizer, cfg)
+    resumed = None if fresh else _load_resume(work_dir, model, optimizer, cfg, rng)
+    stop_reason = "max_epochs"
     if resumed is not None:
         start_epoch, step = resumed["epoch"], resumed["step"]
         best, best_epoch, bad_epochs = resumed["best"], resumed["best_epoch"], resumed["bad_epochs"]
         history, best_state = resumed["history"], resumed["best_state"]
-        rng = np.random.default_rng([int(t["seed"]), start_epoch])
-        torch.manual_seed(int(t["seed"]) + start_epoch)
-        print(f"train-evaluator: resuming after epoch {start_epoch} (best val top1 {best:.3f})", file=sys.stderr)
+        if not resumed["rng_restored"]:  # a resume state from before RNG states were kept
+            rng = np.random.default_rng([int(t["seed"]), start_epoch])
+            torch.manual_seed(int(t["seed"]) + start_epoch)
+        if bad_epochs >= int(t["patience"]):  # the saved epoch had already stopped the run early
+            stop_reason, start_epoch = f"early stop (no val gain for {t['patience']} epochs)", int(t["max_epochs"])
+        print(f"train-evaluator: resuming after epoch {resumed['epoch']} (best val top1 {best:.3f})", file=sys.stderr)
 
-    stop_reason = "max_epochs"
     budget_s = float(t["max_minutes"]) * 60.0
     t_train = time.time()
     for epoch in range(start_epoch, int(t["max_epochs"])):
@@ -332,7 +340,7 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
               f"top3 {val['top3']:.3f} (best {best:.3f} @ {best_epoch}) {rec['elapsed_s']:.0f}s", file=sys.stderr)
         _save_resume(work_dir, model, optimizer,
                      {"epoch": epoch + 1, "step": step, "best": best, "best_epoch": best_epoch,
-                      "bad_epochs": bad_epochs, "history": history, "config": cfg}, best_state)
+                      "bad_epochs": bad_epochs, "history": history, "config": cfg}, best_state, rng)
         if bad_epochs >= int(t["patience"]):
             stop_reason = f"early stop (no val gain for {t['patience']} epochs)"
             break

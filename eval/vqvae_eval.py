@@ -77,6 +77,10 @@ def main(argv=None) -> int:
     p.add_argument("--out", help="also write the JSON here")
     p.add_argument("--manifest", action="store_true", help="store the metrics in the checkpoint's MANIFEST.json")
     args = p.parse_args(argv)
+    if args.out:
+        from motiongen.io import check_output_path
+
+        check_output_path(args.out, what="result")  # fails now, not after the work
     from motiongen.errors import MotionGenError
 
     try:

@@ -12,7 +12,6 @@ the start pose's position and heading. Sampling is constrained so every completi
 """
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -284,11 +283,15 @@ def add_arguments(parser):
 
 
 def run(args):
-    gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads, sampler_threads=args.threads)
-    if args.render:
-        from motiongen.render import _check_format
+    from motiongen.io import check_output_path
 
-        _check_format(Path(args.render))  # fail before generating, not after
+    # Fail on an output that could not be written before loading or generating anything, not after.
+    check_output_path(args.out, (".npz",), "motion")
+    if args.render:
+        from motiongen.render import check_animation_path
+
+        check_animation_path(args.render)
+    gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads, sampler_threads=args.threads)
     unknown = gen.unknown_words(args.text)
     if unknown:
         print(f"motiongen generate: note: not in the model's vocabulary (read as <|unk|>): {', '.join(unknown)}",

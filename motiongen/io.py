@@ -1,4 +1,5 @@
-"""Small shared I/O helpers: atomic folder and file writes, JSON results, and the git commit recorded in manifests."""
+"""Small shared I/O helpers: atomic folder and file writes (and their recovery after a kill), RNG states and log
+trimming for exact resumes, JSON results, and the git commit recorded in manifests."""
 from __future__ import annotations
 
 import os
@@ -7,7 +8,27 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from motiongen.errors import MotionGenError
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def check_output_path(path, suffixes: tuple[str, ...] = (), what: str = "output") -> Path:
+    """Fail before any work on an output file that could not be written afterwards: a wrong extension, a path
+    that is a folder, or a parent that is not (and cannot be made) a writable folder."""
+    path = Path(path)
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise MotionGenError(f"{path}: the {what} must be a {' or '.join(suffixes)} file")
+    if path.is_dir():
+        raise MotionGenError(f"{path}: is a folder; the {what} must be a file path")
+    existing = path.parent.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise MotionGenError(f"{path}: cannot write the {what} there ({existing} is not a writable folder)")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise MotionGenError(f"{path}: exists and is not writable")
+    return path
 
 
 def write_atomic_dir(path, write_fn) -> Path:
@@ -30,6 +51,87 @@ def write_atomic_dir(path, write_fn) -> Path:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return path
+
+
+def recover_atomic_dir(path) -> Path:
+    """Undo what a kill inside `write_atomic_dir` can leave beside `path`: if it came between the two renames
+    (`path` gone, the previous folder parked as `.<name>.old-*`), put the previous folder back; then delete the
+    stale `.<name>.tmp-*` (half-written) and `.<name>.old-*` siblings. Only for folders that no live process is
+    writing, e.g. a trainer's own checkpoints at start-up."""
+    import glob
+
+    path = Path(path)
+    if not path.parent.is_dir():
+        return path
+    name = glob.escape(path.name)
+    olds = sorted(path.parent.glob(f".{name}.old-*"), key=lambda p: p.stat().st_mtime)
+    if olds and not path.exists():
+        olds.pop().rename(path)  # the newest parked folder was complete when it was renamed away
+    for p in olds + list(path.parent.glob(f".{name}.tmp-*")):
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
+    return path
+
+
+RNG_TENSORS, RNG_JSON = "rng_state.safetensors", "rng_state.json"
+
+
+def save_rng_state(folder, generators: dict | None = None) -> None:
+    """Write torch's RNG state (CPU, and the current CUDA device's) to `rng_state.safetensors` and the numpy
+    Generators' bit-generator states to `rng_state.json`, so a resumed run draws what an uninterrupted one would."""
+    import json
+
+    import torch
+    from safetensors.torch import save_file
+
+    tensors = {"torch": torch.get_rng_state()}
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        tensors["cuda"] = torch.cuda.get_rng_state()
+    save_file(tensors, str(Path(folder) / RNG_TENSORS))
+    (Path(folder) / RNG_JSON).write_text(json.dumps({k: g.bit_generator.state for k, g in (generators or {}).items()}))
+
+
+def load_rng_state(folder, generators: dict | None = None) -> bool:
+    """Restore what `save_rng_state` wrote into `folder` (torch's RNG and each of `generators`, in place). False,
+    changing nothing, if the folder has no such state (a checkpoint from before these files)."""
+    import json
+
+    import torch
+    from safetensors.torch import load_file
+
+    folder = Path(folder)
+    if not (folder / RNG_TENSORS).is_file() or not (folder / RNG_JSON).is_file():
+        return False
+    tensors, states = load_file(str(folder / RNG_TENSORS)), json.loads((folder / RNG_JSON).read_text())
+    if any(k not in states for k in generators or {}):
+        return False
+    torch.set_rng_state(tensors["torch"])
+    if "cuda" in tensors and torch.cuda.is_available():
+        torch.cuda.set_rng_state(tensors["cuda"])
+    for k, g in (generators or {}).items():
+        g.bit_generator.state = states[k]
+    return True
+
+
+def trim_jsonl(path, keep) -> None:
+    """Rewrite a JSON-lines log keeping only the records `keep(record)` accepts, and dropping a half-written
+    line: a resumed run first removes what it will log again (the steps after its checkpoint)."""
+    import json
+
+    path = Path(path)
+    if not path.is_file():
+        return
+    kept = []
+    for line in path.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if keep(rec):
+            kept.append(line + "\n")
+    write_atomic_file(path, "".join(kept))
 
 
 def write_atomic_file(path, text: str) -> Path:

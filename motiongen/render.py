@@ -46,14 +46,15 @@ def _wrap(text: str, width: int, max_lines: int = 3) -> str:
     return "\n".join(lines)
 
 
-def _check_format(path: Path) -> None:
-    """Fail on an unknown extension or a missing MP4 backend before any drawing."""
-    ext = path.suffix.lower()
-    if ext not in (".gif", ".mp4"):
-        raise MotionGenError(f"{path}: unsupported animation format {ext or '(none)'}; use .gif or .mp4")
-    if ext == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+def check_animation_path(path) -> Path:
+    """Fail on an unknown extension, an unwritable place or a missing MP4 backend before any work."""
+    from motiongen.io import check_output_path
+
+    path = check_output_path(path, (".gif", ".mp4"), "animation")
+    if path.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
         raise MotionGenError(
             f"{path}: writing .mp4 needs an ffmpeg writer (pip install imageio-ffmpeg); use a .gif path instead")
+    return path
 
 
 def _open_writer(path: Path, fps: float):
@@ -131,7 +132,7 @@ def render_stick_figures(
         raise MotionGenError(f"render: fps must be positive, got {fps}")
     if max_frames is not None and max_frames < 1:
         raise MotionGenError(f"render: max_frames must be >= 1, got {max_frames}")
-    _check_format(out_path)
+    check_animation_path(out_path)
 
     n = len(clips)
     cols = max(1, min(int(cols or min(n, 4)), n))

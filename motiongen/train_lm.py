@@ -7,8 +7,9 @@ standard standing pose for every example (the base model, as in the paper) or, w
 `train.pose_conditioning: true`, the clip's own first pose (the pose-aware variant).
 
 accelerate + AdamW with warmup and cosine decay, length-bucketed batches, validation loss on the val split
-(one fixed text per clip), an atomic `last/` checkpoint (model + tokenizer + optimizer + trainer state) every
-`save_every` steps and `best/` by validation loss; re-running the same command resumes from `last/`. At the
+(one fixed text per clip), an atomic `last/` checkpoint (model + tokenizer + optimizer + trainer and RNG state)
+every `save_every` steps and `best/` by validation loss; re-running the same command resumes from `last/` exactly
+(a killed run ends with the same weights as an uninterrupted one). At the
 end `best/` is exported to `train.export_dir` (if set) with its MANIFEST. Logs: `<output_dir>/log.jsonl`.
 """
 from __future__ import annotations
@@ -87,7 +88,7 @@ def load_config(path) -> dict:
     return {"model": {**DEFAULT_MODEL, **(raw.get("model") or {})}, "train": {**DEFAULT_TRAIN, **(raw.get("train") or {})}}
 
 
-from motiongen.io import git_commit  # noqa: E402  (shared)
+from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state, trim_jsonl  # noqa: E402
 
 
 def lr_at(step: int, t: dict, time_progress: float = 0.0) -> float:
@@ -166,6 +167,11 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     accelerator = Accelerator(cpu=not torch.cuda.is_available())
     out = Path(t["output_dir"])
     last, best = out / "last", out / "best"
+    if accelerator.is_main_process:
+        for d in (last, best, t["export_dir"], out / "log.jsonl"):  # what a kill in the middle of a save left
+            if d:
+                recover_atomic_dir(d)
+    accelerator.wait_for_everyone()
     torch.manual_seed(t["seed"])
     vqvae_dir = Path(t["vqvae_dir"])
     vq = MotionVQVAE.from_pretrained(vqvae_dir)
@@ -177,7 +183,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     stand = stand_pose()
     stand_tokens = vq.pose_tokens(stand)[0]
 
-    step, epoch, batch_in_epoch, best_val, history, prior_s = 0, 0, 0, float("inf"), [], 0.0
+    step, epoch, batch_in_epoch, best_val, history, prior_s, state = 0, 0, 0, float("inf"), [], 0.0, None
     if (last / "trainer_state.json").is_file():
         state = json.loads((last / "trainer_state.json").read_text())
         if state.get("config", {}).get("model") != cfg["model"]:
@@ -201,10 +207,18 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     no_decay = [p for n, p in model.named_parameters() if p.dim() < 2]
     optimizer = torch.optim.AdamW([{"params": decay, "weight_decay": t["weight_decay"]},
                                    {"params": no_decay, "weight_decay": 0.0}], lr=t["lr"], betas=(0.9, 0.95))
-    if step:
+    if state is not None:
         load_optimizer_flat(optimizer, last)
     model, optimizer = accelerator.prepare(model, optimizer)
     raw = accelerator.unwrap_model(model)
+    metrics: dict = {}
+    best_metrics: dict = {}
+    run_loss, run_n, tok_count = 0.0, 0, 0  # loss and tokens since the last log record; tokens this invocation
+    if state is not None:
+        # continue exactly: torch's RNG (dropout) where the checkpoint left it, and the running bookkeeping
+        load_rng_state(last)
+        metrics, best_metrics = state.get("metrics") or {}, state.get("best_metrics") or {}
+        run_loss, run_n = float(state.get("run_loss", 0.0)), int(state.get("run_n", 0))
 
     def pose_for(split, i):
         return split.first_pose[i] if t["pose_conditioning"] else stand_tokens
@@ -247,7 +261,9 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
                 (tmp / "optimizer.json").write_text(json.dumps(om))
                 (tmp / "trainer_state.json").write_text(json.dumps(
                     {"step": step, "epoch": epoch, "batch_in_epoch": batch_in_epoch, "best_val_loss": best_val,
+                     "metrics": metrics, "best_metrics": best_metrics, "run_loss": run_loss, "run_n": run_n,
                      "train_seconds": prior_s + time.time() - started, "config": cfg}, indent=2))
+                save_rng_state(tmp)
 
         save_lm(path, raw, tok, meta(), manifest=manifest(metrics), extra=extra)
 
@@ -272,6 +288,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
 
     log_path = out / "log.jsonl"
     out.mkdir(parents=True, exist_ok=True)
+    if accelerator.is_main_process:
+        trim_jsonl(log_path, lambda r: r.get("step", 0) <= step)  # records past the checkpoint are logged again
     started = time.time()
     deadline = started + 60 * float(t["max_minutes"]) if t["max_minutes"] else None
     budget_s = 60 * float(t["time_budget_minutes"]) if t["time_budget_minutes"] else None
@@ -281,11 +299,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
 
     def finished() -> bool:
         return step >= t["max_steps"] or time_progress() >= 1.0
-    metrics: dict = {}
-    best_metrics: dict = {}
     bar = tqdm(total=t["max_steps"], initial=step, desc="train-lm", disable=not progress or not accelerator.is_main_process)
     model.train()
-    run_loss, run_n, tok_count = 0.0, 0, 0
     while not finished():
         rng = np.random.default_rng([t["seed"], epoch])  # the epoch's order and text picks, same on resume
         text_pick = [int(rng.integers(len(train_split.texts[i]))) for i in range(n_train)]

@@ -146,7 +146,21 @@ def test_training_writes_checkpoint_with_manifest(trained):
     assert on_disk["splits"] == {"train": 72, "val": 9, "test": 9}
     real = on_disk["metrics"]["real_test"]
     assert 0.0 <= real["top1"] <= real["top2"] <= real["top3"] <= 1.0
-    assert real["fid"] >= 0 and real["repeats"] == cfg["train"]["final_repeats"]
+    assert real["repeats"] == cfg["train"]["final_repeats"]
+    # FID(real test, real train) recomputed from the saved model with scipy's matrix square root (the Frechet
+    # distance of the two Gaussian fits, written out here rather than through eval.metrics).
+    from scipy import linalg
+
+    from eval.train_evaluator import load_split
+    from motiongen.data.schema import load_corpus
+
+    ev = Evaluator.from_pretrained(ckpt)
+    dd = load_corpus(cfg["train"]["corpus"])
+    a, b = (ev.embed_features(load_split(dd[s], None, False, s)["features"]).astype(np.float64)
+            for s in ("test", "train"))
+    mu_a, mu_b, ca, cb = a.mean(0), b.mean(0), np.cov(a, rowvar=False), np.cov(b, rowvar=False)
+    fid = ((mu_a - mu_b) ** 2).sum() + np.trace(ca + cb - 2 * linalg.sqrtm(ca @ cb).real)
+    assert real["fid"] == pytest.approx(fid, rel=1e-3, abs=1e-3) and real["fid"] > 0
     # Training fits the train split: the contrastive loss falls over the epochs.
     losses = [h["loss"] for h in on_disk["history"]]
     assert len(losses) == 4 and losses[-1] < losses[0]

@@ -55,7 +55,7 @@ def test_steps_are_chained_in_the_world(gen, tmp_path):
     assert np.allclose(kp[0, KP["pelvis"], :2], start[KP["pelvis"], :2], atol=1e-4)
     # the decoder's frame 0 faces +x up to its own small hip-axis error
     assert np.isclose(heading(kp[0]), heading(start), atol=0.02)
-    for (a, b), (c, _) in zip(res.segments[:-1], res.segments[1:]):
+    for (_, b), (c, _) in zip(res.segments[:-1], res.segments[1:]):
         assert c == b
         assert np.allclose(kp[c, KP["pelvis"], :2], kp[b - 1, KP["pelvis"], :2], atol=1e-4)
         assert abs(np.sin(heading(kp[c]) - heading(kp[b - 1]))) < 0.02
@@ -95,7 +95,7 @@ def test_generate_batch_canonical(gen):
     (["squat <ll_3>"], "reserved token"),
     (["squat", "--temperature", "0"], "temperature"),
     (["squat", "--top-p", "1.5"], "top-p"),
-    (["squat", "--render", "x.avi"], "unsupported animation format"),
+    (["squat", "--render", "x.avi"], "must be a .gif or .mp4"),
     (["squat", "--start-pose", "missing.npz"], "start-pose file not found"),
     (["squat", "--max-steps", "999"], "max_steps"),
     (["zyzzyva quux"], "none of the prompt's words"),
@@ -105,6 +105,18 @@ def test_cli_bad_inputs(tiny, tmp_path, capsys, args, msg):
     err = capsys.readouterr().err
     assert rc == 2 and msg in err and "Traceback" not in err
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_cli_checks_outputs_before_loading_anything(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    for out, render, msg in ((afile / "x.npz", None, "not a writable folder"), (tmp_path / "x.txt", None, ".npz"),
+                             (tmp_path / "x.npz", afile / "x.gif", "not a writable folder")):
+        extra = ["--render", str(render)] if render else []
+        # The model does not exist either: the output is what gets reported, before any loading.
+        assert main(["generate", "squat", "--model", str(tmp_path / "no-model"), "--out", str(out), *extra]) == 2
+        err = capsys.readouterr().err
+        assert msg in err and "no-model" not in err
 
 
 def test_cli_unknown_words_reported(tiny, tmp_path, capsys):

@@ -22,10 +22,16 @@ def test_keypoint_order_parts_and_segments():
 
 def test_profiles():
     g1 = skeleton_profile("g1")
-    # measured on the MJCF, not typed in: equals the FK distances of the stand pose
-    kp = stand_keypoints()
-    np.testing.assert_allclose(g1.nominal, segment_lengths(kp), atol=1e-6)
-    np.testing.assert_allclose(g1.nominal, g1_segment_lengths())
+    # Oracle independent of our FK: MuJoCo's own site positions in the stand keyframe.
+    m = load_g1_model()
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "stand"))
+    mujoco.mj_kinematics(m, d)
+    x = d.site_xpos[[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, SITE_PREFIX + n) for n in KEYPOINT_NAMES]]
+    np.testing.assert_allclose(g1.nominal, [np.linalg.norm(x[i] - x[j]) for _, i, j in BONE_SEGMENTS], atol=1e-6)
+    # ... and the G1's published geometry: the forearm-to-hand, ankle-to-toe and knee-to-ankle-pitch spans.
+    np.testing.assert_allclose(g1.nominal, [0.2542, 0.2542, 0.1356, 0.1356, 0.3000, 0.3000], atol=2e-4)
+    np.testing.assert_allclose(segment_lengths(stand_keypoints()), g1_segment_lengths(), atol=1e-6)
     assert np.all(g1.hi - g1.lo > 0)
     h = skeleton_profile("humanml3d")
     np.testing.assert_allclose(h.lo[:2], 0.26)
@@ -91,7 +97,11 @@ def test_leg_ik_recovers_joint_angles():
                   rng.uniform(0.2, 1.5, 50), rng.uniform(-0.6, 0.3, 50), rng.uniform(-0.2, 0.2, 50)], 1)
     p, R, _, _ = ik.fk(q)
     q2, pos_res, rot_res = ik.solve(p, R)
-    assert np.median(pos_res) < 1e-6 and np.median(rot_res) < 1e-6
-    ok = pos_res < 1e-6
-    p2, _, _, _ = ik.fk(q2[ok])
-    np.testing.assert_allclose(p2, p[ok], atol=1e-6)
+    # The reported residual is the real one: forward kinematics of the answer, against the target.
+    p2, _, _, _ = ik.fk(q2)
+    np.testing.assert_allclose(pos_res, np.linalg.norm(p2 - p, axis=-1), atol=1e-9)
+    ok = (pos_res < 1e-6) & (rot_res < 1e-6)
+    assert ok.mean() >= 0.95  # from a cold start, a rare target ends in a local minimum, and says so
+    assert (pos_res[~ok] > 1e-3).all() or (rot_res[~ok] > 1e-3).all()
+    # The leg has one solution within its limits for a reachable pose: the joint angles themselves come back.
+    np.testing.assert_allclose(q2[ok], q[ok], atol=1e-5)

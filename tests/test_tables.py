@@ -21,7 +21,7 @@ def _m(mean, ci=0.01):
 
 
 ROWS = [
-    {"name": "Real", "metrics": {"top1": _m(0.80), "fid": _m(0.05, 0.0), "div": _m(9.0), "mm": None}},
+    {"name": "Real", "metrics": {"top1": _m(0.80), "fid": _m(0.05, None), "div": _m(9.0), "mm": None}},
     {"name": "A", "metrics": {"top1": _m(0.50), "fid": _m(1.20), "div": _m(8.0), "mm": _m(2.0)}},
     {"name": "B", "metrics": {"top1": _m(0.60), "fid": _m(0.90), "div": _m(9.5), "mm": _m(1.0)}},
     {"name": "C", "metrics": {"top1": _m(0.55), "fid": _m(2.00), "div": _m(8.6), "mm": None}},
@@ -48,7 +48,8 @@ def test_markdown_bold_and_missing_cells():
     md = markdown_table(ROWS, COLS)
     lines = md.strip().splitlines()
     assert lines[0] == "| Method | Top-1 ↑ | FID ↓ | Diversity → | MModality ↑ |"
-    assert lines[2].startswith("| Real | 0.800 ± 0.010 | 0.050 ± 0.000 | 9.000 ± 0.010 | - |")
+    # A figure computed once (the Real row's FID) has no interval: "–", not "± 0.000".
+    assert lines[2].startswith("| Real | 0.800 ± 0.010 | 0.050 ± – | 9.000 ± 0.010 | - |")
     assert "**0.600 ± 0.010**" in lines[4] and "**0.900 ± 0.010**" in lines[4]
     assert "**8.600 ± 0.010**" in lines[5]
     assert lines[5].endswith("| - |")
@@ -215,8 +216,16 @@ def test_table1_writes_files(setup, tmp_path):
                              progress=False)
     rows = [{"name": "Real", "metrics": {**_flat_to_metrics(real), "mmodality": None}},
             {"name": "noisy", "metrics": res["metrics"]}]
+    # Real FID/Skeleton/Smooth are computed once, and so is MultiModality when only one repetition has it.
+    assert all(rows[0]["metrics"][k]["ci"] is None for k in ("fid", "skeleton", "smooth"))
+    assert rows[0]["metrics"]["top1"]["ci"] is not None and res["metrics"]["fid"]["ci"] is not None
+    one_mm = evaluate_generator(OracleGenerator(test, noise=0.02), ev, test, ref, repeats=2, mm_texts=3,
+                                mm_samples=2, mm_repeats=1, progress=False)["metrics"]
+    assert one_mm["mmodality"]["ci"] is None and one_mm["top1"]["ci"] is not None
     paths = table1(rows, tmp_path / "table1", "2 repetitions", ["note"], {"wall_s": 0})
     md = paths["md"].read_text()
+    real_line = next(x for x in md.splitlines() if x.startswith("| Real |"))
+    assert real_line.count("± –") == 3  # FID, Skeleton, Smooth
     assert "R-Prec. Top-1 ↑" in md and "| Real |" in md and "| noisy |" in md and "2 repetitions" in md
     assert paths["png"].read_bytes()[:4] == b"\x89PNG"
 

@@ -148,34 +148,108 @@ def test_ik_round_trip(tiny_corpus):
     assert g1_kinematics().within_limits(r.joint_pos, tol=1e-3).all()
 
 
-def test_tiny_ppo_run_resumes_and_tracks(tiny_cfg, tiny_corpus, tmp_path):
-    from tracker.policy import TrackerPolicy, list_checkpoints
+def _tiny_run_cmd(tiny_cfg, tmp_path, run, iterations):
+    import yaml
+
+    cfg_file = tmp_path / "tracker.yaml"
+    cfg_file.write_text(yaml.safe_dump({**tiny_cfg, "iterations": iterations}))
+    return ["motiongen", "train-tracker", "--config", str(cfg_file), "--run-dir", str(run)]
+
+
+def _final_weights(run):
+    from safetensors.torch import load_file
+
+    from tracker.policy import list_checkpoints
+
+    last = list_checkpoints(run)[-1]
+    return last.name, load_file(str(last / "model.safetensors")), load_file(str(last / "optimizer.safetensors"))
+
+
+def test_tiny_ppo_run_logs_and_killed_runs_resume_bit_for_bit(tiny_cfg, tmp_path):
+    """SIGKILL right after a checkpoint and in the middle of writing one; the re-run ends with the same weights,
+    optimiser state and SMILE state as an uninterrupted run."""
+    import subprocess
+    import sys
+
+    from tracker.policy import list_checkpoints
+
+    iters = 4
+    ref = tmp_path / "ref"
+    cmd = _tiny_run_cmd({**tiny_cfg, "eval_interval": 2, "eval_clips": 3}, tmp_path, ref, iters)
+    driver = [sys.executable, str(REPO / "tests" / "kill_driver.py")]
+    env = {**__import__("os").environ, "OMP_NUM_THREADS": "1"}
+    assert subprocess.run(driver + ["--at", "999", "--when", "after", "--"] + cmd, env=env,
+                          capture_output=True).returncode == 0
+    cks = list_checkpoints(ref)
+    assert [int(c.name.split("_")[1]) for c in cks] == [iters - 2, iters - 1]  # keep_checkpoints: 2
+    assert list(ref.glob("events.out.tfevents.*"))
+    prog = [json.loads(x) for x in (ref / "progress.jsonl").read_text().splitlines()]
+    assert [p["iteration"] for p in prog] == list(range(iters)) + [iters - 1]
+    assert any(k.startswith("Sampling/") for k in prog[-1])
+    # validation success on the fixed val clips every eval_interval iterations and at the end
+    assert [p["iteration"] for p in prog if "val/success_all" in p] == [0, 2, 3, 3]
+    assert all(0.0 <= p["val/success_all"] <= 1.0 for p in prog if "val/success_all" in p)
+    name, w_ref, o_ref = _final_weights(ref)
+    for when in ("after", "during"):
+        run = tmp_path / f"killed_{when}"
+        rcmd = cmd[:-1] + [str(run)]
+        r = subprocess.run(driver + ["--at", "2", "--when", when, "--"] + rcmd, env=env, capture_output=True)
+        assert r.returncode == -9, r.stderr.decode()[-2000:]
+        done = [int(c.name.split("_")[1]) for c in list_checkpoints(run)]
+        assert done == ([0, 1] if when == "after" else [0])
+        if when == "during":  # the half-written checkpoint sits in a hidden temporary folder
+            assert list((run / "checkpoints").glob(".ckpt_000001.tmp-*"))
+        r = subprocess.run(driver + ["--at", "999", "--when", "after", "--"] + rcmd, env=env, capture_output=True)
+        assert r.returncode == 0, r.stderr.decode()[-2000:]
+        assert b"resuming from iteration" in r.stdout
+        assert not list((run / "checkpoints").glob(".ckpt_*"))  # stale temporary folders are cleaned up
+        name2, w, o = _final_weights(run)
+        assert name2 == name and w.keys() == w_ref.keys() and o.keys() == o_ref.keys()
+        assert all(torch.equal(w[k], w_ref[k]) for k in w) and all(torch.equal(o[k], o_ref[k]) for k in o)
+        st = [json.loads((p / "trainer_state.json").read_text()) for p in (list_checkpoints(ref)[-1],
+                                                                           list_checkpoints(run)[-1])]
+        assert st[0]["env"] == st[1]["env"] and st[0]["vec_steps"] == st[1]["vec_steps"]
+        assert [json.loads(x)["iteration"] for x in (run / "progress.jsonl").read_text().splitlines()] == \
+            [p["iteration"] for p in prog]
+
+
+def test_policy_from_checkpoint_acts_like_the_trained_actor_and_replay_falls(tiny_cfg, tiny_corpus, tmp_path):
+    from motiongen.data.schema import load_corpus
+    from tracker.policy import TrackerPolicy, build_models, load_tensors, resolve_checkpoint, sub_state
     from tracker.track import track_motion
     from tracker.train import train
 
     run = tmp_path / "run"
-    train(tiny_cfg, run, max_minutes=None)
-    cks = list_checkpoints(run)
-    assert cks and int(cks[-1].name.split("_")[1]) == tiny_cfg["iterations"] - 1
-    assert (cks[-1] / "model.safetensors").exists() and (cks[-1] / "MANIFEST.json").exists()
-    assert list(run.glob("events.out.tfevents.*"))
-    prog = [json.loads(x) for x in (run / "progress.jsonl").read_text().splitlines()]
-    assert any(k.startswith("Sampling/") for k in prog[-1])
-    # Resume: two more iterations continue from the last checkpoint.
-    train({**tiny_cfg, "iterations": tiny_cfg["iterations"] + 2}, run)
-    assert int(list_checkpoints(run)[-1].name.split("_")[1]) == tiny_cfg["iterations"] + 1
+    train({**tiny_cfg, "iterations": 2}, run)
+    ck = resolve_checkpoint(run)
     pol = TrackerPolicy.from_pretrained(run)
-    from motiongen.data.schema import load_corpus
+    # The loaded policy is the deterministic mean of the trained actor, normaliser included.
+    actor, _ = build_models(pol.config, pol.config["obs_sizes"], 29)
+    actor.load_state_dict(sub_state(load_tensors(ck), "actor"))
+    obs = np.random.default_rng(0).normal(size=(5, pol.config["obs_sizes"]["actor"])).astype(np.float32)
+    with torch.no_grad():
+        mean = actor.mlp(actor.obs_normalizer(torch.from_numpy(obs))).numpy()
+    assert np.allclose(pol({"actor": obs}), mean, atol=1e-6)
+    assert not np.allclose(mean, 0.0)
+    # Replay (PD on the reference joints alone) with the model's soft ankle gains cannot hold a stand: the G1
+    # topples within about a second and a half (issue 13), and until then follows the reference closely.
+    split = load_corpus(tiny_corpus)["train"]
+    row = next(r for r in split if r["category"] == "stand")
+    motion = {k: np.asarray(row[k]) for k in ("joint_pos", "root_pos", "root_quat")}
+    motion.update(keypoints=np.asarray(row["keypoints"], dtype=np.float32), fps=20.0)
+    rep, extras = track_motion(motion, replay=True, progress=False)
+    assert rep["mode"] == "replay" and rep["fell"] and 0.3 < rep["fall_time_s"] < 2.5
+    per_frame = [x for x in rep["mpjpe_per_frame_m"] if x is not None]
+    assert per_frame[0] < 0.01 and per_frame[1] < 0.03 and len(per_frame) < len(motion["keypoints"])
+    # The reported joint error is the mean |q - q_ref| over the simulated steps (recomputed from the trajectory).
+    from motiongen.robot import g1_kinematics
+    from tracker.motion_lib import Clip, resample_clip
 
-    row = load_corpus(tiny_corpus)["test"][0]
-    motion = {"keypoints": np.asarray(row["keypoints"], dtype=np.float32)[:40], "fps": 20.0,
-              "joint_pos": np.asarray(row["joint_pos"])[:40], "root_pos": np.asarray(row["root_pos"])[:40],
-              "root_quat": np.asarray(row["root_quat"])[:40]}
-    res, _ = track_motion(motion, policy_dir=pol.path, progress=False)
-    assert res["mode"] == "policy" and isinstance(res["fell"], bool)
-    assert len(res["mpjpe_per_frame_m"]) == 40 and res["mpjpe_mean_m"] is not None
-    rep, _ = track_motion(motion, replay=True, progress=False)
-    assert rep["mode"] == "replay" and rep["joint_error_mean_rad"] >= 0
+    ref = resample_clip(Clip(joint_pos=motion["joint_pos"], root_pos=motion["root_pos"],
+                             root_quat=motion["root_quat"], fps=20.0), 50.0)["joint_pos"]
+    q = extras["sim_qpos"][:, g1_kinematics().qpos_adr]
+    n = len(q)
+    assert np.isclose(rep["joint_error_mean_rad"], np.abs(q - ref[1:n + 1]).mean(), rtol=1e-6)
 
 
 def test_track_cli_replay_with_retargeting_and_bad_input(tiny_corpus, tmp_path, capsys):
@@ -217,9 +291,42 @@ def test_export_and_video(tiny_cfg, tiny_corpus, tmp_path):
     import imageio.v2 as iio
 
     frames = iio.mimread(gif)
-    assert len(frames) >= 1 and frames[0].shape[1] >= 2 * 64
+    dur = min(len(extras["sim_qpos"]) / extras["rate"], (len(motion["keypoints"]) - 1) / motion["fps"])
+    assert len(frames) == len(np.arange(0, dur, 1 / 4)) and frames[0].shape[1] == 2 * 96
+    mp4 = render_video(tmp_path / "v.mp4", motion, extras, fps_out=4, size=(96, 64), progress=False)
+    assert iio.get_reader(mp4, format="FFMPEG").count_frames() == len(frames)
     with pytest.raises(MotionGenError):
         render_video(tmp_path / "v.avi", motion, extras, progress=False)
+
+
+def test_track_cli_checks_outputs_first_and_keeps_the_json_when_the_video_fails(tiny_corpus, tmp_path, capsys,
+                                                                             monkeypatch):
+    from motiongen.cli import main
+    from motiongen.data.schema import load_corpus
+
+    row = load_corpus(tiny_corpus)["test"][0]
+    path = tmp_path / "m.npz"
+    np.savez(path, keypoints=np.asarray(row["keypoints"])[:10], fps=20)
+    import tracker.track as track
+
+    calls = []
+    monkeypatch.setattr(track, "track_motion", lambda *a, **k: calls.append(1) or ({}, {}))
+    # Bad output paths fail at once, before any simulation.
+    for bad in (["--video", str(tmp_path / "v.avi")], ["--json", str(tmp_path / "r.txt")],
+                ["--json", str(tmp_path)], ["--video", str(path / "v.mp4")]):  # under a file, not a folder
+        assert main(["track", str(path), "--replay", *bad]) == 2
+    assert not calls and "error" in capsys.readouterr().err
+    monkeypatch.undo()
+
+    def broken(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(track, "render_video", broken)
+    out = tmp_path / "r.json"
+    assert main(["track", str(path), "--replay", "--json", str(out), "--video", str(tmp_path / "v.mp4")]) == 2
+    res = json.loads(out.read_text())
+    assert res["video_error"] == "disk full" and "mpjpe_mean_m" in res
+    assert "video not written: disk full" in capsys.readouterr().err
 
 
 def test_diverged_simulation_counts_as_fall(env):

@@ -40,10 +40,10 @@ def load_state(model, state: dict):
 
 
 def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, trainer_state: dict | None = None,
-                    inference_only: bool = False):
+                    inference_only: bool = False, extra=None):
     """Save `model` (a tokenizer_vqvae.model.VQVAE) as a checkpoint folder; optionally the optimizer
-    (as safetensors + JSON) and a trainer state JSON for resuming. `inference_only` drops the codebooks'
-    EMA statistics (smaller file; they are rebuilt on load)."""
+    (as safetensors + JSON), a trainer state JSON and `extra(tmp)`'s files for resuming. `inference_only`
+    drops the codebooks' EMA statistics (smaller file; they are rebuilt on load)."""
     from safetensors.torch import save_file
 
     def write(tmp: Path):
@@ -57,6 +57,8 @@ def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, t
             (tmp / "optimizer.json").write_text(json.dumps(meta, indent=2))
         if trainer_state is not None:
             (tmp / "trainer_state.json").write_text(json.dumps(trainer_state, indent=2))
+        if extra is not None:
+            extra(tmp)
 
     return _write_atomic_dir(Path(path), write)
 

@@ -2,8 +2,9 @@
 
 Random `window`-frame windows from the train split (each canonicalised by its own first frame), AdamW with
 warmup + cosine decay, periodic validation on whole val clips (world-frame MPJPE), an atomic `last/`
-checkpoint every `save_every` steps (model + optimizer + trainer state, all safetensors/JSON) and `best/`
-by validation MPJPE. Re-running the same command resumes from `last/`. Logs go to `<output_dir>/log.jsonl`.
+checkpoint every `save_every` steps (model + optimizer + trainer state + RNG states, all safetensors/JSON) and
+`best/` by validation MPJPE. Re-running the same command resumes from `last/` exactly (a killed run ends with the
+same weights as an uninterrupted one). Logs go to `<output_dir>/log.jsonl`.
 The same script runs unchanged on several GPUs under `accelerate launch`.
 """
 from __future__ import annotations
@@ -87,7 +88,7 @@ def load_config(path) -> dict:
     return {"model": model.to_dict(), "loss": asdict(LossWeights(**(raw.get("loss") or {}))), "train": train}
 
 
-from motiongen.io import git_commit  # noqa: E402  (shared)
+from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state, trim_jsonl  # noqa: E402
 
 
 def lr_at(step: int, t: dict) -> float:
@@ -128,6 +129,10 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     accelerator = Accelerator()
     out = Path(t["output_dir"])
     last, best = out / "last", out / "best"
+    if accelerator.is_main_process:
+        for d in (last, best, out / "log.jsonl"):  # what a kill in the middle of a save left (never read)
+            recover_atomic_dir(d)
+    accelerator.wait_for_everyone()
     torch.manual_seed(t["seed"] + accelerator.process_index)
 
     train_kp = load_split_keypoints(t["corpus"], "train", t["train_clips"])
@@ -142,7 +147,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     model.feat_std.copy_(torch.from_numpy(std))
     optimizer = torch.optim.AdamW(model.parameters(), lr=t["lr"], weight_decay=t["weight_decay"])
 
-    step, best_mpjpe, history = 0, float("inf"), []
+    step, best_mpjpe, history, state = 0, float("inf"), [], None
     if (last / "trainer_state.json").is_file():
         state = json.loads((last / "trainer_state.json").read_text())
         if state.get("config", {}).get("model") != cfg["model"]:
@@ -151,20 +156,39 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         load_model_weights(model, last)
         load_optimizer_flat(optimizer, last)
         step, best_mpjpe = int(state["step"]), float(state.get("best_mpjpe_mm", float("inf")))
-        sampler.reseed(t["seed"] * 1000 + accelerator.process_index + 7919 * step)
         accelerator.print(f"resuming from {last} at step {step}")
     model, optimizer = accelerator.prepare(model, optimizer)
     raw = accelerator.unwrap_model(model)
     weights = LossWeights(**cfg["loss"])
+    counts = np.zeros((len(PART_NAMES), model_cfg.code_num), dtype=np.int64)  # code usage since the last eval
+    metrics: dict = {}
+    if state is not None:
+        # Continue exactly as an uninterrupted run would: the window sampler's and torch's RNG (dead-code
+        # resets) where the checkpoint left them, and the usage counts and last metrics since the last eval.
+        if not (accelerator.is_main_process and load_rng_state(last, {"sampler": sampler.rng})):
+            # other ranks (only the main one's state is saved) or a checkpoint from before RNG states were kept
+            sampler.reseed(t["seed"] * 1000 + accelerator.process_index + 7919 * step)
+        if (last / "code_counts.safetensors").is_file():
+            from safetensors.torch import load_file
+
+            counts[:] = load_file(str(last / "code_counts.safetensors"))["counts"].numpy()
+        metrics = state.get("metrics") or {}
 
     def manifest(metrics):
         return {"command": command, "config": cfg, "seed": t["seed"], "git_commit": git_commit(), "step": step,
                 "metrics": {"val": metrics}, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
+    def resume_files(tmp: Path):
+        from safetensors.torch import save_file
+
+        save_rng_state(tmp, {"sampler": sampler.rng})
+        save_file({"counts": torch.from_numpy(counts.copy())}, str(tmp / "code_counts.safetensors"))
+
     def save_last(metrics=None):
         if accelerator.is_main_process:
             save_checkpoint(last, raw, manifest=manifest(metrics), optimizer=optimizer,
-                            trainer_state={"step": step, "best_mpjpe_mm": best_mpjpe, "config": cfg})
+                            trainer_state={"step": step, "best_mpjpe_mm": best_mpjpe, "metrics": metrics or {},
+                                           "config": cfg}, extra=resume_files)
         accelerator.wait_for_everyone()
 
     def validate() -> dict:
@@ -177,10 +201,9 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     log_path = out / "log.jsonl"
     if accelerator.is_main_process:
         out.mkdir(parents=True, exist_ok=True)
-    counts = np.zeros((len(PART_NAMES), model_cfg.code_num), dtype=np.int64)
+        trim_jsonl(log_path, lambda r: r.get("step", 0) <= step)  # records past the checkpoint are logged again
     started = time.time()
     deadline = started + 60 * float(t["max_minutes"]) if t["max_minutes"] else None
-    metrics: dict = {}
     bar = tqdm(total=t["max_steps"], initial=step, desc="train-vqvae", disable=not progress or not accelerator.is_main_process)
     model.train()
     while step < t["max_steps"]:

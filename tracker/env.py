@@ -21,7 +21,7 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from motiongen.errors import MotionGenError
-from motiongen.robot import FOOT_BODIES, G1Kinematics, NUM_JOINTS, SITE_PREFIX, load_g1_spec
+from motiongen.robot import G1Kinematics, NUM_JOINTS, SITE_PREFIX, load_g1_spec
 from motiongen.skeleton import KEYPOINT_NAMES, NUM_KEYPOINTS
 from tracker import rewards as R
 from tracker.motion_lib import MotionLibrary
@@ -39,7 +39,11 @@ DEFAULT_ENV_CONFIG: dict = {
     "action_clip": 10.0,
     "future_steps": [1, 2, 5, 10],
     "max_episode_s": 10.0,
-    "init_height_offset": 0.005,
+    # Reset height: when the reference's lowest foot point is within init_snap_height of the floor (a stance,
+    # not the flight phase of a jump), the root is shifted so that this point starts init_foot_clearance above
+    # the floor: reference feet float a few mm above it or dip into it, and the robot would drop or pop out.
+    "init_foot_clearance": 0.0,
+    "init_snap_height": 0.03,
     "random_start": True,
     "termination": {
         "min_pelvis_height": 0.4,  # also allowed below when the reference itself is lower (squat), see _terminations
@@ -256,7 +260,8 @@ class TrackingEnv:
         idx = ml.index(self.clip[ids], self.t0[ids])
         st = np.zeros((n, self.nstate))
         st[:, 1:4] = ml.root_pos[idx]
-        st[:, 3] += self.cfg["init_height_offset"]
+        fz = ml.foot_bottom_z[idx]
+        st[:, 3] += np.where(fz < self.cfg["init_snap_height"], self.cfg["init_foot_clearance"] - fz, 0.0)
         st[:, 4:8] = ml.root_quat[idx]
         st[:, self.qadr] = ml.joint_pos[idx]
         v0 = 1 + self.model.nq
@@ -285,6 +290,26 @@ class TrackingEnv:
                 mujoco.mj_setState(mi, d, st[k], mujoco.mjtState.mjSTATE_FULLPHYSICS)
                 mujoco.mj_forward(mi, d)
                 self.sensordata[i] = d.sensordata
+
+    # Everything that decides how the run goes on from here (the physics state and the episode bookkeeping), so
+    # that a training resumed from a checkpoint continues exactly as if it had never stopped.
+    _RUN_STATE = ("state", "sensordata", "foot_force", "clip", "t0", "episode_length_buf", "action", "last_action",
+                  "q_target", "model_idx", "next_push", "rho", "_round_fail", "_round_tries")
+
+    def get_run_state(self) -> tuple[dict, dict]:
+        """-> (arrays for safetensors, JSON-able state: the random generator)."""
+        return ({k: np.ascontiguousarray(getattr(self, k)).copy() for k in self._RUN_STATE},
+                {"rng": self.rng.bit_generator.state})
+
+    def set_run_state(self, arrays: dict, meta: dict) -> None:
+        for k in self._RUN_STATE:
+            cur = getattr(self, k)
+            if k not in arrays or arrays[k].shape != cur.shape:
+                raise MotionGenError(f"run state: {k} is missing or has shape "
+                                     f"{getattr(arrays.get(k), 'shape', None)}, expected {cur.shape} "
+                                     "(was the run started with another number of environments or clips?)")
+            cur[...] = arrays[k]
+        self.rng.bit_generator.state = meta["rng"]
 
     def set_fixed_clips(self, clips: np.ndarray | None):
         """Evaluation mode: env i plays clip `clips[i]` from its first frame, once (no automatic reset)."""
@@ -399,7 +424,7 @@ class TrackingEnv:
     # ------------------------------------------------------------------------------------------ observations
     def observations(self) -> dict:
         ml, sc = self.motions, self.cfg["obs_scales"]
-        st, sd = self.state, self.sensordata
+        st = self.state
         N = self.num_envs
         root_p = st[:, 1:4]
         Rm = quat_to_mat(st[:, 4:8])

@@ -90,6 +90,7 @@ class MotionLibrary:
     root_ang_vel: np.ndarray
     keypoints: np.ndarray  # (M, 15, 3) FK of the simulation model
     torso_up_z: np.ndarray  # (M,) z component of the torso's up axis (cos of its tilt)
+    foot_bottom_z: np.ndarray  # (M,) height of the lowest point of either foot's collision box
     start: np.ndarray
     length: np.ndarray
     ids: list = field(default_factory=list)
@@ -120,17 +121,43 @@ class MotionLibrary:
         M, chunk = len(cat["joint_pos"]), 8192
         kp = np.zeros((M, NUM_KEYPOINTS, 3), dtype=np.float32)
         up_z = np.zeros(M, dtype=np.float32)
+        foot_z = np.zeros(M, dtype=np.float32)
         m = kin.model
         torso = m.body("torso_link").id
         bodies, offs = m.site_bodyid[kin.site_ids], m.site_pos[kin.site_ids]
+        foot_bodies, foot_corners = foot_contact_points(m)
         for a in range(0, M, chunk):
             sl = slice(a, min(a + chunk, M))
             pos, rot = kin.body_poses(cat["joint_pos"][sl], cat["root_pos"][sl], cat["root_quat"][sl])
             kp[sl] = pos[:, bodies] + np.einsum("nkij,kj->nki", rot[:, bodies], offs)
             up_z[sl] = rot[:, torso, 2, 2]
-        return cls(rate=rate, keypoints=kp, torso_up_z=up_z, start=starts, length=lengths,
+            corners = pos[:, foot_bodies, None] + np.einsum("nfij,fkj->nfki", rot[:, foot_bodies], foot_corners)
+            foot_z[sl] = corners[..., 2].min(axis=(1, 2))
+        return cls(rate=rate, keypoints=kp, torso_up_z=up_z, foot_bottom_z=foot_z, start=starts, length=lengths,
                    ids=[c.id for c in clips], categories=[c.category for c in clips],
                    source_keypoints=[c.keypoints for c in clips], source_fps=[c.fps for c in clips], **cat)
+
+
+def foot_contact_points(model) -> tuple[np.ndarray, np.ndarray]:
+    """(2,) foot body ids and (2, 8, 3) corners of each foot's collision box in its body frame (the feet-only
+    simulation model), or the sole points of the kinematic model when it has no foot boxes."""
+    import mujoco
+
+    from motiongen.robot import FOOT_BODIES, SOLE_POINTS
+
+    bodies, corners = [], []
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+    for side, body in zip(("left", "right"), FOOT_BODIES):
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{side}_foot")
+        bodies.append(b)
+        if g >= 0 and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX and model.geom_bodyid[g] == b:
+            R = np.zeros(9)
+            mujoco.mju_quat2Mat(R, model.geom_quat[g])
+            corners.append(model.geom_pos[g] + (signs * model.geom_size[g]) @ R.reshape(3, 3).T)
+        else:
+            corners.append(np.concatenate([SOLE_POINTS, SOLE_POINTS]))
+    return np.array(bodies), np.array(corners)
 
 
 def clips_from_split(split, max_clips: int | None = None, seed: int = 0, categories=None) -> list[Clip]:

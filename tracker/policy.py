@@ -38,21 +38,25 @@ def _unflatten_optimizer(tensors: dict, meta: dict) -> dict:
     return {"state": state, "param_groups": meta["param_groups"]}
 
 
-def save_checkpoint(path, config: dict, actor: torch.nn.Module, critic: torch.nn.Module | None = None,
-                    optimizer: torch.optim.Optimizer | None = None, trainer_state: dict | None = None,
-                    manifest: dict | None = None) -> Path:
+def save_checkpoint(path, config: dict, actor_state: dict, critic_state: dict | None = None,
+                    optimizer_state: dict | None = None, run_state: dict | None = None,
+                    trainer_state: dict | None = None, manifest: dict | None = None) -> Path:
+    """State dicts (as rsl_rl's `PPO.save()` returns them) -> a checkpoint folder, written atomically.
+    run_state: tensors that resume a training exactly (environment state, random generator state)."""
     path = Path(path)
 
     def write(tmp: Path):
-        tensors = {f"actor.{k}": v.detach().cpu().contiguous() for k, v in actor.state_dict().items()}
-        if critic is not None:
-            tensors.update({f"critic.{k}": v.detach().cpu().contiguous() for k, v in critic.state_dict().items()})
+        tensors = {f"actor.{k}": v.detach().cpu().contiguous() for k, v in actor_state.items()}
+        if critic_state is not None:
+            tensors.update({f"critic.{k}": v.detach().cpu().contiguous() for k, v in critic_state.items()})
         save_file(tensors, tmp / "model.safetensors")
         (tmp / "config.json").write_text(json.dumps(config, indent=1, default=_json_default))
-        if optimizer is not None:
-            ot, meta = _flatten_optimizer(optimizer.state_dict())
+        if optimizer_state is not None:
+            ot, meta = _flatten_optimizer(optimizer_state)
             save_file(ot, tmp / "optimizer.safetensors")
             (tmp / "optimizer.json").write_text(json.dumps(meta))
+        if run_state is not None:
+            save_file({k: v.contiguous() for k, v in run_state.items()}, tmp / "run_state.safetensors")
         if trainer_state is not None:
             (tmp / "trainer_state.json").write_text(json.dumps(trainer_state, default=_json_default))
         man = {"git_commit": git_commit(), **(manifest or {})}
@@ -94,6 +98,11 @@ def load_tensors(ckpt: Path) -> dict:
         return load_file(str(ckpt / "model.safetensors"))
     except Exception as exc:
         raise MotionGenError(f"{ckpt}: cannot read model.safetensors ({exc})") from None
+
+
+def load_run_state(ckpt: Path) -> dict | None:
+    f = ckpt / "run_state.safetensors"
+    return load_file(str(f)) if f.exists() else None
 
 
 def load_optimizer_state(ckpt: Path) -> dict | None:
@@ -157,7 +166,7 @@ def export_policy(ckpt, out, metrics: dict, command: str = "") -> Path:
     actor.load_state_dict(sub_state(load_tensors(ckpt), "actor"))
     src = json.loads((ckpt / "MANIFEST.json").read_text()) if (ckpt / "MANIFEST.json").exists() else {}
     trainer = json.loads((ckpt / "trainer_state.json").read_text()) if (ckpt / "trainer_state.json").exists() else {}
-    return save_checkpoint(out, config, actor, manifest={
+    return save_checkpoint(out, config, actor.state_dict(), manifest={
         "command": command, "source_checkpoint": str(ckpt), "training_command": src.get("command"),
         "seed": config.get("seed"), "config": config, "training": trainer.get("metrics"),
         "total_timesteps": trainer.get("total_timesteps"), "metrics": metrics})

@@ -4,8 +4,9 @@ Reads the `.npz` that `motiongen generate` writes (`keypoints` (T,15,3), `fps`; 
 `root_quat` used when present, otherwise retargeted with mink), runs the tracking policy (or, with --replay, PD
 tracking of the reference joints alone) from the motion's first frame (or from the stand pose with
 --from-stand), and prints/writes JSON: fell, fall time, keypoint MPJPE per frame and mean, joint error.
---video renders the simulated G1 (MuJoCo offscreen) beside the reference stick figure, as GIF (or MP4 when an
-ffmpeg writer is installed); after a fall the video ends.
+--video renders the simulated G1 (MuJoCo offscreen) beside the reference stick figure, as MP4 or GIF; after a
+fall the video ends. Output paths are checked before the simulation starts, and the JSON is written before the
+video, so it is kept if the video fails.
 """
 from __future__ import annotations
 
@@ -148,14 +149,10 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
     from motiongen.robot import load_g1_model
     from motiongen.skeleton import KEYPOINT_NAMES, SKELETON_EDGES
 
-    path = Path(path)
+    from motiongen.render import check_animation_path
+
+    path = check_animation_path(path)
     ext = path.suffix.lower()
-    if ext not in (".gif", ".mp4"):
-        raise MotionGenError(f"{path}: unsupported video format {ext or '(none)'}; use .gif or .mp4")
-    if ext == ".mp4":
-        import importlib.util
-        if importlib.util.find_spec("imageio_ffmpeg") is None:
-            raise MotionGenError(f"{path}: writing .mp4 needs imageio-ffmpeg (not installed); use a .gif path")
     m = load_g1_model(sim=False)
     d = mujoco.MjData(m)
     W, H = size
@@ -212,7 +209,7 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
 def add_arguments(p):
     p.add_argument("motion", help=".npz with keypoints (T,15,3) and fps (joint_pos/root_pos/root_quat optional)")
     p.add_argument("--json", default=None, help="write the result JSON here (it is always printed)")
-    p.add_argument("--video", default=None, help="render the simulation beside the reference (.gif, or .mp4 with ffmpeg)")
+    p.add_argument("--video", default=None, help="render the simulation beside the reference (.mp4 or .gif)")
     p.add_argument("--policy", default=None, help=f"tracker checkpoint or run folder (default {DEFAULT_POLICY})")
     p.add_argument("--replay", action="store_true", help="no policy: PD tracking of the reference joints (baseline)")
     p.add_argument("--from-stand", action="store_true", help=f"start from the stand pose, blending into the motion over {STAND_BLEND_S:.0f} s")
@@ -221,17 +218,37 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    import sys
+
     import torch
 
+    from motiongen.io import check_output_path, write_atomic_file
+    from motiongen.render import check_animation_path
+
     torch.set_num_threads(1)
+    # Every output is checked before the simulation, so no run ends in an error after minutes of work.
+    if args.json:
+        check_output_path(args.json, (".json",), "result")
+    if args.video:
+        check_animation_path(args.video)
     motion = load_motion(args.motion)
     result, extras = track_motion(motion, policy_dir=args.policy, replay=args.replay, from_stand=args.from_stand,
                                   record=bool(args.video), threads=args.threads)
+
+    def write_json():
+        if args.json:
+            write_atomic_file(args.json, json.dumps(result, indent=1) + "\n")
+
+    write_json()  # the result is kept even if the video then fails
+    rc = 0
     if args.video:
-        result["video"] = str(render_video(args.video, motion, extras, fps_out=args.video_fps))
-    text = json.dumps(result)
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=1))
+        try:
+            result["video"] = str(render_video(args.video, motion, extras, fps_out=args.video_fps))
+        except (MotionGenError, OSError, RuntimeError) as exc:
+            result["video_error"] = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            print(f"motiongen track: error: video not written: {result['video_error']}", file=sys.stderr)
+            rc = 2
+        write_json()
     summary = {k: v for k, v in result.items() if k != "mpjpe_per_frame_m"}
-    print(json.dumps(summary, indent=1) if args.json else text)
-    return 0
+    print(json.dumps(summary, indent=1) if args.json else json.dumps(result))
+    return rc

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 import shutil
 import sys
 import time
@@ -20,10 +19,11 @@ import yaml
 from rsl_rl.runners import OnPolicyRunner
 
 from motiongen.errors import MotionGenError
+from motiongen.io import trim_jsonl, write_atomic_file
 from tracker.env import DEFAULT_ENV_CONFIG, TrackingEnv, build_sim_spec, merge_config
 from tracker.motion_lib import MotionLibrary, clips_from_split
-from tracker.policy import (CKPT_PREFIX, list_checkpoints, load_optimizer_state, load_tensors, save_checkpoint,
-                            sub_state)
+from tracker.policy import (CKPT_PREFIX, list_checkpoints, load_optimizer_state, load_run_state, load_tensors,
+                            save_checkpoint, sub_state)
 from tracker.vecenv import RslVecEnv
 
 DEFAULT_CONFIG: dict = {
@@ -35,6 +35,11 @@ DEFAULT_CONFIG: dict = {
     "iterations": 20000,
     "keep_checkpoints": 3,
     "torch_threads": 1,
+    # Success on a fixed subset of val clips (from their first frame, no randomisation) at every eval_interval-th
+    # iteration (0: off), logged in progress.jsonl and TensorBoard (Val/...).
+    "eval_interval": 0,
+    "eval_split": "val",
+    "eval_clips": 100,
     "env": DEFAULT_ENV_CONFIG,
     "ppo": {
         "num_steps_per_env": 24,
@@ -66,72 +71,138 @@ def load_config(path=None, overrides: dict | None = None) -> dict:
     return merge_config(cfg, overrides)
 
 
-def build_env(cfg: dict, num_envs: int | None = None, randomize: bool | None = None, split: str | None = None,
-              seed: int | None = None) -> TrackingEnv:
+def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = None) -> MotionLibrary:
     from motiongen.data.schema import load_corpus
     from motiongen.robot import G1Kinematics
 
     dd = load_corpus(cfg["corpus"])
-    clips = clips_from_split(dd[split or cfg["split"]], max_clips=cfg.get("max_clips"), seed=cfg["seed"])
+    clips = clips_from_split(dd[split or cfg["split"]], max_clips=max_clips if split else cfg.get("max_clips"),
+                             seed=cfg["seed"])
     kin = G1Kinematics(build_sim_spec(cfg["env"]["sim_dt"]).compile())
-    motions = MotionLibrary.from_clips(clips, 1.0 / cfg["env"]["ctrl_dt"], kin)
-    return TrackingEnv(cfg["env"], motions, num_envs=num_envs, seed=cfg["seed"] if seed is None else seed,
-                       randomize=randomize)
+    return MotionLibrary.from_clips(clips, 1.0 / cfg["env"]["ctrl_dt"], kin)
+
+
+def build_env(cfg: dict, num_envs: int | None = None, randomize: bool | None = None, split: str | None = None,
+              seed: int | None = None) -> TrackingEnv:
+    return TrackingEnv(cfg["env"], build_motions(cfg, split), num_envs=num_envs,
+                       seed=cfg["seed"] if seed is None else seed, randomize=randomize)
 
 
 class _StopTraining(Exception):
     pass
 
 
+def _clean_stale_writes(run_dir: Path) -> None:
+    """Remove the temporary folders a run killed while writing a checkpoint leaves behind."""
+    d = run_dir / "checkpoints"
+    if d.is_dir():
+        for p in d.iterdir():
+            if p.name.startswith(f".{CKPT_PREFIX}") and (".tmp-" in p.name or ".old-" in p.name):
+                shutil.rmtree(p, ignore_errors=True)
+
+
 class TrackerRunner(OnPolicyRunner):
-    """OnPolicyRunner whose checkpoints are safetensors folders (with the SMILE sampling state) instead of pickles."""
+    """OnPolicyRunner whose checkpoints are safetensors folders holding the whole run state (PPO models and
+    optimiser through rsl_rl's own `PPO.save`/`PPO.load`, the environments' physics and episode state, the SMILE
+    sampling state and the random generators), so a resumed run continues bit for bit as if never stopped."""
 
     def __init__(self, vec: RslVecEnv, cfg: dict, run_dir: Path, command: str, max_seconds: float | None = None):
         self.full_cfg, self.vec, self.run_dir, self.command = cfg, vec, run_dir, command
         self.max_seconds, self.t_start = max_seconds, time.time()
         super().__init__(vec, copy.deepcopy(cfg["ppo"]), log_dir=str(run_dir), device="cpu")
+        self.val_motions = None
+        if int(cfg.get("eval_interval") or 0) > 0:
+            self.val_motions = build_motions(cfg, split=cfg["eval_split"], max_clips=int(cfg["eval_clips"]))
 
     def checkpoint_config(self) -> dict:
         obs = self.vec.env.observations()
         return {**self.full_cfg, "obs_sizes": {k: int(v.shape[1]) for k, v in obs.items()},
                 "num_actions": self.vec.num_actions}
 
+    def validate(self) -> dict:
+        """Success of the current (deterministic) policy on the fixed validation clips, from their first frame."""
+        from tensordict import TensorDict
+
+        from tracker.evaluate import category_table, run_clips
+
+        actor = self.alg.get_policy()
+
+        @torch.inference_mode()
+        def policy(obs):
+            a = torch.from_numpy(obs["actor"])
+            return actor(TensorDict({"actor": a}, batch_size=[a.shape[0]])).numpy()
+
+        t = time.time()
+        table = category_table(run_clips(self.full_cfg["env"], self.val_motions, policy=policy))
+        out = {f"val/success_{k}": table[k].get("success_rate") for k in ("non_jump", "jump", "all")}
+        out["val/mean_keypoint_error_m"] = table["all"].get("mean_keypoint_error")
+        out["val/seconds"] = time.time() - t
+        return out
+
     def save(self, path: str, infos: dict | None = None) -> None:
         it = self.current_learning_iteration
-        lb, rb = self.logger.lenbuffer, self.logger.rewbuffer
-        metrics = {"iteration": it, "mean_episode_length": float(np.mean(lb)) if lb else None,
+        lb = self.logger.length_buffer
+        rb = self.logger.step_buffers.get("Training/mean_reward", [])
+        metrics = {"iteration": it, "samples": self.logger.tot_timesteps, "train_seconds": self.logger.tot_time,
+                   "mean_episode_length": float(np.mean(lb)) if lb else None,
                    "mean_reward": float(np.mean(rb)) if rb else None, **self.vec.last_sampling_log}
-        state = {"iteration": it, "rho": self.vec.env.rho, "total_timesteps": self.logger.tot_timesteps,
-                 "total_time_s": self.logger.tot_time, "metrics": metrics}
-        out = self.run_dir / "checkpoints" / f"{CKPT_PREFIX}{it:06d}"
-        save_checkpoint(out, self.checkpoint_config(), self.alg._raw_actor, self.alg._raw_critic, self.alg.optimizer,
-                        trainer_state=state, manifest={"command": self.command, "seed": self.full_cfg["seed"],
-                                                       "config": self.full_cfg, "metrics": metrics,
-                                                       "note": "training checkpoint (not an evaluated release)"})
+        every = int(self.full_cfg.get("eval_interval") or 0)
+        if self.val_motions is not None and (it % every == 0 or it == int(self.full_cfg["iterations"]) - 1):
+            val = self.validate()
+            metrics.update(val)
+            if self.logger.writer is not None:
+                for k, v in val.items():
+                    if v is not None:
+                        self.logger.writer.add_scalar(k.replace("val/", "Val/"), v, it)
+        # The progress line goes first: a resume drops the lines past its checkpoint, so a kill between the two
+        # can neither lose this line nor keep one for a checkpoint that was never written.
         with open(self.run_dir / "progress.jsonl", "a") as f:
             f.write(json.dumps({"time": time.time(), **metrics}) + "\n")
+        saved = self.alg.save()
+        env_arrays, env_meta = self.vec.env.get_run_state()
+        run_state = {f"env.{k}": torch.from_numpy(v) for k, v in env_arrays.items()}
+        run_state["torch_rng"] = torch.get_rng_state()
+        state = {"iteration": it, "vec_steps": self.vec._steps, "env": env_meta,
+                 "total_timesteps": self.logger.tot_timesteps, "total_time_s": self.logger.tot_time,
+                 "metrics": metrics}
+        out = self.run_dir / "checkpoints" / f"{CKPT_PREFIX}{it:06d}"
+        save_checkpoint(out, self.checkpoint_config(), saved["actor_state_dict"], saved["critic_state_dict"],
+                        saved["optimizer_state_dict"], run_state=run_state, trainer_state=state,
+                        manifest={"command": self.command, "seed": self.full_cfg["seed"], "config": self.full_cfg,
+                                  "metrics": metrics, "note": "training checkpoint (not an evaluated release)"})
         for old in list_checkpoints(self.run_dir)[:-int(self.full_cfg["keep_checkpoints"])]:
             shutil.rmtree(old, ignore_errors=True)
         if self.max_seconds is not None and time.time() - self.t_start > self.max_seconds:
             raise _StopTraining
 
     def resume(self) -> int | None:
+        """Load the latest checkpoint of the run folder; -> its iteration, or None when there is none."""
+        _clean_stale_writes(self.run_dir)
         ck = list_checkpoints(self.run_dir)
         if not ck:
             return None
         last = ck[-1]
         tensors = load_tensors(last)
-        self.alg._raw_actor.load_state_dict(sub_state(tensors, "actor"))
-        self.alg._raw_critic.load_state_dict(sub_state(tensors, "critic"))
+        loaded = {"actor_state_dict": sub_state(tensors, "actor"), "critic_state_dict": sub_state(tensors, "critic")}
         opt = load_optimizer_state(last)
         if opt is not None:
-            self.alg.optimizer.load_state_dict(opt)
-            self.alg.learning_rate = self.alg.optimizer.param_groups[0]["lr"]
+            loaded["optimizer_state_dict"] = opt
+        try:
+            self.alg.load(loaded, {"actor": True, "critic": True, "optimizer": opt is not None}, strict=True)
+        except RuntimeError as exc:
+            raise MotionGenError(f"{last}: weights do not match the config ({str(exc).splitlines()[0]})") from None
         st = json.loads((last / "trainer_state.json").read_text())
-        rho = np.asarray(st["rho"], dtype=np.float64)
-        if rho.shape == self.vec.env.rho.shape:
-            self.vec.env.rho[:] = rho
-        self.current_learning_iteration = int(st["iteration"]) + 1
+        run = load_run_state(last)
+        if run is not None:
+            self.vec.env.set_run_state({k[4:]: v.numpy() for k, v in run.items() if k.startswith("env.")}, st["env"])
+            torch.set_rng_state(run["torch_rng"])
+            self.vec._steps = int(st["vec_steps"])
+            self.vec._obs = self.vec.env.observations()
+        self.logger.tot_timesteps = int(st.get("total_timesteps", 0))
+        self.logger.tot_time = float(st.get("total_time_s", 0.0))
+        self.current_learning_iteration = int(st["iteration"])
+        # The progress log keeps only what the resumed state has seen.
+        trim_jsonl(self.run_dir / "progress.jsonl", lambda rec: rec.get("iteration", -1) <= st["iteration"])
         return int(st["iteration"])
 
 
@@ -140,21 +211,20 @@ def train(cfg: dict, run_dir, resume: bool = True, max_minutes: float | None = N
     torch.manual_seed(cfg["seed"])
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    write_atomic_file(run_dir / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
     env = build_env(cfg)
     vec = RslVecEnv(env, round_steps=cfg["ppo"]["num_steps_per_env"])
     runner = TrackerRunner(vec, cfg, run_dir, command, max_seconds=None if max_minutes is None else 60 * max_minutes)
     start = runner.resume() if resume else None
     if start is not None:
         print(f"resuming from iteration {start} ({run_dir})", flush=True)
-    remaining = int(cfg["iterations"]) - runner.current_learning_iteration
+    done = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
+    remaining = int(cfg["iterations"]) - done
     try:
         if remaining > 0:
             runner.learn(remaining)
     except (_StopTraining, KeyboardInterrupt):
         print(f"stopped at iteration {runner.current_learning_iteration}; checkpoint saved", flush=True)
-        if runner.logger.writer is not None:
-            runner.logger.stop_logging_writer()
     finally:
         env.close()
     return run_dir

@@ -1,7 +1,6 @@
 """rsl_rl's VecEnv interface around TrackingEnv: torch TensorDicts in and out, per-term logging, SMILE rounds."""
 from __future__ import annotations
 
-from collections import defaultdict
 
 import numpy as np
 import torch

@@ -79,20 +79,19 @@ def run(args) -> int:
     if args.action == "stats":
         from motiongen.data.schema import load_corpus
         from motiongen.data.stats import corpus_stats
+        from motiongen.io import check_output_path, print_json
 
-        res = corpus_stats(load_corpus(args.dir), physics=not args.no_physics)
-        text = json.dumps(res, indent=1)
-        print(text)
         if args.json:
-            with open(args.json, "w") as f:
-                f.write(text + "\n")
+            check_output_path(args.json, what="result")  # fails now, not after the physics checks
+        print_json(corpus_stats(load_corpus(args.dir), physics=not args.no_physics), args.json, indent=1)
         return 0
     if args.action == "preview":
         import numpy as np
 
         from motiongen.data.schema import load_corpus
-        from motiongen.render import render_stick_figures
+        from motiongen.render import check_animation_path, render_stick_figures
 
+        check_animation_path(args.out)
         dd = load_corpus(args.dir)
         rows = _find_rows(dd, args.ids, args.categories, args.split)
         clips = [np.asarray(r["keypoints"], dtype=np.float32) for r in rows]

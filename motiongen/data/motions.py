@@ -171,8 +171,8 @@ class Script:
         rpy[:, 2] += st.yaw
         frpy = self.feet_rpy.copy()
         frpy[..., 2] += st.yaw
-        f, l, dyaw = self.end_local
-        ex, ey = st.to_world(f, l)
+        fwd, lat, dyaw = self.end_local
+        ex, ey = st.to_world(fwd, lat)
         return Segment(pelvis, rpy, feet, frpy, self.upper.copy(), self.contact.copy(), State(ex, ey, st.yaw + dyaw))
 
 
