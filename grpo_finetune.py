@@ -11,6 +11,16 @@ pose slot filled by real poses (a clip's own first frame, the last frame of anot
 so the consistency reward has something to teach. Logs per step go to TensorBoard and `log.jsonl` in the output
 folder; checkpoints every `save_steps`; re-running the same command resumes from the last checkpoint.
 
+Kill-safe: a run killed at any moment (SIGKILL, OOM) and re-run with the same command ends with the same weights
+as an uninterrupted one (bitwise on CPU). Each `checkpoint-N` is written into `.checkpoint-N.partial/` and renamed
+into place when whole, so a checkpoint folder is either complete or absent; resume takes the last complete one
+(`motiongen.training_logs.last_complete_checkpoint`). Optimizer, LR-scheduler and RNG states are stored as
+safetensors / JSON (not pickles; legacy `.pt`/`.pth` checkpoints still resume through transformers' loader with
+`weights_only=True`), together with our own counters (`motiongen_state.json`) and, for a checkpoint inside a
+generation block (num_iterations > 1), TRL's buffered completions (`generation_buffer.safetensors`). `log.jsonl`
+drops the rows of the steps a resumed run redoes; `final/` and `best/` are swapped in atomically
+(`motiongen.io.write_atomic_dir`); a run resumed from a checkpoint at max_steps trains no further.
+
 Multi-GPU: the same script under `accelerate launch --config_file <your accelerate/deepspeed yaml>`; set
 `use_cpu: false` and `bf16: true` in the config (see configs/grpo.yaml).
 """
@@ -31,7 +41,7 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 from motiongen.errors import MotionGenError  # noqa: E402
-from motiongen.io import git_commit, write_atomic_dir  # noqa: E402
+from motiongen.io import git_commit, write_atomic_dir, write_atomic_file  # noqa: E402
 
 REWARD_KEYS = ("smooth_variant", "mu", "sigma", "skeleton_profile", "k", "w_smooth", "w_skeleton", "w_consistency", "w_sft")
 
@@ -95,8 +105,16 @@ def build_prompts(cfg: dict, vq, split, rng: np.random.Generator):
 def _jsonl_callback(path: Path):
     from transformers import TrainerCallback
 
+    from motiongen.training_logs import truncate_jsonl
+
     class JsonlLogger(TrainerCallback):
-        """Every log event as one JSON line (main process only), appended so resumed runs keep their history."""
+        """Every log event as one JSON line (main process only), appended so resumed runs keep their history.
+        At the start of training the rows of steps after the starting step are dropped: a killed run logged them
+        after its last checkpoint, and the resumed run trains and logs those steps again."""
+
+        def on_train_begin(self, args, state, control, **kwargs):
+            if state.is_world_process_zero:
+                truncate_jsonl(path, int(state.global_step))
 
         def on_log(self, args, state, control, logs=None, **kwargs):
             if not state.is_world_process_zero or not logs:
@@ -122,11 +140,301 @@ def _timing_callback(trainer_ref: dict):
     return StepTimer()
 
 
+# ---- kill-safe checkpoints -----------------------------------------------------------------------------------
+EXTRA_STATE = "motiongen_state.json"  # our own counters, saved in each checkpoint folder
+OPTIMIZER_ST, SCHEDULER_JSON = "optimizer.safetensors", "scheduler.json"
+
+
+def _staging_dir(run_dir: Path, step: int) -> Path:
+    return Path(run_dir) / f".checkpoint-{step}.partial"
+
+
+def _publish_checkpoint(staging: Path, final: Path) -> Path:
+    """Rename the fully written `staging/<final.name>` into `final` (one rename: a kill leaves the previous state
+    or the new one), then remove the staging folder."""
+    old = final.with_name(f".{final.name}.old")
+    if final.exists():  # an incomplete folder of the same step, skipped by the resume
+        shutil.rmtree(old, ignore_errors=True)
+        final.rename(old)
+    (staging / final.name).rename(final)
+    shutil.rmtree(old, ignore_errors=True)
+    shutil.rmtree(staging, ignore_errors=True)
+    return final
+
+
+def _clean_leftovers(out: Path) -> None:
+    """Undo what killed runs left: checkpoint staging folders (half-written, or parked incomplete ones) are removed;
+    around final/ and best/, a folder parked by a kill between write_atomic_dir's two renames is put back and
+    half-written temp folders are removed."""
+    for pattern in (".checkpoint-*.partial", ".checkpoint-*.old"):
+        for p in out.glob(pattern):
+            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+    try:
+        from motiongen.io import recover_atomic_dir
+    except ImportError:  # the same for motiongen.io's `.<name>.tmp-*` / `.<name>.old-*` siblings
+        def recover_atomic_dir(path: Path):
+            olds = sorted(path.parent.glob(f".{path.name}.old-*"), key=lambda q: q.stat().st_mtime)
+            if olds and not path.exists():
+                olds.pop().rename(path)
+            for q in olds + list(path.parent.glob(f".{path.name}.tmp-*")):
+                shutil.rmtree(q, ignore_errors=True) if q.is_dir() else q.unlink(missing_ok=True)
+    for name in ("final", "best"):
+        recover_atomic_dir(out / name)
+
+
+def _to_json(obj):
+    """JSON-ready copy of a state dict's non-tensor part; tuples are tagged so they come back as tuples."""
+    if isinstance(obj, tuple):
+        return {"__tuple__": [_to_json(x) for x in obj]}
+    if isinstance(obj, list):
+        return [_to_json(x) for x in obj]
+    if isinstance(obj, dict):
+        if not all(isinstance(k, str) for k in obj):
+            raise TypeError("non-string key")
+        return {k: _to_json(v) for k, v in obj.items()}
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    raise TypeError(f"{type(obj).__name__} is not JSON")
+
+
+def _from_json(obj):
+    if isinstance(obj, list):
+        return [_from_json(x) for x in obj]
+    if isinstance(obj, dict):
+        if set(obj) == {"__tuple__"}:
+            return tuple(_from_json(x) for x in obj["__tuple__"])
+        return {k: _from_json(v) for k, v in obj.items()}
+    return obj
+
+
+def optimizer_state_to_safetensors(sd: dict) -> tuple[dict, dict]:
+    """torch optimizer state_dict -> (tensors, metadata) for safetensors (raises TypeError when it can't)."""
+    import torch
+
+    if set(sd) != {"state", "param_groups"}:
+        raise TypeError(f"unexpected optimizer state keys {sorted(sd)}")
+    tensors, other = {}, {}
+    for pid, st in sd["state"].items():
+        if not isinstance(pid, int):
+            raise TypeError("non-integer parameter id")
+        for k, v in st.items():
+            if torch.is_tensor(v):
+                tensors[f"state.{pid}.{k}"] = v.detach().cpu().contiguous()
+            else:
+                other.setdefault(str(pid), {})[k] = _to_json(v)
+    meta = {"format": "motiongen.optimizer/1", "param_groups": json.dumps(_to_json(sd["param_groups"])),
+            "other_state": json.dumps(other), "state_ids": json.dumps(sorted(sd["state"]))}
+    return tensors, meta
+
+
+def optimizer_state_from_safetensors(path) -> dict:
+    from safetensors import safe_open
+
+    with safe_open(str(path), framework="pt", device="cpu") as f:
+        meta = f.metadata()
+        state: dict = {int(i): {} for i in json.loads(meta["state_ids"])}
+        for key in f.keys():
+            _, pid, name = key.split(".", 2)
+            state[int(pid)][name] = f.get_tensor(key)
+    for pid, d in json.loads(meta["other_state"]).items():
+        state[int(pid)].update(_from_json(d))
+    return {"state": state, "param_groups": _from_json(json.loads(meta["param_groups"]))}
+
+
+def generation_buffer_to_safetensors(buf: list[dict]) -> tuple[dict, dict]:
+    """TRL's buffered generation batches (a list of dicts of tensors) -> (tensors, metadata) for safetensors."""
+    import torch
+
+    tensors, other = {}, []
+    for i, batch in enumerate(buf):
+        o = {}
+        for k, v in batch.items():
+            if torch.is_tensor(v):  # a copy: the batches are views of one tensor, which safetensors refuses
+                tensors[f"{i}.{k}"] = v.detach().cpu().clone(memory_format=torch.contiguous_format)
+            elif v is None or isinstance(v, (bool, int, float)):
+                o[k] = v
+            else:
+                raise TypeError(f"buffer entry {k!r} is a {type(v).__name__}")
+        other.append(o)
+    return tensors, {"format": "motiongen.grpo_buffer/1", "other": json.dumps(other)}
+
+
+def generation_buffer_from_safetensors(path, device) -> list[dict]:
+    from safetensors import safe_open
+
+    with safe_open(str(path), framework="pt", device="cpu") as f:
+        buf = [dict(o) for o in json.loads(f.metadata()["other"])]
+        for key in f.keys():
+            i, name = key.split(".", 1)
+            buf[int(i)][name] = f.get_tensor(key).to(device)
+    return buf
+
+
+def _trainer_class():
+    """GRPOTrainer with atomic checkpoint folders and pickle-free optimizer / scheduler / RNG state."""
+    import random
+
+    import torch
+    from safetensors import safe_open
+    from safetensors.torch import save_file
+    from transformers import utils as tu
+    from transformers.trainer_utils import PREFIX_CHECKPOINT_DIR, rotate_checkpoints
+    from transformers.training_args import ParallelMode
+    from trl import GRPOTrainer
+
+    def other_devices() -> bool:  # RNG / device states we don't serialise ourselves: leave them to transformers
+        return any(f() for f in (tu.is_torch_xla_available, tu.is_torch_npu_available, tu.is_torch_hpu_available,
+                                 tu.is_torch_mlu_available, tu.is_torch_musa_available))
+
+    class KillSafeGRPOTrainer(GRPOTrainer):
+        extra_state = None  # (get: () -> dict, set: dict -> None) for our own counters, see build_trainer
+        _staging: Path | None = None
+
+        # -- checkpoint folder: written aside, renamed into place when whole ------------------------------------
+        def _get_output_dir(self, trial):
+            return str(self._staging) if self._staging is not None else super()._get_output_dir(trial)
+
+        def _save_checkpoint(self, model, trial):
+            run_dir = Path(super()._get_output_dir(trial))
+            name = f"{PREFIX_CHECKPOINT_DIR}-{self.state.global_step}"
+            staging = _staging_dir(run_dir, self.state.global_step)
+            if self.args.should_save:
+                shutil.rmtree(staging, ignore_errors=True)
+                staging.mkdir(parents=True)
+            self.accelerator.wait_for_everyone()
+            self._staging = staging  # transformers and TRL write into staging/checkpoint-N
+            try:
+                super()._save_checkpoint(model, trial)
+                self._save_generation_buffer(staging / name)
+                if self.args.should_save and self.extra_state is not None:
+                    (staging / name / EXTRA_STATE).write_text(json.dumps(self.extra_state[0]()) + "\n")
+            finally:
+                self._staging = None
+            self.accelerator.wait_for_everyone()  # every process wrote its RNG state
+            if self.args.should_save:
+                _publish_checkpoint(staging, run_dir / name)
+                rotate_checkpoints(output_dir=str(run_dir), save_total_limit=self.args.save_total_limit,
+                                   best_model_checkpoint=self.state.best_model_checkpoint, use_mtime=False)
+            self.accelerator.wait_for_everyone()
+
+        # -- TRL's generation buffer: with num_iterations > 1 a checkpoint can fall inside a generation block -----
+        def _buffer_file(self, folder) -> Path:
+            name = "generation_buffer.safetensors" if self.args.world_size <= 1 else \
+                f"generation_buffer_{self.args.process_index}.safetensors"
+            return Path(folder, name)
+
+        def _mid_block(self) -> bool:
+            every = self.args.steps_per_generation * self.num_iterations
+            return (self.state.global_step * self.args.gradient_accumulation_steps) % every != 0
+
+        def _save_generation_buffer(self, folder: Path) -> None:
+            """Save the completions the next steps will train on, which TRL would otherwise re-generate (with other
+            samples) on resume."""
+            if self._buffered_inputs is None or not self._mid_block():
+                return
+            try:
+                tensors, meta = generation_buffer_to_safetensors(self._buffered_inputs)
+            except TypeError as exc:
+                print(f"grpo_finetune: warning: generation buffer not saved ({exc}); resuming from "
+                      f"{folder.name} re-generates its completions", file=sys.stderr)
+                return
+            save_file(tensors, str(self._buffer_file(folder)), metadata=meta)
+
+        def _load_generation_buffer(self, checkpoint) -> None:
+            path = self._buffer_file(checkpoint)
+            if path.is_file() and self._mid_block():
+                self._buffered_inputs = generation_buffer_from_safetensors(path, self.accelerator.device)
+                self._step = self.state.global_step * self.args.gradient_accumulation_steps
+
+        # -- optimizer + scheduler: safetensors + JSON ------------------------------------------------------------
+        def _plain(self) -> bool:
+            return not (self.is_deepspeed_enabled or self.is_fsdp_enabled or tu.is_torch_xla_available()
+                        or tu.is_sagemaker_mp_enabled())
+
+        def _save_optimizer_and_scheduler(self, output_dir):
+            if not self._plain():
+                return super()._save_optimizer_and_scheduler(output_dir)
+            if not self.args.should_save:
+                return None
+            try:
+                tensors, meta = optimizer_state_to_safetensors(self.optimizer.state_dict())
+                sched = json.dumps(_to_json(self.lr_scheduler.state_dict()))
+            except TypeError:  # a state we can't store without pickle: transformers' torch.save
+                return super()._save_optimizer_and_scheduler(output_dir)
+            os.makedirs(output_dir, exist_ok=True)
+            save_file(tensors, os.path.join(output_dir, OPTIMIZER_ST), metadata=meta)
+            Path(output_dir, SCHEDULER_JSON).write_text(sched + "\n")
+            return None
+
+        def _load_optimizer_and_scheduler(self, checkpoint):
+            super()._load_optimizer_and_scheduler(checkpoint)  # legacy optimizer.pt / scheduler.pt; TRL's own state
+            if checkpoint is None:
+                return
+            self._load_generation_buffer(checkpoint)  # called once per resume, after the trainer state is loaded
+            if not self._plain():
+                return
+            opt, sched = Path(checkpoint, OPTIMIZER_ST), Path(checkpoint, SCHEDULER_JSON)
+            if opt.is_file() and sched.is_file():
+                self.optimizer.load_state_dict(optimizer_state_from_safetensors(opt))
+                self.lr_scheduler.load_state_dict(_from_json(json.loads(sched.read_text())))
+
+        # -- RNG state: safetensors -------------------------------------------------------------------------------
+        def _rng_file(self, folder) -> Path:
+            name = "rng_state.safetensors" if self.args.world_size <= 1 else \
+                f"rng_state_{self.args.process_index}.safetensors"
+            return Path(folder, name)
+
+        def _save_rng_state(self, output_dir):
+            if other_devices():
+                return super()._save_rng_state(output_dir)
+            distributed = self.args.parallel_mode == ParallelMode.DISTRIBUTED
+            py, npst = random.getstate(), np.random.get_state()
+            tensors = {"python": torch.tensor(py[1], dtype=torch.int64),
+                       "numpy": torch.from_numpy(np.asarray(npst[1], dtype=np.int64)),
+                       "cpu": torch.random.get_rng_state()}
+            meta = {"format": "motiongen.rng/1", "python": json.dumps([py[0], py[2]]),
+                    "numpy": json.dumps([npst[0], int(npst[2]), int(npst[3]), float(npst[4])])}
+            if torch.cuda.is_available():
+                states = torch.cuda.random.get_rng_state_all() if distributed else [torch.cuda.random.get_rng_state()]
+                tensors.update({f"cuda.{i}": s for i, s in enumerate(states)})
+                meta["cuda"] = "all" if distributed else "current"
+            os.makedirs(output_dir, exist_ok=True)
+            save_file(tensors, str(self._rng_file(output_dir)), metadata=meta)
+            return None
+
+        def _load_rng_state(self, checkpoint):
+            if checkpoint is None:
+                return None
+            path = self._rng_file(checkpoint)
+            if not path.is_file():  # legacy rng_state*.pth (transformers loads it with weights_only=True)
+                return super()._load_rng_state(checkpoint)
+            with safe_open(str(path), framework="pt", device="cpu") as f:
+                meta = f.metadata()
+                t = {k: f.get_tensor(k) for k in f.keys()}
+            version, gauss = json.loads(meta["python"])
+            random.setstate((version, tuple(int(x) for x in t["python"].tolist()), gauss))
+            kind, pos, has_gauss, cached = json.loads(meta["numpy"])
+            np.random.set_state((kind, t["numpy"].numpy().astype(np.uint32), pos, has_gauss, cached))
+            torch.random.set_rng_state(t["cpu"])
+            if torch.cuda.is_available() and "cuda.0" in t:
+                cuda = [t[f"cuda.{i}"] for i in range(sum(k.startswith("cuda.") for k in t))]
+                try:
+                    if meta.get("cuda") == "all" and self.args.parallel_mode == ParallelMode.DISTRIBUTED:
+                        torch.cuda.random.set_rng_state_all(cuda)
+                    else:
+                        torch.cuda.random.set_rng_state(cuda[0])
+                except Exception as exc:  # as transformers: go on, but the continuation is no longer exact
+                    print(f"grpo_finetune: warning: CUDA RNG state not restored ({exc})", file=sys.stderr)
+            return None
+
+    return KillSafeGRPOTrainer
+
+
 def build_trainer(cfg: dict, output_dir: Path):
     import torch
     from datasets import Dataset
     from transformers import AutoModelForCausalLM, AutoTokenizer
-    from trl import GRPOConfig, GRPOTrainer
+    from trl import GRPOConfig
 
     from motiongen.data.schema import load_corpus
     from motiongen.lm.vocab import MotionVocab
@@ -198,9 +506,18 @@ def build_trainer(cfg: dict, output_dir: Path):
         log_completions=False,
     )
     timer: dict = {}
-    trainer = GRPOTrainer(model=model, reward_funcs=suite.reward_funcs(), args=args, train_dataset=dataset,
-                          processing_class=tok, peft_config=peft_config,
-                          callbacks=[_jsonl_callback(output_dir / "log.jsonl"), _timing_callback(timer)])
+    trainer = _trainer_class()(model=model, reward_funcs=suite.reward_funcs(), args=args, train_dataset=dataset,
+                               processing_class=tok, peft_config=peft_config,
+                               callbacks=[_jsonl_callback(output_dir / "log.jsonl"), _timing_callback(timer)])
+
+    def get_extra() -> dict:
+        return {"n_seen": suite.n_seen, "n_invalid": suite.n_invalid, "step_seconds": list(timer.get("steps", []))}
+
+    def set_extra(d: dict) -> None:
+        suite.n_seen, suite.n_invalid = int(d["n_seen"]), int(d["n_invalid"])
+        timer["steps"] = [float(x) for x in d.get("step_seconds", [])]
+
+    trainer.extra_state = (get_extra, set_extra)
     if cfg.get("constrained_sampling", True):
         # sample within the motion grammar (see motiongen.lm.grammar); rewards still parse every completion
         from motiongen.lm.grammar import constrain_generate
@@ -261,7 +578,7 @@ def main(argv=None) -> int:
 
 
 def _run(cfg: dict, out: Path, args) -> int:
-    from motiongen.training_logs import checkpoint_before, detect_surge, plot_curves, read_jsonl
+    from motiongen.training_logs import checkpoint_before, detect_surge, last_complete_checkpoint, plot_curves, read_jsonl
 
     model_dir = Path(cfg["model"])
     # `accelerate launch` sets ACCELERATE_* variables (and WORLD_SIZE) for its workers
@@ -271,9 +588,21 @@ def _run(cfg: dict, out: Path, args) -> int:
     trainer = None
     if not args.no_train:
         trainer, suite, tok, timer = build_trainer(cfg, out)
-        (out / "resolved_config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=True))
-        resume = any(p.name.startswith("checkpoint-") for p in out.iterdir())
-        trainer.train(resume_from_checkpoint=True if resume else None)
+        if trainer.accelerator.is_main_process:
+            _clean_leftovers(out)
+            write_atomic_file(out / "resolved_config.yaml", yaml.safe_dump(cfg, sort_keys=True))
+        # the last *complete* checkpoint (transformers' own pick, the highest number, may be one cut short by a kill)
+        resume = last_complete_checkpoint(out)
+        resume_step = int(json.loads((resume / "trainer_state.json").read_text())["global_step"]) if resume else 0
+        if resume is not None and (resume / EXTRA_STATE).exists():
+            trainer.extra_state[1](json.loads((resume / EXTRA_STATE).read_text()))
+        if resume is not None and 0 < trainer.args.max_steps <= resume_step:
+            # killed after its last checkpoint (or re-run when finished): transformers would train one step past
+            # max_steps from there, so only load the checkpoint's weights (safetensors) and write the outputs
+            trainer._load_from_checkpoint(str(resume))
+            trainer.state.global_step = resume_step
+        else:
+            trainer.train(resume_from_checkpoint=str(resume) if resume is not None else None)
         if not trainer.accelerator.is_main_process:
             return 0
         rows = read_jsonl(out / "log.jsonl")
@@ -294,7 +623,7 @@ def _run(cfg: dict, out: Path, args) -> int:
         plot_curves(rows, keys, out / "curves.png", title=f"GRPO {out.name}", mark_step=surge.step)
     print(f"reward-hacking check: {surge.reason}")
     if args.select_before_surge:
-        ckpt = checkpoint_before(out, surge.step)
+        ckpt = checkpoint_before(out, surge.step, complete_only=True)
         manifest = {"command": command, "config": cfg, "seed": cfg["seed"], "git_commit": git_commit(),
                     "w_sft": cfg["w_sft"], "smooth_variant": cfg["smooth_variant"], "surge": surge.reason,
                     "surge_step": surge.step}
@@ -302,9 +631,13 @@ def _run(cfg: dict, out: Path, args) -> int:
             src = out / "final"
             manifest["chosen"] = "final (no surge detected)"
             manifest["step_chosen"] = int(rows[-1]["step"]) if rows else None
-            shutil.rmtree(out / "best", ignore_errors=True)
-            shutil.copytree(src, out / "best")
-            (out / "best" / "MANIFEST.json").write_text(json.dumps({**json.loads((src / "MANIFEST.json").read_text()), **manifest}, indent=1) + "\n")
+            merged = {**json.loads((src / "MANIFEST.json").read_text()), **manifest}
+
+            def write_best(tmp: Path):
+                shutil.copytree(src, tmp, dirs_exist_ok=True)
+                (tmp / "MANIFEST.json").write_text(json.dumps(merged, indent=1) + "\n")
+
+            write_atomic_dir(out / "best", write_best)
         elif ckpt is not None:
             manifest["chosen"] = f"{ckpt.name} (last checkpoint before the surge)"
             manifest["step_chosen"] = int(ckpt.name.split("-")[1])

@@ -4,6 +4,9 @@ The paper observes that rewards first rise gently and then surge while KL to the
 length jump: the model has found a shortcut. `detect_surge` finds the first step where the total reward jumps
 far above its recent trend *and* KL or length jumps with it; `checkpoint_before` names the last checkpoint saved
 before that step.
+
+`checkpoint_complete` / `last_complete_checkpoint` tell a whole `checkpoint-N` folder from one cut short by a kill
+(or one half deleted by checkpoint rotation), and `truncate_jsonl` drops the log rows of steps a resumed run redoes.
 """
 from __future__ import annotations
 
@@ -28,6 +31,30 @@ def read_jsonl(path: str | Path) -> list[dict]:
             except json.JSONDecodeError:
                 continue  # a line cut by a crash
     return rows
+
+
+def truncate_jsonl(path: str | Path, max_step: int) -> int:
+    """Keep the rows with `step <= max_step` (and drop lines cut by a crash), rewriting the file atomically.
+
+    Called when a run (re)starts from step `max_step`: the rows of later steps were logged by a run that was killed
+    before its next checkpoint, and the steps are about to be trained (and logged) again. Returns the rows dropped."""
+    from motiongen.io import write_atomic_file
+
+    p = Path(path)
+    if not p.exists():
+        return 0
+    lines = p.read_text().splitlines()
+    kept = []
+    for line in lines:
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(row, dict) and int(row.get("step", 0)) <= max_step:
+            kept.append(line)
+    if len(kept) != len(lines):
+        write_atomic_file(p, "".join(line + "\n" for line in kept))
+    return len(lines) - len(kept)
 
 
 def series(rows: list[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
@@ -75,14 +102,71 @@ def detect_surge(rows: list[dict], reward_key: str = "reward", kl_key: str = "kl
     return Surge(None, "no surge found")
 
 
-def checkpoint_before(output_dir: str | Path, step: int | None) -> Path | None:
-    """The last `checkpoint-N` folder with N < step (or the last one at all when step is None)."""
+def _safetensors_complete(path: Path) -> bool:
+    """The file holds its whole safetensors header and every byte the header points to (no tensor is read)."""
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            head = f.read(8)
+            if len(head) < 8:
+                return False
+            n = int.from_bytes(head, "little")
+            if n > size - 8:
+                return False
+            header = json.loads(f.read(n))
+        ends = [int(v["data_offsets"][1]) for k, v in header.items() if k != "__metadata__"]
+        return size == 8 + n + max(ends, default=0)
+    except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError):
+        return False
+
+
+# weights a checkpoint folder may hold: ours (safetensors, full model or LoRA adapter), else formats written by
+# DeepSpeed / FSDP / older transformers, which are taken on trust
+_WEIGHTS = ("model.safetensors", "adapter_model.safetensors", "model.safetensors.index.json")
+_OTHER_WEIGHTS = ("pytorch_model*", "adapter_model.bin", "global_step*")
+
+
+def checkpoint_complete(path: str | Path) -> bool:
+    """Whether `path` is a whole Trainer checkpoint: `trainer_state.json` (written last) parses and names the
+    folder's step, every JSON file parses, a weights file is there, and every safetensors file is whole."""
+    p = Path(path)
+    m = re.fullmatch(r"checkpoint-(\d+)", p.name)
+    if not m or not p.is_dir():
+        return False
+    try:
+        state = json.loads((p / "trainer_state.json").read_text())
+        if int(state.get("global_step", -1)) != int(m.group(1)):
+            return False
+        for j in p.glob("*.json"):
+            json.loads(j.read_text())
+    except (OSError, ValueError, TypeError, AttributeError):
+        return False
+    if not any((p / n).is_file() for n in _WEIGHTS) and not any(any(p.glob(g)) for g in _OTHER_WEIGHTS):
+        return False
+    return all(_safetensors_complete(f) for f in p.glob("*.safetensors"))
+
+
+def _checkpoints(output_dir: str | Path) -> list[tuple[int, Path]]:
     ckpts = []
     for p in Path(output_dir).glob("checkpoint-*"):
         m = re.fullmatch(r"checkpoint-(\d+)", p.name)
         if m and p.is_dir():
             ckpts.append((int(m.group(1)), p))
-    ckpts.sort()
+    return sorted(ckpts)
+
+
+def last_complete_checkpoint(output_dir: str | Path) -> Path | None:
+    """The `checkpoint-N` folder with the largest N that is complete (see `checkpoint_complete`), or None."""
+    for _, p in reversed(_checkpoints(output_dir)):
+        if checkpoint_complete(p):
+            return p
+    return None
+
+
+def checkpoint_before(output_dir: str | Path, step: int | None, complete_only: bool = False) -> Path | None:
+    """The last `checkpoint-N` folder with N < step (or the last one at all when step is None); with
+    `complete_only`, only folders that pass `checkpoint_complete` count."""
+    ckpts = [c for c in _checkpoints(output_dir) if not complete_only or checkpoint_complete(c[1])]
     if step is not None:
         ckpts = [c for c in ckpts if c[0] < step]
     return ckpts[-1][1] if ckpts else None

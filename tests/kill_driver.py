@@ -114,6 +114,7 @@ def main(argv: list[str]) -> int:
         return grpo_finetune.main(cmd[1:]) or 0
     if cmd[0] == "motiongen":
         cmd = cmd[1:]
+    sys.argv = ["motiongen", *cmd]  # the trainers record their command line from sys.argv in manifests
     from motiongen.cli import main as cli_main
 
     return cli_main(cmd)
