@@ -1,4 +1,4 @@
-# Table 2 / Fig. 4: GRPO w_SFT ablation, `python eval/ablation.py`.
+# Table 2 / Fig. 4: GRPO w_SFT ablation, `python -m eval.ablation`.
 # Short runs sized for this 2-core CPU: each GRPO run is `max_steps` optimizer steps from the SFT model;
 # the overrides below are passed to grpo_finetune.py as key=value after `--config`.
 grpo:

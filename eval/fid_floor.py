@@ -1,6 +1,6 @@
 """How much of the Real row's FID is finite-sample bias: FID between real splits under the evaluator.
 
-    python eval/fid_floor.py [--evaluator checkpoints/evaluator] [--corpus data/corpus] [--seed 0]
+    python -m eval.fid_floor [--evaluator checkpoints/evaluator] [--corpus data/corpus] [--seed 0]
 
 Prints JSON: FID(test, train) (the Real row), FID(val, train), FID(val, test), FID(random train subset of the
 test split's size, train) — the same distribution, so only sample-size bias (and no evaluator overfitting) —
@@ -8,20 +8,12 @@ and FID(train half, other train half).
 """
 from __future__ import annotations
 
-if __name__ == "__main__" and not __package__:  # import the package `eval` from the repo root (see t2m_table.py)
-    import sys as _sys
-    from pathlib import Path as _Path
-
-    _here = _Path(__file__).resolve().parent
-    _sys.path[:] = [p for p in _sys.path if _Path(p or ".").resolve() != _here]
-    _sys.path.insert(0, str(_here.parent))
-
 import argparse
 import json
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m eval.fid_floor", description=__doc__.split("\n")[0])
     p.add_argument("--evaluator", default="checkpoints/evaluator")
     p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--seed", type=int, default=0)
@@ -30,9 +22,9 @@ def main(argv=None) -> dict:
     import numpy as np
     import torch
 
+    from eval.data import load_split
     from eval.evaluator import Evaluator
     from eval.metrics import fid
-    from eval.train_evaluator import load_split
     from motiongen.data.schema import load_corpus
 
     torch.set_num_threads(1)

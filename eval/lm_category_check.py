@@ -1,6 +1,6 @@
 """Text-motion sanity of an LM checkpoint: does the generated motion belong to the prompt's category?
 
-    python eval/lm_category_check.py --model checkpoints/lm-base [--texts-per-clip 6] [--out result.json]
+    python -m eval.lm_category_check --model checkpoints/lm-base [--texts-per-clip 6] [--out result.json]
 
 Judge: a nearest-neighbour classifier over the *training* motions after a VQ-VAE round trip (decoded from
 their tokens, canonical frame), so reference and generated motions went through the same decoder. A motion is
@@ -18,14 +18,12 @@ from __future__ import annotations
 
 import argparse
 import functools
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def descriptor(kp: np.ndarray) -> np.ndarray:
@@ -80,7 +78,7 @@ def _load(model, vqvae, corpus, cache_dir, split):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m eval.lm_category_check", description=__doc__.split("\n")[0])
     p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
     p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
     p.add_argument("--corpus", default="data/corpus")

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Humanoid-R0 vs its base model on the robot-control metrics (issue 6 acceptance).
 
-    python eval/r0_compare.py --models checkpoints/lm-base checkpoints/lm-r0 [--clips 200] [--out eval/results/r0_compare]
+    python -m eval.r0_compare --models checkpoints/lm-base checkpoints/lm-r0 [--clips 200] [--out eval/results/r0_compare]
 
 Same prompts and same seeds for every model: `--clips` single-category test clips, one seeded text each, and
 a *non-standard* start pose in the pose slot (the last frame of another test clip, canonicalised). Reported per
@@ -20,11 +20,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="python -m eval.r0_compare",
+                                description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--models", nargs="+", required=True)
     p.add_argument("--corpus", default=str(ROOT / "data" / "corpus"))
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))

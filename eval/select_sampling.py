@@ -1,6 +1,6 @@
 """Choose an LM checkpoint's sampling defaults (top-k, classifier-free guidance) on the *validation* split.
 
-    python eval/select_sampling.py --model checkpoints/lm-base [--top-k 0 5 10 20] [--guidance 1 1.5 2 3] [--write]
+    python -m eval.select_sampling --model checkpoints/lm-base [--top-k 0 5 10 20] [--guidance 1 1.5 2 3] [--write]
 
 Every (top-k, guidance) pair runs the category check of eval/lm_category_check.py on the val split (one text
 per single-category clip, same seed for every pair); the pair with the highest category match wins (ties: the
@@ -16,11 +16,10 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m eval.select_sampling", description=__doc__.split("\n")[0])
     p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
     p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"), help="token cache of the corpus")
@@ -59,7 +58,7 @@ def main(argv=None):
         meta_path = Path(args.model) / "motiongen.json"
         meta = json.loads(meta_path.read_text())
         meta["generation"] = result["chosen"]
-        meta["generation_selected_by"] = "python eval/select_sampling.py (val split, category match)"
+        meta["generation_selected_by"] = "python -m eval.select_sampling (val split, category match)"
         write_atomic_file(meta_path, json.dumps(meta, indent=2) + "\n")
     from motiongen.io import print_json
 

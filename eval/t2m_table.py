@@ -1,7 +1,7 @@
 """Table 1 of the paper: text-to-motion quality of generator checkpoints, with a Real row.
 
-    python eval/t2m_table.py --models checkpoints/lm-base checkpoints/lm-r0 [--repeats 20]
-    python eval/t2m_table.py --out eval/results/real      # the Real row alone (the evaluator's quality)
+    python -m eval.t2m_table --models checkpoints/lm-base checkpoints/lm-r0 [--repeats 20]
+    python -m eval.t2m_table --out eval/results/real      # the Real row alone (the evaluator's quality)
 
 Protocol (Guo et al. 2022 / T2M-GPT, on this corpus's test split; every number is mean ± 95% CI over
 `repeats` repetitions, 1.96 * std / sqrt(n)):
@@ -23,16 +23,6 @@ and the tests call it); a generator is any object with `generate_batch(texts, st
 **sampling) -> list of (T, 15, 3)`.
 """
 from __future__ import annotations
-
-if __name__ == "__main__" and not __package__:
-    # Run as a script: import the package `eval` from the repo root instead of this folder's modules
-    # shadowing top-level names (eval/tables.py would hide PyTables' `tables`).
-    import sys as _sys
-    from pathlib import Path as _Path
-
-    _here = _Path(__file__).resolve().parent
-    _sys.path[:] = [p for p in _sys.path if _Path(p or ".").resolve() != _here]
-    _sys.path.insert(0, str(_here.parent))
 
 import argparse
 import json
@@ -89,7 +79,7 @@ def _motion_scores(motions) -> tuple[float, float]:
 def load_eval_data(corpus, evaluator, max_clips: int | None = None, progress: bool = True) -> dict:
     """Test split (keypoints, texts, features) and the evaluator embeddings of the train motions (FID
     reference). `corpus` is a path or a loaded DatasetDict."""
-    from eval.train_evaluator import load_split
+    from eval.data import load_split
     from motiongen.data.schema import load_corpus
 
     dd = load_corpus(corpus) if isinstance(corpus, (str, Path)) else corpus
@@ -242,7 +232,7 @@ def table1(rows: list[dict], out_stem, repeats_note: str, notes: list[str], meta
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python eval/t2m_table.py", description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog="python -m eval.t2m_table", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--models", nargs="*", default=[],
                    help="generator checkpoint folders (none: only the Real row, i.e. the evaluator's own quality)")
@@ -331,7 +321,7 @@ def main(argv=None) -> int:
         f"Wall time: {wall / 60:.1f} min for the whole table on this machine "
         f"({per_model or 'no models'}).",
     ]
-    meta = {"command": "python eval/t2m_table.py " + " ".join(sys.argv[1:] if argv is None else argv),
+    meta = {"command": "python -m eval.t2m_table " + " ".join(sys.argv[1:] if argv is None else argv),
             "wall_s": round(wall, 1), "evaluator": args.evaluator, "corpus": args.corpus}
     paths = table1(rows, REPO_ROOT / args.out if not Path(args.out).is_absolute() else args.out,
                    repeats_note, notes, meta, args.with_start_pose)

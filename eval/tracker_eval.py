@@ -2,7 +2,7 @@
 policy and the PD-replay baseline side by side, per category; optionally again under the training randomisation
 ranges (robustness). Also the IK round trip (FK keypoints -> mink IK -> keypoints) on a few clips.
 
-    python eval/tracker_eval.py [--policy checkpoints/tracker] [--max-clips N] [--robustness] [--out result.json]
+    python -m eval.tracker_eval [--policy checkpoints/tracker] [--max-clips N] [--robustness] [--out result.json]
 
 Success = whole clip without a fall and mean keypoint error <= 0.1 m. Acceptance: >= 90% over non-jump
 categories, >= 60% over jump categories.
@@ -12,11 +12,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def ik_round_trip(split, n: int, seed: int = 0) -> dict:
@@ -49,7 +46,7 @@ def format_table(tables: dict) -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m eval.tracker_eval", description=__doc__.split("\n\n")[0])
     p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--split", default="test")
     p.add_argument("--policy", default=None, help="tracker checkpoint or run folder (omit: replay baseline only)")
@@ -125,7 +122,7 @@ def main(argv=None) -> int:
         metrics = {k: out[k]["table"] for k in runs} | {"acceptance": acc, "meets_targets": ok,
                                                          "ik_round_trip": out.get("ik_round_trip"),
                                                          "split": args.split, "clips": out["clips"]}
-        print(f"exported {export_policy(policy.path, args.export, metrics, command=' '.join(sys.argv))}", file=sys.stderr)
+        print(f"exported {export_policy(policy.path, args.export, metrics, command='python -m eval.tracker_eval ' + ' '.join(sys.argv[1:]))}", file=sys.stderr)
     return 0
 
 

@@ -6,7 +6,7 @@ checkpoint's MANIFEST.json):
 - codebook usage (fraction of codes used) and perplexity per part, on the training split;
 - invariance: tokens of every test clip moved by (+3 m, -2 m) and turned 90 degrees about z are identical.
 
-    python eval/vqvae_eval.py --checkpoint checkpoints/vqvae --corpus data/corpus [--manifest]
+    python -m eval.vqvae_eval --checkpoint checkpoints/vqvae --corpus data/corpus [--manifest]
 """
 from __future__ import annotations
 
@@ -66,7 +66,8 @@ def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, prog
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="python -m eval.vqvae_eval", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", default="checkpoints/vqvae")
     p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--split", default="test")
@@ -96,7 +97,7 @@ def main(argv=None) -> int:
         mpath = Path(args.checkpoint) / "MANIFEST.json"
         manifest = json.loads(mpath.read_text()) if mpath.is_file() else {}
         manifest.setdefault("metrics", {})["eval"] = res
-        manifest["metrics"]["eval_command"] = "python eval/vqvae_eval.py " + " ".join(argv if argv is not None else sys.argv[1:])
+        manifest["metrics"]["eval_command"] = "python -m eval.vqvae_eval " + " ".join(argv if argv is not None else sys.argv[1:])
         tmp = mpath.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(manifest, indent=2, default=str))
         tmp.replace(mpath)  # atomic

@@ -87,7 +87,7 @@ def test_print_json_prints_and_writes_the_same(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def setup(tiny_corpus):
-    from eval.train_evaluator import load_split
+    from eval.data import load_split
     from motiongen.data.schema import load_corpus
 
     torch.manual_seed(0)
@@ -233,10 +233,10 @@ def test_table1_writes_files(setup, tmp_path):
 def test_t2m_script_help_and_errors():
     import subprocess
 
-    out = subprocess.run([sys.executable, "eval/t2m_table.py", "--help"], capture_output=True, text=True, cwd=REPO,
+    out = subprocess.run([sys.executable, "-m", "eval.t2m_table", "--help"], capture_output=True, text=True, cwd=REPO,
                          timeout=120)
     assert out.returncode == 0 and "--models" in out.stdout and "--repeats" in out.stdout
-    out = subprocess.run([sys.executable, "eval/t2m_table.py", "--models", "x", "--evaluator", "/nonexistent",
+    out = subprocess.run([sys.executable, "-m", "eval.t2m_table", "--models", "x", "--evaluator", "/nonexistent",
                           "--out", "/nonexistent/t"],
                          capture_output=True, text=True, cwd=REPO, timeout=120)
     assert out.returncode == 2 and "evaluator checkpoint folder not found" in out.stderr

@@ -1,6 +1,6 @@
 """Copy a training checkpoint (e.g. runs/vqvae/best) into a shippable tokenizer folder (checkpoints/vqvae):
 weights without the EMA statistics, config, and a MANIFEST.json carrying over the run's command, config,
-seed and git commit. Measured metrics are then added by `python eval/vqvae_eval.py --manifest`.
+seed and git commit. Measured metrics are then added by `python -m eval.vqvae_eval --manifest`.
 
     python -m tokenizer_vqvae.export runs/vqvae/best checkpoints/vqvae
 """

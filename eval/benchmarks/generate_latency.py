@@ -4,25 +4,23 @@ pose tokens, placement included). Median of 20 runs after 3 warm-ups; target <= 
 (the token loop itself runs on `--sampler-threads`, default 1: see motiongen.lm.model.MotionSampler).
 Also sampling throughput (tokens/s) at batch 16 via `generate_batch`. Prints JSON.
 
-    python eval/benchmarks/generate_latency.py [--model checkpoints/lm-r0] [--threads 2]
+    python -m eval.benchmarks.generate_latency [--model checkpoints/lm-r0] [--threads 2]
 """
 from __future__ import annotations
 
 import argparse
 import json
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m eval.benchmarks.generate_latency", description=__doc__.split("\n")[0])
     p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-r0"))
     p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
     p.add_argument("--threads", type=int, default=2, help="torch threads for the process (VQ-VAE decode)")

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Seconds per GRPO step at the default config (configs/grpo.yaml) on this machine, and where the time goes.
 
-    python eval/benchmarks/grpo_step.py [--config configs/grpo.yaml] [--steps 4] [key=value ...]
+    python -m eval.benchmarks.grpo_step [--config configs/grpo.yaml] [--steps 4] [key=value ...]
 
 Prints JSON: mean seconds per optimizer step (the first step, which warms caches, is excluded) and the mean
 seconds per step spent in generation (`model.generate` inside TRL), VQ-VAE decoding, reward computation
@@ -18,13 +18,12 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-
-import grpo_finetune  # noqa: E402
+import grpo_finetune
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="python -m eval.benchmarks.grpo_step",
+                                 description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default="configs/grpo.yaml")
     ap.add_argument("--steps", type=int, default=4)
     ap.add_argument("overrides", nargs="*")

@@ -6,24 +6,20 @@ over all environments (a trained checkpoint with --policy, else a freshly initia
 observation building, rewards and terminations included. Also reports physics-only steps/s (zero actions, no
 policy). Prints JSON. Target: >= 6,400 env steps/s on the 2-core machine.
 
-    python eval/benchmarks/sim_throughput.py [--num-envs 1024] [--threads 2] [--steps 100] [--policy DIR]
+    python -m eval.benchmarks.sim_throughput [--num-envs 1024] [--threads 2] [--steps 100] [--policy DIR]
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m eval.benchmarks.sim_throughput", description=__doc__.split("\n\n")[0])
     p.add_argument("--config", default="configs/tracker.yaml")
     p.add_argument("--corpus", default=None)
     p.add_argument("--num-envs", type=int, default=1024)

@@ -2,7 +2,7 @@
 through the public numpy API (`encode_batch` / `decode_batch`, canonicalisation and placement included).
 Prints JSON with frames/s and peak memory. Target: >= 20,000 frames/s on 2 cores.
 
-    python eval/benchmarks/vqvae_throughput.py [--checkpoint checkpoints/vqvae] [--threads 2]
+    python -m eval.benchmarks.vqvae_throughput [--checkpoint checkpoints/vqvae] [--threads 2]
 """
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ def clips_for_benchmark(corpus: str, n: int, frames: int) -> tuple[list[np.ndarr
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m eval.benchmarks.vqvae_throughput", description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", default="checkpoints/vqvae")
     p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--threads", type=int, default=2)

@@ -1,0 +1,78 @@
+"""Tracker learning curve: success on the fixed val clips against samples (and wall time), from a training run's
+progress.jsonl (written by `motiongen train-tracker` at every eval_interval-th iteration).
+
+    python -m eval.tracker_curve --run runs/tracker --out eval/results/tracker_curve.png
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from motiongen.errors import MotionGenError
+
+
+def read_progress(run) -> list[dict]:
+    path = Path(run) / "progress.jsonl"
+    if not path.is_file():
+        raise MotionGenError(f"{path}: no progress log (is {run} a train-tracker run folder?)")
+    rows = {}
+    for line in path.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if "val/success_non_jump" in rec:
+            rows[rec["iteration"]] = rec  # the last record of an iteration wins (a final re-evaluation)
+    if not rows:
+        raise MotionGenError(f"{path}: no validation records yet (eval_interval is 0, or too early in the run)")
+    return [rows[k] for k in sorted(rows)]
+
+
+def plot_curve(rows: list[dict], out, title: str = "") -> Path:
+    from motiongen.io import check_output_path
+    from eval.tables import _figure, _save_png
+
+    out = check_output_path(out, (".png",), "plot")
+    fig = _figure(7.0, 3.6)
+    ax = fig.add_subplot(1, 1, 1)
+    x = [r["samples"] / 1e6 for r in rows]
+    for key, label, style in (("val/success_non_jump", "non-jump clips", "-o"), ("val/success_jump", "jump clips", "-s"),
+                              ("val/success_all", "all", "--")):
+        ax.plot(x, [100 * (r.get(key) or 0.0) for r in rows], style, ms=3, label=label)
+    ax.axhline(90, color="0.6", lw=0.8, ls=":")
+    ax.axhline(60, color="0.6", lw=0.8, ls=":")
+    ax.set_xlabel("training samples (millions)")
+    ax.set_ylabel("val success (%)")
+    ax.set_ylim(0, 100)
+    hours = rows[-1]["train_seconds"] / 3600
+    ax.set_title(title or f"tracker: success on fixed val clips ({rows[-1]['iteration']} iterations, {hours:.1f} h)",
+                 fontsize=9)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save_png(fig, out)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", default="runs/tracker", help="train-tracker run folder (default %(default)s)")
+    p.add_argument("--out", default="eval/results/tracker_curve.png", help="PNG to write (default %(default)s)")
+    args = p.parse_args(argv)
+    rows = read_progress(args.run)
+    path = plot_curve(rows, args.out)
+    last = rows[-1]
+    print(json.dumps({"plot": str(path), "points": len(rows), "iteration": last["iteration"],
+                      "samples": last["samples"], "train_hours": round(last["train_seconds"] / 3600, 2),
+                      "val_success_non_jump": last["val/success_non_jump"], "val_success_jump": last["val/success_jump"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    try:
+        sys.exit(main())
+    except MotionGenError as exc:
+        print(f"tracker_curve: error: {exc}", file=sys.stderr)
+        sys.exit(2)
