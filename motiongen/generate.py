@@ -280,6 +280,13 @@ def add_arguments(parser):
     parser.add_argument("--max-steps", type=int, help="at most this many 4-frame steps per command step")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch CPU threads (default 1: generation is a chain of tiny ops)")
+    sim = parser.add_argument_group("closed loop (physics)")
+    sim.add_argument("--simulate", action="store_true", help="execute the steps one after another in MuJoCo: each "
+                     "step starts from the robot's simulated pose, and is tracked by the policy from that state")
+    sim.add_argument("--policy", metavar="DIR", help="tracker policy (default checkpoints/tracker)")
+    sim.add_argument("--replay", action="store_true", help="no policy: PD tracking of the references (baseline)")
+    sim.add_argument("--video", metavar="FILE", help="with --simulate: the G1 beside the reference (.mp4 or .gif)")
+    sim.add_argument("--json", metavar="FILE", help="with --simulate: per-step result JSON")
 
 
 def run(args):
@@ -287,10 +294,16 @@ def run(args):
 
     # Fail on an output that could not be written before loading or generating anything, not after.
     check_output_path(args.out, (".npz",), "motion")
-    if args.render:
-        from motiongen.render import check_animation_path
+    from motiongen.render import check_animation_path
 
+    if args.render:
         check_animation_path(args.render)
+    if (args.video or args.json or args.policy or args.replay) and not args.simulate:
+        raise MotionGenError("--video, --json, --policy and --replay go with --simulate")
+    if args.video:
+        check_animation_path(args.video)
+    if args.json:
+        check_output_path(args.json, (".json",), "result")
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads, sampler_threads=args.threads)
     unknown = gen.unknown_words(args.text)
     if unknown:
@@ -302,6 +315,8 @@ def run(args):
             raise MotionGenError("none of the prompt's words is in the model's vocabulary: "
                                  + ", ".join(unknown))
     start = load_start_pose(args.start_pose) if args.start_pose else None
+    if args.simulate:
+        return _run_simulated(gen, args, start)
     res = gen.generate(args.text, start_pose=start, seed=args.seed, temperature=args.temperature, top_k=args.top_k,
                        top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps, guidance=args.guidance)
     res.save_npz(args.out)
@@ -316,4 +331,39 @@ def run(args):
             captions[a:b] = [t] * (b - a)
         render_stick_figures([res.keypoints], [args.text], args.render, fps=FPS, frame_captions=[captions])
         print(f"wrote {args.render}")
+    return 0
+
+
+def _run_simulated(gen, args, start) -> int:
+    import json
+
+    from motiongen.io import write_atomic_file
+    from motiongen.simulate import simulate_command, summary_line
+
+    if start is not None:
+        raise MotionGenError("--start-pose does not go with --simulate (the robot starts standing)")
+    result, extras = simulate_command(gen, args.text, policy_dir=args.policy, replay=args.replay, seed=args.seed,
+                                      threads=args.threads, temperature=args.temperature, top_k=args.top_k,
+                                      top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps,
+                                      guidance=args.guidance)
+    segs, a = [], 0
+    for st in result["steps"]:
+        segs.append((a, a + st["frames"]))
+        a += st["frames"]
+    GenerationResult(extras["keypoints"], [st["text"] for st in result["steps"]], np.array(segs, np.int64),
+                     np.zeros((0, 5), np.int64)).save_npz(args.out)
+    if args.json:
+        write_atomic_file(args.json, json.dumps(result, indent=1) + "\n")
+    for st in result["steps"]:
+        tr = "-" if st["transition_error_mm"] is None else f"{st['transition_error_mm']:.0f} mm"
+        err = "-" if st["tracking_error_m"] is None else f"{st['tracking_error_m'] * 1000:.0f} mm"
+        print(f"step {st['step'] + 1}: {st['text']!r}: {'FELL' if st['fell'] else 'ok'}, tracking error {err}, "
+              f"transition error {tr}")
+    print(summary_line(result))
+    if args.video:
+        from tracker.track import render_video
+
+        motion = {"keypoints": extras["keypoints"], "fps": float(FPS)}
+        render_video(args.video, motion, extras, captions=extras["captions"])
+        print(f"wrote {args.video}")
     return 0

@@ -284,12 +284,16 @@ class TrackingEnv:
         # the critic's foot forces (zero) would read it. A full reset() computes it, so physics_state() is valid.
         self.foot_force[ids] = 0.0
         if forward:
-            d = self._datas[0]
-            for k, i in enumerate(ids):
-                mi = self.pool[self.model_idx[i]]
-                mujoco.mj_setState(mi, d, st[k], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-                mujoco.mj_forward(mi, d)
-                self.sensordata[i] = d.sensordata
+            self._refresh_sensors(ids)
+
+    def _refresh_sensors(self, ids):
+        """Sensor data of environments `ids` at their current state (one mj_forward each)."""
+        d = self._datas[0]
+        for i in ids:
+            mi = self.pool[self.model_idx[i]]
+            mujoco.mj_setState(mi, d, self.state[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+            mujoco.mj_forward(mi, d)
+            self.sensordata[i] = d.sensordata
 
     # Everything that decides how the run goes on from here (the physics state and the episode bookkeeping), so
     # that a training resumed from a checkpoint continues exactly as if it had never stopped.
@@ -310,6 +314,19 @@ class TrackingEnv:
                                      "(was the run started with another number of environments or clips?)")
             cur[...] = arrays[k]
         self.rng.bit_generator.state = meta["rng"]
+
+    def set_physics_state(self, ids, states: np.ndarray, actions: np.ndarray | None = None) -> None:
+        """Start environments `ids` from given MuJoCo states (mjSTATE_FULLPHYSICS rows), e.g. where the previous
+        command left the robot, instead of on their reference; `actions`: the last policy actions there."""
+        ids = np.asarray(ids, dtype=np.int64)
+        states = np.asarray(states, dtype=np.float64).reshape(len(ids), self.nstate)
+        if not np.isfinite(states).all():
+            raise MotionGenError("set_physics_state: the states contain NaN or inf")
+        self.state[ids] = states
+        if actions is not None:
+            self.action[ids] = actions
+            self.last_action[ids] = actions
+        self._refresh_sensors(ids)
 
     def set_fixed_clips(self, clips: np.ndarray | None):
         """Evaluation mode: env i plays clip `clips[i]` from its first frame, once (no automatic reset)."""

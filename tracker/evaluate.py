@@ -24,8 +24,12 @@ def eval_env_config(env_cfg: dict, motions: MotionLibrary, threads: int | None =
 
 def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: bool = False, seed: int = 0,
               batch: int = 256, threads: int | None = None, record: bool = False, progress: bool = False,
-              success_error: float = SUCCESS_ERROR) -> list[dict]:
-    """policy: callable obs-dict -> actions (N, 29), or None for replay (q_target = q_ref)."""
+              success_error: float = SUCCESS_ERROR, init_states: np.ndarray | None = None,
+              init_actions: np.ndarray | None = None) -> list[dict]:
+    """policy: callable obs-dict -> actions (N, 29), or None for replay (q_target = q_ref).
+    init_states: (num_clips, state size) MuJoCo states to start each clip from instead of its first frame (and
+    init_actions the last actions there); with `record`, each result also has the state and action it ended in
+    ("final_state", "final_action"), from which the next motion can continue."""
     cfg = eval_env_config(env_cfg, motions, threads)
     results: list[dict] = [None] * motions.num_clips  # type: ignore[list-item]
     chunks = [np.arange(i, min(i + batch, motions.num_clips)) for i in range(0, motions.num_clips, batch)]
@@ -38,6 +42,10 @@ def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: boo
         env.set_fixed_clips(ids)
         obs = env.reset()
         n = len(ids)
+        if init_states is not None:
+            env.set_physics_state(np.arange(n), init_states[ids], None if init_actions is None else init_actions[ids])
+            obs = env.observations()
+        final_state, final_action = env.state.copy(), env.action.copy()
         lengths = motions.length[ids]
         alive = np.ones(n, dtype=bool)
         fell = np.zeros(n, dtype=bool)
@@ -57,6 +65,7 @@ def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: boo
             newly = live & info["fell"]
             fell |= newly
             fall_step[newly] = step + 1
+            final_state[live], final_action[live] = env.state[live], env.action[live]
             alive &= ~done
             if record:
                 traj_kp.append(s["keypoints"].copy())
@@ -77,6 +86,7 @@ def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: boo
                 T = int(count[k])
                 r["sim_keypoints"] = np.stack([x[k] for x in traj_kp[:T]]) if T else np.zeros((0, 15, 3))
                 r["sim_qpos"] = np.stack([x[k] for x in traj_q[:T]]) if T else np.zeros((0, env.model.nq))
+                r["final_state"], r["final_action"] = final_state[k].copy(), final_action[k].copy()
             results[c] = r
         if bar is not None:
             bar.update(n)

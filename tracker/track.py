@@ -83,8 +83,11 @@ def prepend_stand(clip, seconds: float = STAND_BLEND_S):
 
 
 def track_motion(motion: dict, policy_dir=None, replay: bool = False, from_stand: bool = False,
-                 record: bool = False, threads: int = 1, progress: bool = True) -> tuple[dict, dict]:
-    """-> (JSON-able result, extras with trajectories for rendering)."""
+                 record: bool = False, threads: int = 1, progress: bool = True, init_state: np.ndarray | None = None,
+                 init_action: np.ndarray | None = None) -> tuple[dict, dict]:
+    """-> (JSON-able result, extras with trajectories for rendering and the state the robot ended in).
+    init_state/init_action: start from this MuJoCo state (e.g. where the previous motion left the robot)
+    instead of the motion's first frame."""
     from tracker.env import DEFAULT_ENV_CONFIG, build_sim_spec
     from tracker.evaluate import SUCCESS_ERROR, run_clips
     from tracker.motion_lib import Clip, MotionLibrary
@@ -115,7 +118,11 @@ def track_motion(motion: dict, policy_dir=None, replay: bool = False, from_stand
     kin = G1Kinematics(build_sim_spec(env_cfg["sim_dt"]).compile())
     rate = 1.0 / env_cfg["ctrl_dt"]
     motions = MotionLibrary.from_clips([clip], rate, kin)
-    res = run_clips(env_cfg, motions, policy=policy, record=True, threads=threads)[0]
+    if init_state is not None and from_stand:
+        raise MotionGenError("from_stand and init_state both say where to start: give one")
+    res = run_clips(env_cfg, motions, policy=policy, record=True, threads=threads,
+                    init_states=None if init_state is None else np.asarray(init_state)[None],
+                    init_actions=None if init_action is None else np.asarray(init_action)[None])[0]
     # Per source frame: sim keypoints (control rate, step k at time (k+1)/rate) interpolated to the frame times.
     sim_kp = res["sim_keypoints"]
     t_sim = (np.arange(len(sim_kp)) + 1) / rate
@@ -135,12 +142,15 @@ def track_motion(motion: dict, policy_dir=None, replay: bool = False, from_stand
                   joint_error_mean_rad=res["mean_joint_error"],
                   success=bool(not res["fell"] and mean is not None and mean <= SUCCESS_ERROR),
                   success_threshold_m=SUCCESS_ERROR)
-    extras = {"sim_qpos": res["sim_qpos"], "rate": rate, "lead_frames": lead}
+    extras = {"sim_qpos": res["sim_qpos"], "sim_keypoints": sim_kp, "rate": rate, "lead_frames": lead,
+              "final_state": res["final_state"], "final_action": res["final_action"]}
     return result, extras
 
 
-def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(320, 240), progress: bool = True):
-    """Simulated G1 (left) beside the reference stick figure (right)."""
+def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(320, 240), progress: bool = True,
+                 captions: list[str] | None = None):
+    """Simulated G1 (left) beside the reference stick figure (right); captions: one per reference frame (e.g.
+    the command being executed)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -190,7 +200,8 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
             side = KEYPOINT_NAMES[b].split("_")[0]
             ax.plot(*kp[j, [a, b]].T, color={"left": "tab:blue", "right": "tab:red"}.get(side, "0.3"), lw=2)
         ax.set_xlim(c[0] - r, c[0] + r), ax.set_ylim(c[1] - r, c[1] + r), ax.set_zlim(0, 2 * r)
-        ax.set_title(f"reference  t={t:.1f}s", fontsize=8)
+        cap = f"{captions[j]}\n" if captions else ""
+        ax.set_title(f"{cap}reference  t={t:.1f}s", fontsize=8)
         canvas.draw()
         ref_img = np.asarray(canvas.buffer_rgba())[..., :3]
         h = min(ref_img.shape[0], sim_img.shape[0])
