@@ -337,3 +337,31 @@ def test_diverged_simulation_counts_as_fall(env):
     assert info["diverged"][0] and info["fell"][0] and done[0]
     assert np.isfinite(rew).all() and np.isfinite(obs["actor"]).all() and np.isfinite(obs["critic"]).all()
     assert not info["diverged"][1:].any()
+
+
+def test_saved_run_state_resumes_exactly_in_a_new_run_folder(tiny_cfg, tmp_path):
+    """--save-state / --resume-from: the run state committed at the end of a session continues bit for bit."""
+    import yaml
+
+    from motiongen.cli import main
+    from tracker.policy import list_checkpoints
+    from tracker.train import train
+
+    train({**tiny_cfg, "iterations": 3}, tmp_path / "ref")
+    train({**tiny_cfg, "iterations": 2}, tmp_path / "first")
+    cfg_file = tmp_path / "t.yaml"
+    cfg_file.write_text(yaml.safe_dump({**tiny_cfg, "iterations": 3}))
+    base = ["train-tracker", "--config", str(cfg_file)]
+    assert main(base + ["--run-dir", str(tmp_path / "first"), "--save-state", str(tmp_path / "state")]) == 0
+    assert [c.name for c in list_checkpoints(tmp_path / "state")] == ["ckpt_000001"]
+    assert (tmp_path / "state" / "progress.jsonl").exists()
+    assert main(base + ["--run-dir", str(tmp_path / "next"), "--resume-from", str(tmp_path / "state")]) == 0
+    _, w_ref, o_ref = _final_weights(tmp_path / "ref")
+    name, w, o = _final_weights(tmp_path / "next")
+    assert name == "ckpt_000002" and all(torch.equal(w[k], w_ref[k]) for k in w_ref)
+    assert all(torch.equal(o[k], o_ref[k]) for k in o_ref)
+    # a release folder (no run state) cannot seed a run
+    from tracker.policy import export_policy
+
+    rel = export_policy(tmp_path / "ref", tmp_path / "release", {})
+    assert main(base + ["--run-dir", str(tmp_path / "other"), "--resume-from", str(rel)]) == 2

@@ -19,7 +19,7 @@ import yaml
 from rsl_rl.runners import OnPolicyRunner
 
 from motiongen.errors import MotionGenError
-from motiongen.io import trim_jsonl, write_atomic_file
+from motiongen.io import trim_jsonl, write_atomic_dir, write_atomic_file
 from tracker.env import DEFAULT_ENV_CONFIG, TrackingEnv, build_sim_spec, merge_config
 from tracker.motion_lib import MotionLibrary, clips_from_split
 from tracker.policy import (CKPT_PREFIX, list_checkpoints, load_optimizer_state, load_run_state, load_tensors,
@@ -230,6 +230,24 @@ def train(cfg: dict, run_dir, resume: bool = True, max_minutes: float | None = N
     return run_dir
 
 
+def copy_run_state(src, dst) -> Path:
+    """Copy the latest checkpoint of a run folder `src` (or the checkpoint folder `src` itself) into
+    dst/checkpoints/, with src's progress log, so that training in `dst` resumes exactly where `src` stopped."""
+    from tracker.policy import resolve_checkpoint
+
+    src, dst = Path(src), Path(dst)
+    ck = resolve_checkpoint(src)
+    if not (ck / "trainer_state.json").exists() or not (ck / "run_state.safetensors").exists():
+        raise MotionGenError(f"{ck}: not a training checkpoint with its run state (a release folder cannot resume)")
+    for old in list_checkpoints(dst):
+        shutil.rmtree(old)  # the saved state replaces what was there
+    write_atomic_dir(dst / "checkpoints" / ck.name, lambda tmp: shutil.copytree(ck, tmp, dirs_exist_ok=True))
+    prog = (src if (src / "progress.jsonl").exists() else ck.parent.parent) / "progress.jsonl"
+    if prog.exists():
+        write_atomic_file(dst / "progress.jsonl", prog.read_text())
+    return dst
+
+
 def add_arguments(p):
     p.add_argument("--config", default="configs/tracker.yaml", help="tracker YAML config (default %(default)s)")
     p.add_argument("--run-dir", default=None, help="output/resume folder (default: run_dir from the config)")
@@ -238,6 +256,10 @@ def add_arguments(p):
     p.add_argument("--num-envs", type=int, default=None, help="parallel environments (default: from the config)")
     p.add_argument("--max-minutes", type=float, default=None, help="stop at the first checkpoint after this long")
     p.add_argument("--no-resume", action="store_true", help="start fresh even if the run folder has checkpoints")
+    p.add_argument("--resume-from", metavar="DIR", help="when the run folder has no checkpoint yet, start it from "
+                   "this saved run state (e.g. state/tracker, committed at the end of a session) and go on exactly")
+    p.add_argument("--save-state", metavar="DIR", help="copy the run's latest checkpoint (the whole run state, "
+                   "~5 MB) and its progress log to DIR, then exit (no training)")
 
 
 def run(args) -> int:
@@ -250,6 +272,13 @@ def run(args) -> int:
         over["env"] = {"num_envs": args.num_envs}
     cfg = load_config(args.config, over)
     run_dir = args.run_dir or cfg["run_dir"]
+    if args.save_state:
+        out = copy_run_state(run_dir, args.save_state)
+        print(f"run state of {run_dir} copied to {out}")
+        return 0
+    if args.resume_from and not list_checkpoints(run_dir):
+        copy_run_state(args.resume_from, run_dir)
+        print(f"run folder {run_dir} started from the saved run state {args.resume_from}", flush=True)
     if args.no_resume and Path(run_dir).exists() and list_checkpoints(run_dir):
         raise MotionGenError(f"{run_dir} already has checkpoints; pick another --run-dir or drop --no-resume")
     train(cfg, run_dir, resume=not args.no_resume, max_minutes=args.max_minutes,
