@@ -29,5 +29,5 @@ train:
   val_clips: 320
   max_steps_per_motion: 50
   num_threads: 1       # 1 thread beats 2 on this shared 2-core CPU
-  time_budget_minutes: 14  # cosine schedule over this much wall time (see train_lm.DEFAULT_TRAIN)
+  time_budget_minutes: 14  # cosine schedule over this much wall time (see train_lm.LMTrainConfig)
   bf16: true

@@ -1,7 +1,7 @@
 """Table 2 and Fig. 4 of the paper: the w_SFT ablation of GRPO fine-tuning, for the plain smooth reward
 (R_smooth = -s) and the normalized one (R+_smooth = exp(-|s - mu| / sigma)).
 
-    python eval/ablation.py [--config configs/ablation.yaml] [--repeats 5] [--eval-only] [--dry-run]
+    python -m eval.ablation [--config configs/ablation.yaml] [--repeats 5] [--eval-only] [--dry-run]
 
 For each run in the config it calls the GRPO script as a subprocess,
     python grpo_finetune.py --config configs/grpo.yaml w_sft=<w> smooth_variant=<v> <overrides> output_dir=<dir>
@@ -13,26 +13,19 @@ Smooth, FID against Skeleton) under eval/results/.
 """
 from __future__ import annotations
 
-if __name__ == "__main__" and not __package__:
-    # Run as a script: import the package `eval` from the repo root (see t2m_table.py).
-    import sys as _sys
-    from pathlib import Path as _Path
-
-    _here = _Path(__file__).resolve().parent
-    _sys.path[:] = [p for p in _sys.path if _Path(p or ".").resolve() != _here]
-    _sys.path.insert(0, str(_here.parent))
-
 import argparse
 import json
 import os
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from eval.tables import Column, scatter_plot, write_table
 from motiongen.errors import MotionGenError
 from motiongen.io import write_atomic_file
+from motiongen.training import add_config_arguments, config_to_dict, option
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -50,16 +43,54 @@ def _resolve(p) -> Path:
     return p if p.is_absolute() else REPO_ROOT / p
 
 
-def load_config(path) -> dict:
-    import yaml
+@dataclass
+class AblationGRPO:
+    script: str = option("grpo_finetune.py", "the GRPO script each run calls")
+    config: str = option("configs/grpo.yaml", "its --config")
+    output_key: str = option("output_dir", "the override that names each run's output folder")
+    model_subdir: str = option("final", "the fine-tuned model's folder inside a run's output folder")
+    runs_dir: str = option("runs/ablation", "run folders + <name>.done.json markers (reruns skip finished runs)")
+    timeout_minutes: float = option(60, "per run")
+    overrides: dict = option({}, "key=value overrides passed to every GRPO run (open keys: the GRPO config's)")
+    note: str | None = option(None, "a note for the table")
+
+
+@dataclass
+class AblationEval:
+    evaluator: str = option("checkpoints/evaluator", "the retrieval evaluator checkpoint")
+    corpus: str = option("data/corpus", "corpus folder")
+    base_model: str | None = option(None, "the SFT model the runs start from, scored as a reference row (null: skip)")
+    repeats: int = option(5, "repetitions per run")
+    max_clips: int | None = option(None, "the first N test clips (null: all)")
+    gen_batch_size: int = option(64, "prompts per generation batch")
+    temperature: float = option(1.0, "sampling temperature")
+    top_k: int | None = option(None, "top-k sampling (null: off)")
+    top_p: float | None = option(None, "nucleus sampling (null: off)")
+    seed: int = option(0, "evaluation seed")
+    threads: int = option(1, "torch CPU threads")
+
+
+@dataclass
+class AblationConfig:
+    grpo: AblationGRPO = option(AblationGRPO, "the GRPO runs")
+    runs: list = option([], "one mapping per run: w_sft, smooth_variant (plain or normalized), optional name, "
+                            "other keys passed to GRPO as overrides")
+    eval: AblationEval = option(AblationEval, "scoring")
+    out: str = option("eval/results/table2", "output stem of the table files")
+
+
+def load_config(path, overrides=()) -> dict:
+    """configs/ablation.yaml + `overrides` (["eval.repeats=3", ...]) -> a dict (AblationConfig's defaults filled in)."""
+    from motiongen.training import load_config as load, read_yaml
 
     path = Path(path)
     if not path.is_file():
         raise MotionGenError(f"{path}: ablation config not found")
-    cfg = yaml.safe_load(path.read_text()) or {}
+    raw = read_yaml(path)
     for key in ("grpo", "runs", "eval"):
-        if key not in cfg:
+        if key not in raw:
             raise MotionGenError(f"{path}: missing section {key!r}")
+    cfg = config_to_dict(load(AblationConfig, path, overrides))
     if not cfg["runs"]:
         raise MotionGenError(f"{path}: no runs listed")
     for i, r in enumerate(cfg["runs"]):
@@ -142,7 +173,7 @@ def table2(rows: list[dict], out_stem, notes: list[str] = (), meta: dict | None 
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python eval/ablation.py", description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog="python -m eval.ablation", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", default="configs/ablation.yaml")
     p.add_argument("--only", nargs="+", help="run names to train/evaluate (default: all)")
@@ -152,12 +183,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dry-run", action="store_true", help="print the GRPO commands and stop")
     p.add_argument("--out", help="override the output stem (default: config's out)")
     p.add_argument("--no-progress", action="store_true")
+    add_config_arguments(p, AblationConfig, "eval.repeats=3 grpo.overrides.max_steps=10")
     return p
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    cfg = load_config(_resolve(args.config))
+    cfg = load_config(_resolve(args.config), args.overrides)
     from motiongen.io import check_output_path
 
     # fails now, not after the trainings
@@ -228,7 +260,7 @@ def main(argv=None) -> int:
         f"runs (their train_s; {train_wall / 60:.1f} min in this invocation, finished runs are reused), "
         f"evaluation {eval_wall / 60:.1f} min.",
     ]
-    meta = {"command": "python eval/ablation.py " + " ".join(sys.argv[1:] if argv is None else argv),
+    meta = {"command": "python -m eval.ablation " + " ".join(sys.argv[1:] if argv is None else argv),
             "config": cfg, "train_wall_s": round(train_wall, 1), "eval_wall_s": round(eval_wall, 1)}
     out = _resolve(args.out or cfg.get("out", "eval/results/table2"))
     paths = table2(rows, out, notes, meta)

@@ -8,53 +8,73 @@ Diversity over `final_repeats` repetitions), written into MANIFEST.json.
 MiniLM sentence embeddings of all corpus texts are computed once and cached in `work_dir`
 (`minilm_cache.safetensors`); the last epoch's weights, optimizer, bookkeeping and RNG states are kept there
 too, so an interrupted (even killed) run resumes exactly where it stopped and ends with the same weights as an
-uninterrupted one (`--fresh` ignores them).
+uninterrupted one (`--fresh` ignores them; the resume rule of motiongen.training). Config: `EvaluatorRunConfig`
+(model/train sections) from the YAML file plus `section.key=value` overrides.
 """
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from eval.data import load_split
 from eval.evaluator import (
     Evaluator,
     EvaluatorConfig,
     TextMotionModel,
     model_state,
-    motion_features,
     pad_features,
     sentence_embedder,
     write_atomic_dir,
 )
-from motiongen.errors import MotionGenError
+from motiongen.training import (
+    add_config_arguments,
+    check_same_model,
+    config_to_dict,
+    load_optimizer,
+    lr_at,
+    option,
+    save_optimizer,
+)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
-DEFAULT_TRAIN = {
-    "corpus": "data/corpus",
-    "output_dir": "checkpoints/evaluator",
-    "work_dir": "runs/evaluator",
-    "seed": 0,
-    "batch_size": 128,
-    "lr": 1.0e-3,
-    "min_lr_ratio": 0.05,
-    "weight_decay": 1.0e-4,
-    "warmup_steps": 100,
-    "max_epochs": 40,
-    "max_minutes": 10.0,
-    "patience": 8,
-    "grad_clip": 1.0,
-    "num_threads": 1,
-    "val_repeats": 5,
-    "final_repeats": 20,
-    "max_clips": None,  # cap per split (smoke runs)
-}
+
+@dataclass
+class EvaluatorTrainConfig:
+    corpus: str = option("data/corpus", "corpus folder (motiongen data build)")
+    output_dir: str = option("checkpoints/evaluator", "the checkpoint folder (best val epoch)")
+    work_dir: str = option("runs/evaluator", "MiniLM cache + resume state (last/)")
+    seed: int = option(0, "torch and data-order seed")
+    batch_size: int = option(128, "clips per contrastive batch")
+    lr: float = option(1.0e-3, "peak AdamW learning rate")
+    min_lr_ratio: float = option(0.05, "final learning rate / lr")
+    weight_decay: float = option(1.0e-4, "AdamW weight decay (matrices only)")
+    warmup_steps: int = option(100, "linear warmup steps")
+    max_epochs: int = option(40, "epochs (the cosine ends after the last)")
+    max_minutes: float = option(10.0, "wall-clock budget for the epochs; stops after the epoch that would overrun")
+    patience: int = option(8, "epochs without a val top-1 gain before stopping")
+    grad_clip: float = option(1.0, "gradient-norm clip")
+    num_threads: int = option(1, "torch CPU threads")
+    val_repeats: int = option(5, "text pairings averaged for the per-epoch val score")
+    final_repeats: int = option(20, "repetitions for the final val and Real-row (test) metrics")
+    max_clips: int | None = option(None, "cap per split (smoke runs)")
+
+
+@dataclass
+class EvaluatorRunConfig:
+    model: EvaluatorConfig = option(EvaluatorConfig, "the evaluator (eval.evaluator.EvaluatorConfig)")
+    train: EvaluatorTrainConfig = option(EvaluatorTrainConfig, "training")
+
+
+# command-line option -> train key (the options apply after the YAML file and the key=value overrides)
+OPTION_KEYS = (("output_dir", "output_dir"), ("corpus", "corpus"), ("max_minutes", "max_minutes"))
 
 
 def add_arguments(parser):
@@ -62,44 +82,19 @@ def add_arguments(parser):
     parser.add_argument("--output-dir", help="override train.output_dir (the checkpoint folder)")
     parser.add_argument("--corpus", help="override train.corpus")
     parser.add_argument("--max-minutes", type=float, help="override train.max_minutes (wall-clock budget)")
-    parser.add_argument("--fresh", action="store_true", help="ignore the resume state in work_dir")
+    parser.add_argument("--fresh", action="store_true", help="start over: ignore the resume state in work_dir")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
-                        help="config overrides, e.g. train.lr=5e-4 model.dropout=0.2")
+    add_config_arguments(parser, EvaluatorRunConfig, "train.lr=5e-4 model.dropout=0.2")
+    parser.description = (parser.description or "") + (
+        ". Re-running the same command resumes from <work_dir>/last (a different model config there is an "
+        "error); --fresh starts over.")
 
 
-def _parse_value(text: str):
-    import yaml
+def load_config(path, overrides=(), extra: dict | None = None) -> dict:
+    """configs/evaluator*.yaml + `overrides` (["train.lr=5e-4", ...]) + `extra` -> {"model", "train"} dicts."""
+    from motiongen.training import load_config as load
 
-    return yaml.safe_load(text)
-
-
-def load_config(path, overrides=()) -> dict:
-    import yaml
-
-    path = Path(path)
-    if not path.is_file():
-        raise MotionGenError(f"{path}: config file not found")
-    raw = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(raw, dict):
-        raise MotionGenError(f"{path}: expected a mapping with model: and train: sections")
-    unknown = sorted(set(raw) - {"model", "train"})
-    if unknown:
-        raise MotionGenError(f"{path}: unknown sections {', '.join(unknown)}")
-    cfg = {"model": dict(raw.get("model") or {}), "train": {**DEFAULT_TRAIN, **(raw.get("train") or {})}}
-    for ov in overrides:
-        if "=" not in ov or "." not in ov.split("=", 1)[0]:
-            raise MotionGenError(f"override {ov!r}: expected section.key=value, e.g. train.lr=5e-4")
-        key, value = ov.split("=", 1)
-        section, name = key.split(".", 1)
-        if section not in cfg:
-            raise MotionGenError(f"override {ov!r}: unknown section {section!r}")
-        cfg[section][name] = _parse_value(value)
-    unknown = sorted(set(cfg["train"]) - set(DEFAULT_TRAIN))
-    if unknown:
-        raise MotionGenError(f"{path}: unknown train keys {', '.join(unknown)}")
-    EvaluatorConfig.from_dict(cfg["model"])  # validates model keys
-    return cfg
+    return config_to_dict(load(EvaluatorRunConfig, path, overrides, extra))
 
 
 from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state  # noqa: E402
@@ -111,21 +106,7 @@ def _resolve(p) -> Path:
 
 
 # --------------------------------------------------------------------------------------------------
-# Data
-
-
-def load_split(split, max_clips: int | None = None, progress: bool = True, what: str = "") -> dict:
-    """A corpus split -> {"features": [(T, F)], "keypoints": [(T, 15, 3)], "texts": [[str]], "category": [str]}."""
-    from tqdm import tqdm
-
-    n = len(split) if max_clips is None else min(len(split), int(max_clips))
-    kps = split["keypoints"][:n] if n == len(split) else split.select(range(n))["keypoints"]
-    texts = split["texts"][:n]
-    cats = split["category"][:n]
-    kps = [np.asarray(k, dtype=np.float32) for k in kps]
-    feats = [motion_features(k) for k in tqdm(kps, desc=f"features {what}", disable=not progress, leave=False)]
-    return {"features": feats, "keypoints": kps, "texts": [[str(t) for t in ts] for ts in texts],
-            "category": [str(c) for c in cats]}
+# Data (load_split lives in eval.data)
 
 
 def cached_sentence_embeddings(texts: list[str], cache_file: Path, progress: bool = True) -> dict[str, np.ndarray]:
@@ -189,30 +170,14 @@ def retrieval_scores(evaluator: Evaluator, data: dict, text_table: dict, repeats
 # Training
 
 
-def lr_at(step: int, total: int, t: dict) -> float:
-    if step < t["warmup_steps"]:
-        return t["lr"] * (step + 1) / t["warmup_steps"]
-    frac = min(1.0, (step - t["warmup_steps"]) / max(1, total - t["warmup_steps"]))
-    return t["lr"] * (t["min_lr_ratio"] + (1 - t["min_lr_ratio"]) * 0.5 * (1 + math.cos(math.pi * frac)))
-
-
 def _save_resume(work_dir: Path, model, optimizer, state: dict, best_state: dict, rng):
     from safetensors.torch import save_file
 
     def write(tmp: Path):
         save_file(model_state(model), str(tmp / "model.safetensors"))
         save_file({k: v.contiguous() for k, v in best_state.items()}, str(tmp / "best.safetensors"))
-        sd = optimizer.state_dict()
-        tensors, scalars = {}, {}
-        for pid, st in sd["state"].items():
-            for k, v in st.items():
-                if torch.is_tensor(v):
-                    tensors[f"{pid}.{k}"] = v.detach().contiguous().clone()
-                else:
-                    scalars[f"{pid}.{k}"] = v
-        save_file(tensors, str(tmp / "optimizer.safetensors"))
-        (tmp / "state.json").write_text(json.dumps({**state, "param_groups": sd["param_groups"],
-                                                    "opt_scalars": scalars}, indent=2, default=str))
+        save_optimizer(tmp, optimizer)
+        (tmp / "state.json").write_text(json.dumps(state, indent=2, default=str))
         save_rng_state(tmp, {"data": rng})  # the next epoch's order and text picks, and torch's (dropout)
 
     write_atomic_dir(work_dir / "last", write)
@@ -225,18 +190,13 @@ def _load_resume(work_dir: Path, model, optimizer, cfg: dict, rng):
     if not (folder / "state.json").is_file():
         return None
     state = json.loads((folder / "state.json").read_text())
-    if state.get("config") != json.loads(json.dumps(cfg, default=str)):
-        print(f"train-evaluator: {folder} was made with another config; starting fresh", file=sys.stderr)
-        return None
+    check_same_model(folder, state.get("config", {}).get("model"), cfg["model"], EvaluatorConfig,
+                     remedy="--fresh starts over (or use another train.work_dir)")
     model.load_state_dict(load_file(str(folder / "model.safetensors")))
-    opt_state: dict = {}
-    for key, v in load_file(str(folder / "optimizer.safetensors")).items():
-        pid, k = key.split(".", 1)
-        opt_state.setdefault(int(pid), {})[k] = v
-    for key, v in state["opt_scalars"].items():
-        pid, k = key.split(".", 1)
-        opt_state.setdefault(int(pid), {})[k] = v
-    optimizer.load_state_dict({"state": opt_state, "param_groups": state["param_groups"]})
+    # (a state from before optimizer.json kept the optimizer's param groups and scalars in state.json)
+    old = None if (folder / "optimizer.json").is_file() else {"param_groups": state.get("param_groups"),
+                                                               "scalars": state.get("opt_scalars")}
+    load_optimizer(folder, optimizer, meta=old)
     state["best_state"] = load_file(str(folder / "best.safetensors"))
     state["rng_restored"] = load_rng_state(folder, {"data": rng})
     return state
@@ -315,7 +275,8 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
             x, lengths = pad_features([train_d["features"][i] for i in idx])
             same = torch.tensor([[a == c for c in chosen] for a in chosen])
             for g in optimizer.param_groups:
-                g["lr"] = lr_at(step, total_steps, t)
+                g["lr"] = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=total_steps,
+                                min_lr_ratio=t["min_lr_ratio"])
             loss = model.contrastive_loss(model.encode_text(e), model.encode_motion(x, lengths), same)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -379,13 +340,8 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
 
 
 def run(args):
-    cfg = load_config(args.config, args.overrides)
-    if args.output_dir:
-        cfg["train"]["output_dir"] = args.output_dir
-    if args.corpus:
-        cfg["train"]["corpus"] = args.corpus
-    if args.max_minutes is not None:
-        cfg["train"]["max_minutes"] = args.max_minutes
+    extra = {"train": {key: getattr(args, attr) for attr, key in OPTION_KEYS if getattr(args, attr, None) is not None}}
+    cfg = load_config(args.config, args.overrides, extra)
     command = "motiongen train-evaluator " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 else ""
     manifest = train(cfg, command=command, progress=not args.no_progress, fresh=args.fresh)
     real = manifest["metrics"]["real_test"]

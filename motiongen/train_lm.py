@@ -11,50 +11,88 @@ accelerate + AdamW with warmup and cosine decay, length-bucketed batches, valida
 every `save_every` steps and `best/` by validation loss; re-running the same command resumes from `last/` exactly
 (a killed run ends with the same weights as an uninterrupted one). At the
 end `best/` is exported to `train.export_dir` (if set) with its MANIFEST. Logs: `<output_dir>/log.jsonl`.
+Config: `LMRunConfig` (model/train sections) from the YAML file plus `section.key=value` overrides; the resume rule
+is motiongen.training's.
 """
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from motiongen.errors import MotionGenError
+from motiongen.lm.model import DEFAULT_MODEL
+from motiongen.training import (
+    add_config_arguments,
+    check_same_model,
+    config_to_dict,
+    load_optimizer,
+    lr_at,
+    option,
+    save_optimizer,
+)
 
-DEFAULT_TRAIN = {
-    "corpus": "data/corpus",
-    "vqvae_dir": "checkpoints/vqvae",
-    "cache_dir": "runs/lm_cache",
-    "output_dir": "runs/lm-base",
-    "export_dir": None,  # where the best model is copied at the end (e.g. checkpoints/lm-base)
-    "export_fp16": False,
-    "pose_conditioning": False,
-    "seed": 0,
-    "batch_size": 32,
-    "lr": 1.0e-3,
-    "weight_decay": 0.01,
-    "warmup_steps": 100,
-    "max_steps": 2000,
-    "min_lr_ratio": 0.05,
-    "grad_clip": 1.0,
-    "log_every": 20,
-    "eval_every": 250,
-    "save_every": 100,
-    "val_clips": None,  # limit (None = all)
-    "train_clips": None,  # limit (smoke runs)
-    "max_steps_per_motion": 50,  # 200 frames; longer clips are cut
-    "num_threads": 1,
-    "bf16": False,  # autocast matmuls to bfloat16 (CPUs with AMX/AVX512-BF16)
-    "max_minutes": None,  # stop (and save) after this much wall time in this invocation
-    # A wall-clock budget for the whole run (all invocations): the cosine schedule follows whichever of
-    # step / max_steps and time / budget is further along, and training ends when either reaches 1, so a
-    # slow or shared CPU still gets a fully decayed learning rate.
-    "time_budget_minutes": None,
-}
+
+@dataclass
+class LMModelConfig:
+    """motiongen.lm.model.build_model's settings (its DEFAULT_MODEL are the defaults)."""
+
+    n_layer: int = option(DEFAULT_MODEL["n_layer"], "GPT-2 blocks")
+    n_embd: int = option(DEFAULT_MODEL["n_embd"], "embedding width")
+    n_head: int = option(DEFAULT_MODEL["n_head"], "attention heads")
+    n_positions: int = option(DEFAULT_MODEL["n_positions"], "context length (text + pose + motion tokens)")
+    dropout: float = option(DEFAULT_MODEL["dropout"], "residual, embedding and attention dropout")
+    init_from: str | None = option(DEFAULT_MODEL["init_from"],
+                                   "a local HF causal-LM folder to start from instead of a fresh GPT-2")
+
+
+@dataclass
+class LMTrainConfig:
+    corpus: str = option("data/corpus", "corpus folder (motiongen data build)")
+    vqvae_dir: str = option("checkpoints/vqvae", "the VQ-VAE checkpoint that tokenizes the motions")
+    cache_dir: str = option("runs/lm_cache", "cache of the corpus's VQ codes")
+    output_dir: str = option("runs/lm-base", "run folder: last/ (resume state), best/ (by val loss), log.jsonl")
+    export_dir: str | None = option(None, "where best/ is copied at the end (e.g. checkpoints/lm-base)")
+    export_fp16: bool = option(False, "export the weights in float16")
+    pose_conditioning: bool = option(False, "pose slot = each clip's first pose (else the stand pose)")
+    seed: int = option(0, "torch seed and the epochs' order / text picks")
+    batch_size: int = option(32, "examples per step (length-bucketed)")
+    lr: float = option(1.0e-3, "peak AdamW learning rate")
+    weight_decay: float = option(0.01, "AdamW weight decay (matrices only)")
+    warmup_steps: int = option(100, "linear warmup steps")
+    max_steps: int = option(2000, "total optimizer steps (the cosine ends here)")
+    min_lr_ratio: float = option(0.05, "final learning rate / lr")
+    grad_clip: float = option(1.0, "gradient-norm clip (0: off)")
+    log_every: int = option(20, "steps between log.jsonl records")
+    eval_every: int = option(250, "steps between validations (and best/ checks)")
+    save_every: int = option(100, "steps between last/ checkpoints")
+    val_clips: int | None = option(None, "val clips scored (null: all)")
+    train_clips: int | None = option(None, "limit the train clips (smoke runs)")
+    max_steps_per_motion: int = option(50, "motion steps kept per clip (50 = 200 frames); longer clips are cut")
+    num_threads: int = option(1, "torch CPU threads")
+    bf16: bool = option(False, "autocast matmuls to bfloat16 (CPUs with AMX/AVX512-BF16)")
+    max_minutes: float | None = option(None, "stop (and save) after this much wall time in this invocation")
+    # The cosine schedule follows whichever of step / max_steps and time / budget is further along, and training
+    # ends when either reaches 1, so a slow or shared CPU still gets a fully decayed learning rate.
+    time_budget_minutes: float | None = option(None, "wall-clock budget of the whole run (all invocations): "
+                                                     "the cosine follows step or time, whichever is further")
+
+
+@dataclass
+class LMRunConfig:
+    model: LMModelConfig = option(LMModelConfig, "the LM")
+    train: LMTrainConfig = option(LMTrainConfig, "training")
+
+
+# command-line option -> train key (the options apply after the YAML file and the key=value overrides)
+OPTION_KEYS = (("corpus", "corpus"), ("vqvae", "vqvae_dir"), ("output_dir", "output_dir"),
+               ("export_dir", "export_dir"), ("max_steps", "max_steps"), ("threads", "num_threads"),
+               ("max_minutes", "max_minutes"))
 
 
 def add_arguments(parser):
@@ -67,46 +105,25 @@ def add_arguments(parser):
     parser.add_argument("--threads", type=int, help="override train.num_threads (torch CPU threads)")
     parser.add_argument("--max-minutes", type=float, help="stop and save after this many minutes")
     parser.add_argument("--no-progress", action="store_true", help="disable the progress bar")
+    add_config_arguments(parser, LMRunConfig, "train.lr=5e-4 train.cache_dir=/tmp/lm_cache")
+    parser.description = (parser.description or "") + (
+        ". Re-running the same command resumes from <output_dir>/last (a different model config there is an "
+        "error); start over with another --output-dir.")
 
 
-def load_config(path) -> dict:
-    import yaml
+def load_config(path, overrides=(), extra: dict | None = None) -> dict:
+    """configs/lm*.yaml + `overrides` (["train.lr=5e-4", ...]) + `extra` -> {"model", "train"} dicts."""
+    from motiongen.training import load_config as load
 
-    from motiongen.lm.model import DEFAULT_MODEL
-
-    path = Path(path)
-    if not path.is_file():
-        raise MotionGenError(f"{path}: config file not found")
-    raw = yaml.safe_load(path.read_text()) or {}
-    unknown = sorted(set(raw) - {"model", "train"})
-    if unknown:
-        raise MotionGenError(f"{path}: unknown sections {', '.join(unknown)} (expected model, train)")
-    for name, defaults in (("model", DEFAULT_MODEL), ("train", DEFAULT_TRAIN)):
-        bad = sorted(set(raw.get(name) or {}) - set(defaults))
-        if bad:
-            raise MotionGenError(f"{path}: {name}: unknown keys {', '.join(bad)}")
-    return {"model": {**DEFAULT_MODEL, **(raw.get("model") or {})}, "train": {**DEFAULT_TRAIN, **(raw.get("train") or {})}}
+    return config_to_dict(load(LMRunConfig, path, overrides, extra))
 
 
 from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state, trim_jsonl  # noqa: E402
 
 
-def lr_at(step: int, t: dict, time_progress: float = 0.0) -> float:
-    if step < t["warmup_steps"]:
-        return t["lr"] * (step + 1) / t["warmup_steps"]
-    progress = max((step - t["warmup_steps"]) / max(1, t["max_steps"] - t["warmup_steps"]), time_progress)
-    floor = t["min_lr_ratio"]
-    return t["lr"] * (floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * min(1.0, progress))))
-
-
 def run(args):
-    cfg = load_config(args.config)
-    t = cfg["train"]
-    for key, attr in (("corpus", "corpus"), ("vqvae_dir", "vqvae"), ("output_dir", "output_dir"),
-                      ("export_dir", "export_dir"), ("max_steps", "max_steps"), ("num_threads", "threads"),
-                      ("max_minutes", "max_minutes")):
-        if getattr(args, attr, None) is not None:
-            t[key] = getattr(args, attr)
+    extra = {"train": {key: getattr(args, attr) for attr, key in OPTION_KEYS if getattr(args, attr, None) is not None}}
+    cfg = load_config(args.config, getattr(args, "overrides", None), extra)
     command = "motiongen train-lm " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["train-lm"] else sys.argv[1:])
     train(cfg, command=command, progress=not getattr(args, "no_progress", False))
     return 0
@@ -157,7 +174,6 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     from motiongen.lm.model import motion_loss
     from motiongen.lm.vocab import MotionVocab
     from tokenizer_vqvae import MotionVQVAE
-    from tokenizer_vqvae.checkpoint import load_optimizer_flat, optimizer_to_flat
 
     from motiongen.lm.checkpoint import quiet_transformers
 
@@ -186,9 +202,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     step, epoch, batch_in_epoch, best_val, history, prior_s, state = 0, 0, 0, float("inf"), [], 0.0, None
     if (last / "trainer_state.json").is_file():
         state = json.loads((last / "trainer_state.json").read_text())
-        if state.get("config", {}).get("model") != cfg["model"]:
-            raise MotionGenError(f"{last}: checkpoint was trained with a different model config; "
-                                 f"use another output_dir or delete {out}")
+        check_same_model(last, state.get("config", {}).get("model"), cfg["model"], LMModelConfig,
+                         remedy=f"use another output_dir or delete {out}")
         tok = AutoTokenizer.from_pretrained(str(last))
         vocab = MotionVocab.from_tokenizer(tok)
         model = AutoModelForCausalLM.from_pretrained(str(last), dtype=torch.float32, use_safetensors=True)
@@ -208,7 +223,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     optimizer = torch.optim.AdamW([{"params": decay, "weight_decay": t["weight_decay"]},
                                    {"params": no_decay, "weight_decay": 0.0}], lr=t["lr"], betas=(0.9, 0.95))
     if state is not None:
-        load_optimizer_flat(optimizer, last)
+        load_optimizer(last, optimizer)
     model, optimizer = accelerator.prepare(model, optimizer)
     raw = accelerator.unwrap_model(model)
     metrics: dict = {}
@@ -254,11 +269,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
 
         def extra(tmp: Path):
             if with_state:
-                from safetensors.torch import save_file
-
-                tensors, om = optimizer_to_flat(optimizer)
-                save_file(tensors, str(tmp / "optimizer.safetensors"))
-                (tmp / "optimizer.json").write_text(json.dumps(om))
+                save_optimizer(tmp, optimizer)
                 (tmp / "trainer_state.json").write_text(json.dumps(
                     {"step": step, "epoch": epoch, "batch_in_epoch": batch_in_epoch, "best_val_loss": best_val,
                      "metrics": metrics, "best_metrics": best_metrics, "run_loss": run_loss, "run_n": run_n,
@@ -312,7 +323,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
                               train_split.tokens[i][:max_len], n_pos) for i in idx]
             ids, labels = pad_batch(ex, vocab.pad_id)
             ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
-            lr = lr_at(step, t, time_progress())
+            lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
+                       min_lr_ratio=t["min_lr_ratio"], time_progress=time_progress())
             for group in optimizer.param_groups:
                 group["lr"] = lr
             with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])):

@@ -151,7 +151,7 @@ def test_training_writes_checkpoint_with_manifest(trained):
     # distance of the two Gaussian fits, written out here rather than through eval.metrics).
     from scipy import linalg
 
-    from eval.train_evaluator import load_split
+    from eval.data import load_split
     from motiongen.data.schema import load_corpus
 
     ev = Evaluator.from_pretrained(ckpt)
@@ -195,6 +195,20 @@ def test_resume_continues_from_last_epoch(trained):
     assert again["best_epoch"] == manifest["best_epoch"]
 
 
+def test_resume_with_another_model_config_is_an_error(trained):
+    """The resume rule: a resume state of another model is an error naming its folder, never a silent fresh start."""
+    import re
+
+    from eval.train_evaluator import train
+
+    root, cfg, _ = trained
+    cfg = json.loads(json.dumps(cfg))
+    cfg["model"]["motion_width"] = 48
+    with pytest.raises(MotionGenError, match=re.escape(f"{root / 'work' / 'last'}: checkpoint was trained with a "
+                                                       "different model config (motion_width: 32 -> 48)")):
+        train(cfg, command="test", progress=False)
+
+
 def test_from_pretrained_errors(trained, tmp_path):
     root, _, _ = trained
     with pytest.raises(MotionGenError, match="not found"):
@@ -222,7 +236,7 @@ def test_config_errors(tmp_path):
         load_config(tmp_path / "missing.yaml")
     with pytest.raises(MotionGenError, match="section.key=value"):
         load_config(REPO / "configs/evaluator_tiny.yaml", ["lr=3"])
-    with pytest.raises(MotionGenError, match="unknown train keys"):
+    with pytest.raises(MotionGenError, match="train: unknown keys learning_rate"):
         load_config(REPO / "configs/evaluator_tiny.yaml", ["train.learning_rate=3"])
     with pytest.raises(MotionGenError, match="unknown keys"):
         load_config(REPO / "configs/evaluator_tiny.yaml", ["model.width=3"])

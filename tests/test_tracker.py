@@ -365,3 +365,30 @@ def test_saved_run_state_resumes_exactly_in_a_new_run_folder(tiny_cfg, tmp_path)
 
     rel = export_policy(tmp_path / "ref", tmp_path / "release", {})
     assert main(base + ["--run-dir", str(tmp_path / "other"), "--resume-from", str(rel)]) == 2
+
+
+def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_corpus, tmp_path):
+    from tracker.env import merge_config
+    from tracker.train import load_config, train
+
+    cfg = load_config(TINY, ["env.reward.weights.slip=-0.2", "ppo.algorithm.learning_rate=5e-4",
+                             f"corpus={tiny_corpus}"])
+    assert cfg["env"]["reward"]["weights"]["slip"] == -0.2 and cfg["env"]["reward"]["weights"]["joint_pos"] == 0.3
+    assert cfg["ppo"]["algorithm"]["learning_rate"] == 5e-4 and cfg["ppo"]["algorithm"]["num_learning_epochs"] == 1
+    assert cfg["env"]["randomization"]["pool_size"] == 3 and cfg["env"]["randomization"]["friction"] == [0.8, 1.2]
+    for over, key in ((["env.num_env=3"], "num_env"), (["ppo.algorithm.learnin_rate=1"], "learnin_rate"),
+                      (["ppo.actor.hidden=[3]"], "hidden"), (["env.termination.max_tilt=3"], "max_tilt"),
+                      (["iteration=3"], "iteration")):
+        with pytest.raises(MotionGenError, match=f"unknown keys {key} "):
+            load_config(TINY, over)
+    bad = tmp_path / "t.yaml"
+    bad.write_text("env:\n  reward:\n    weight: {slip: 1}\n")
+    with pytest.raises(MotionGenError, match="env.reward: unknown keys weight "):
+        load_config(bad)
+    with pytest.raises(MotionGenError, match="unknown keys rewards "):
+        merge_config(cfg["env"], {"rewards": {}})
+    # the resume rule: a run folder whose checkpoint has other networks is an error naming the checkpoint
+    train({**tiny_cfg, "iterations": 1}, tmp_path / "run")
+    other = load_config(None, {**tiny_cfg, "iterations": 2, "ppo": {"actor": {"hidden_dims": [16, 16]}}})
+    with pytest.raises(MotionGenError, match="ckpt_000000: checkpoint was trained with a different model config"):
+        train(other, tmp_path / "run")

@@ -12,7 +12,6 @@ from motiongen.geometry import Placement, apply_placement, canonicalize, rot_z
 from motiongen.skeleton import NUM_PARTS
 from tokenizer_vqvae import MotionVQVAE, VQVAEConfig
 from tokenizer_vqvae.features import FEATURE_DIM, features_to_keypoints, keypoints_to_features
-from tokenizer_vqvae.metrics import reconstruction_metrics
 from tokenizer_vqvae.synthetic import synthetic_clips, synthetic_corpus
 from tokenizer_vqvae.train import load_config, train
 

@@ -1,6 +1,6 @@
 """Atomic checkpoint folders: config.json + model.safetensors (+ MANIFEST.json, + optimizer state for
-resuming). Everything is written into a temporary sibling folder that is renamed into place, so a crash
-mid-save never leaves a half-written checkpoint. Nothing is ever pickled."""
+resuming, as motiongen.training.save_optimizer writes it). Everything is written into a temporary sibling folder
+that is renamed into place, so a crash mid-save never leaves a half-written checkpoint. Nothing is ever pickled."""
 from __future__ import annotations
 
 import json
@@ -46,49 +46,21 @@ def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, t
     drops the codebooks' EMA statistics (smaller file; they are rebuilt on load)."""
     from safetensors.torch import save_file
 
+    from motiongen.training import save_optimizer
+
     def write(tmp: Path):
         (tmp / "config.json").write_text(json.dumps({"model_type": MODEL_TYPE, "config": model.cfg.to_dict()}, indent=2))
         save_file(model_state(model, inference_only), str(tmp / "model.safetensors"))
         if manifest is not None:
             (tmp / "MANIFEST.json").write_text(json.dumps(manifest, indent=2, default=str))
         if optimizer is not None:
-            tensors, meta = optimizer_to_flat(optimizer)
-            save_file(tensors, str(tmp / "optimizer.safetensors"))
-            (tmp / "optimizer.json").write_text(json.dumps(meta, indent=2))
+            save_optimizer(tmp, optimizer)
         if trainer_state is not None:
             (tmp / "trainer_state.json").write_text(json.dumps(trainer_state, indent=2))
         if extra is not None:
             extra(tmp)
 
     return _write_atomic_dir(Path(path), write)
-
-
-def optimizer_to_flat(optimizer) -> tuple[dict, dict]:
-    """torch optimizer state_dict -> (flat tensor dict for safetensors, JSON-able rest)."""
-    sd = optimizer.state_dict()
-    tensors, scalars = {}, {}
-    for pid, st in sd["state"].items():
-        for k, v in st.items():
-            if torch.is_tensor(v):
-                tensors[f"{pid}.{k}"] = v.detach().cpu().contiguous().clone()
-            else:
-                scalars[f"{pid}.{k}"] = v
-    return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
-
-
-def load_optimizer_flat(optimizer, folder: Path):
-    from safetensors.torch import load_file
-
-    tensors = load_file(str(folder / "optimizer.safetensors"))
-    meta = json.loads((folder / "optimizer.json").read_text())
-    state: dict = {}
-    for key, v in tensors.items():
-        pid, k = key.split(".", 1)
-        state.setdefault(int(pid), {})[k] = v
-    for key, v in meta["scalars"].items():
-        pid, k = key.split(".", 1)
-        state.setdefault(int(pid), {})[k] = v
-    optimizer.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
 
 
 def load_model_weights(model, folder: Path):

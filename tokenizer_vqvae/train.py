@@ -4,17 +4,17 @@ Random `window`-frame windows from the train split (each canonicalised by its ow
 warmup + cosine decay, periodic validation on whole val clips (world-frame MPJPE), an atomic `last/`
 checkpoint every `save_every` steps (model + optimizer + trainer state + RNG states, all safetensors/JSON) and
 `best/` by validation MPJPE. Re-running the same command resumes from `last/` exactly (a killed run ends with the
-same weights as an uninterrupted one). Logs go to `<output_dir>/log.jsonl`.
+same weights as an uninterrupted one; the resume rule of motiongen.training). Logs go to `<output_dir>/log.jsonl`.
+Config: `VQVAERunConfig` (model/loss/train sections) from the YAML file plus `section.key=value` overrides.
 The same script runs unchanged on several GPUs under `accelerate launch`.
 """
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
-from dataclasses import asdict, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,29 +25,50 @@ import numpy as np
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import torch  # noqa: E402
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import PART_NAMES
+from motiongen.skeleton import PART_NAMES  # noqa: E402
+from motiongen.training import (  # noqa: E402
+    add_config_arguments,
+    check_same_model,
+    config_to_dict,
+    load_optimizer,
+    lr_at,
+    option,
+)
+from tokenizer_vqvae.model import LossWeights, VQVAEConfig  # noqa: E402
 
-DEFAULT_TRAIN = {
-    "corpus": "data/corpus",
-    "output_dir": "runs/vqvae",
-    "seed": 0,
-    "window": 64,
-    "batch_size": 64,
-    "lr": 1.0e-3,
-    "weight_decay": 0.0,
-    "warmup_steps": 200,
-    "max_steps": 4000,
-    "min_lr_ratio": 0.05,
-    "grad_clip": 1.0,
-    "log_every": 20,
-    "eval_every": 500,
-    "save_every": 250,
-    "val_clips": 300,
-    "train_clips": None,  # limit (smoke runs)
-    "num_threads": 1,
-    "max_minutes": None,  # stop (and save) after this much wall time in this invocation
-}
+
+@dataclass
+class VQVAETrainConfig:
+    corpus: str = option("data/corpus", "corpus folder (motiongen data build)")
+    output_dir: str = option("runs/vqvae", "run folder: last/ (resume state), best/ (by val MPJPE), log.jsonl")
+    seed: int = option(0, "torch and window-sampler seed")
+    window: int = option(64, "frames per training window")
+    batch_size: int = option(64, "windows per step")
+    lr: float = option(1.0e-3, "peak AdamW learning rate")
+    weight_decay: float = option(0.0, "AdamW weight decay")
+    warmup_steps: int = option(200, "linear warmup steps")
+    max_steps: int = option(4000, "total optimizer steps (the cosine ends here)")
+    min_lr_ratio: float = option(0.05, "final learning rate / lr")
+    grad_clip: float = option(1.0, "gradient-norm clip (0: off)")
+    log_every: int = option(20, "steps between log.jsonl records")
+    eval_every: int = option(500, "steps between validations (and best/ checks)")
+    save_every: int = option(250, "steps between last/ checkpoints")
+    val_clips: int | None = option(300, "val clips scored (null: all)")
+    train_clips: int | None = option(None, "limit the train clips (smoke runs)")
+    num_threads: int = option(1, "torch CPU threads")
+    max_minutes: float | None = option(None, "stop (and save) after this much wall time in this invocation")
+
+
+@dataclass
+class VQVAERunConfig:
+    model: VQVAEConfig = option(VQVAEConfig, "the VQ-VAE (tokenizer_vqvae.model.VQVAEConfig)")
+    loss: LossWeights = option(LossWeights, "reconstruction loss weights (tokenizer_vqvae.model.LossWeights)")
+    train: VQVAETrainConfig = option(VQVAETrainConfig, "training")
+
+
+# command-line option -> config key (the options apply after the YAML file and the key=value overrides)
+OPTION_KEYS = (("corpus", "corpus"), ("output_dir", "output_dir"), ("max_steps", "max_steps"),
+               ("threads", "num_threads"), ("max_minutes", "max_minutes"))
 
 
 def add_arguments(parser):
@@ -58,54 +79,25 @@ def add_arguments(parser):
     parser.add_argument("--threads", type=int, help="override train.num_threads (torch CPU threads)")
     parser.add_argument("--max-minutes", type=float, help="stop and save after this many minutes")
     parser.add_argument("--no-progress", action="store_true", help="disable the progress bar")
+    add_config_arguments(parser, VQVAERunConfig, "train.lr=5e-4 model.code_num=256")
+    parser.description = (parser.description or "") + (
+        ". Re-running the same command resumes from <output_dir>/last (a different model config there is an "
+        "error); start over with another --output-dir.")
 
 
-def load_config(path) -> dict:
-    import yaml
+def load_config(path, overrides=(), extra: dict | None = None) -> dict:
+    """configs/vqvae*.yaml + `overrides` (["train.lr=5e-4", ...]) + `extra` -> {"model", "loss", "train"} dicts."""
+    from motiongen.training import load_config as load
 
-    from tokenizer_vqvae.model import LossWeights, VQVAEConfig
-
-    path = Path(path)
-    if not path.is_file():
-        raise MotionGenError(f"{path}: config file not found")
-    raw = yaml.safe_load(path.read_text()) or {}
-    unknown = sorted(set(raw) - {"model", "loss", "train"})
-    if unknown:
-        raise MotionGenError(f"{path}: unknown sections {', '.join(unknown)} (expected model, loss, train)")
-    try:
-        model = VQVAEConfig.from_dict(raw.get("model") or {})
-    except (TypeError, ValueError) as exc:
-        raise MotionGenError(f"{path}: model: {exc}") from None
-    loss_keys = {f.name for f in fields(LossWeights)}
-    bad = sorted(set(raw.get("loss") or {}) - loss_keys)
-    if bad:
-        raise MotionGenError(f"{path}: loss: unknown keys {', '.join(bad)}")
-    train = dict(DEFAULT_TRAIN)
-    bad = sorted(set(raw.get("train") or {}) - set(DEFAULT_TRAIN))
-    if bad:
-        raise MotionGenError(f"{path}: train: unknown keys {', '.join(bad)}")
-    train.update(raw.get("train") or {})
-    return {"model": model.to_dict(), "loss": asdict(LossWeights(**(raw.get("loss") or {}))), "train": train}
+    return config_to_dict(load(VQVAERunConfig, path, overrides, extra))
 
 
 from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state, trim_jsonl  # noqa: E402
 
 
-def lr_at(step: int, t: dict) -> float:
-    if step < t["warmup_steps"]:
-        return t["lr"] * (step + 1) / t["warmup_steps"]
-    progress = (step - t["warmup_steps"]) / max(1, t["max_steps"] - t["warmup_steps"])
-    floor = t["min_lr_ratio"]
-    return t["lr"] * (floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * min(1.0, progress))))
-
-
 def run(args):
-    cfg = load_config(args.config)
-    t = cfg["train"]
-    for key, attr in (("corpus", "corpus"), ("output_dir", "output_dir"), ("max_steps", "max_steps"),
-                      ("num_threads", "threads"), ("max_minutes", "max_minutes")):
-        if getattr(args, attr, None) is not None:
-            t[key] = getattr(args, attr)
+    extra = {"train": {key: getattr(args, attr) for attr, key in OPTION_KEYS if getattr(args, attr, None) is not None}}
+    cfg = load_config(args.config, getattr(args, "overrides", None), extra)
     command = "motiongen train-vqvae " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["train-vqvae"] else sys.argv[1:])
     train(cfg, command=command, progress=not getattr(args, "no_progress", False))
     return 0
@@ -118,10 +110,10 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     from tqdm.auto import tqdm
 
     from tokenizer_vqvae.api import MotionVQVAE
-    from tokenizer_vqvae.checkpoint import load_model_weights, load_optimizer_flat, save_checkpoint
+    from tokenizer_vqvae.checkpoint import load_model_weights, save_checkpoint
     from tokenizer_vqvae.data import WindowSampler, clip_features, feature_stats, load_split_keypoints
     from tokenizer_vqvae.metrics import reconstruction_metrics
-    from tokenizer_vqvae.model import VQVAE, LossWeights, VQVAEConfig, reconstruction_loss
+    from tokenizer_vqvae.model import VQVAE, reconstruction_loss
 
     t = cfg["train"]
     torch.set_num_threads(int(t["num_threads"]))
@@ -150,11 +142,10 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     step, best_mpjpe, history, state = 0, float("inf"), [], None
     if (last / "trainer_state.json").is_file():
         state = json.loads((last / "trainer_state.json").read_text())
-        if state.get("config", {}).get("model") != cfg["model"]:
-            raise MotionGenError(f"{last}: checkpoint was trained with a different model config; "
-                                 f"use another output_dir or delete {out}")
+        check_same_model(last, state.get("config", {}).get("model"), cfg["model"], VQVAEConfig,
+                         remedy=f"use another output_dir or delete {out}")
         load_model_weights(model, last)
-        load_optimizer_flat(optimizer, last)
+        load_optimizer(last, optimizer)
         step, best_mpjpe = int(state["step"]), float(state.get("best_mpjpe_mm", float("inf")))
         accelerator.print(f"resuming from {last} at step {step}")
     model, optimizer = accelerator.prepare(model, optimizer)
@@ -209,7 +200,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     while step < t["max_steps"]:
         feat, mask = sampler.sample(t["batch_size"])
         feat, mask = feat.to(accelerator.device), mask.to(accelerator.device)
-        lr = lr_at(step, t)
+        lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
+                   min_lr_ratio=t["min_lr_ratio"])
         for group in optimizer.param_groups:
             group["lr"] = lr
         pred, tokens, commit, ppl = model(feat)

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -23,55 +24,83 @@ from mujoco import rollout as mj_rollout
 from motiongen.errors import MotionGenError
 from motiongen.robot import G1Kinematics, NUM_JOINTS, SITE_PREFIX, load_g1_spec
 from motiongen.skeleton import KEYPOINT_NAMES, NUM_KEYPOINTS
+from motiongen.training import build_config, config_to_dict, option
 from tracker import rewards as R
 from tracker.motion_lib import MotionLibrary
 
-DEFAULT_ENV_CONFIG: dict = {
-    "num_envs": 256,
-    "threads": 2,
-    "sim_dt": 0.004,  # 0.005 diverges on some reference-state starts
-    "ctrl_dt": 0.02,
-    "action_scale": 0.25,
-    # "effort": s_j = action_scale * effort_limit_j / kp_j (BeyondMimic), capped at max_action_scale;
-    # "uniform": s_j = action_scale.
-    "action_scale_mode": "effort",
-    "max_action_scale": 1.0,
-    "action_clip": 10.0,
-    "future_steps": [1, 2, 5, 10],
-    "max_episode_s": 10.0,
+@dataclass
+class TerminationConfig:
+    min_pelvis_height: float = option(0.4, "m; also allowed below when the reference itself is lower (squat)")
+    pelvis_height_margin: float = option(0.15, "m below a low reference pelvis before it counts as a fall")
+    max_tilt_deg: float = option(60.0, "torso tilt beyond the reference's own tilt")
+    ground_contact_height: float = option(0.05, "a non-foot keypoint this close to the floor touches it")
+    max_keypoint_error: float = option(0.25, "mean keypoint error (m) that ends an episode; <= 0 disables")
+
+
+@dataclass
+class RewardConfig:
+    weights: dict = option({"joint_pos": 0.3, "joint_vel": 0.05, "keypoints": 0.3, "root_pos": 0.15,
+                            "root_ori": 0.2, "stumble": -0.05, "slip": -0.1, "foot_orientation": -0.05,
+                            "action_rate": -0.002, "torque": -1.0e-5, "power": -5.0e-5},
+                           "reward term -> weight (open keys: the terms of tracker/rewards.py; 0 turns one off)")
+    params: dict = option({"joint_pos": {"sigma": 0.2}, "joint_vel": {"sigma": 1.0}, "keypoints": {"sigma": 0.1},
+                           "root_pos": {"sigma": 0.3}, "root_ori": {"sigma": 0.4}, "stumble": {"force": 100.0},
+                           "slip": {"contact_force": 5.0}}, "reward term -> its kernel parameters (open keys)")
+
+
+@dataclass
+class RandomizationConfig:
+    enabled: bool = option(True, "domain randomisation on")
+    pool_size: int = option(64, "model copies with drawn parameters (one per episode)")
+    friction: list = option([0.8, 1.2], "foot friction scale range")
+    mass: list = option([0.8, 1.2], "link mass scale range")
+    strength: list = option([0.8, 1.2], "actuator strength scale range")
+    push_interval_s: list = option([3.0, 8.0], "seconds between pushes (range)")
+    push_velocity: float = option(0.5, "push: root velocity kick, m/s uniform in [-v, v] on x and y")
+
+
+@dataclass
+class SamplingConfig:
+    alpha: float = option(1.0, "SMILE: failure-frequency exponent of the clip sampling")
+    eps: float = option(0.1, "SMILE: floor of every clip's weight")
+    eta: float = option(0.99, "SMILE: decay of the failure statistics")
+
+
+@dataclass
+class ObsScalesConfig:
+    joint_vel: float = option(0.05, "")
+    ang_vel: float = option(0.25, "")
+    lin_vel: float = option(0.5, "")
+    force: float = option(0.005, "")
+
+
+@dataclass
+class EnvConfig:
+    num_envs: int = option(256, "parallel environments")
+    threads: int = option(2, "mujoco.rollout thread pool")
+    sim_dt: float = option(0.004, "physics step (0.005 diverges on some reference-state starts)")
+    ctrl_dt: float = option(0.02, "control step (50 Hz)")
+    action_scale: float = option(0.25, "q_target = q_ref + s * a (see action_scale_mode)")
+    action_scale_mode: str = option("effort", "effort: s_j = action_scale * effort_limit_j / kp_j (BeyondMimic), "
+                                              "capped at max_action_scale; uniform: s_j = action_scale")
+    max_action_scale: float = option(1.0, "cap of s_j (rad)")
+    action_clip: float = option(10.0, "actions are clipped to [-c, c]")
+    future_steps: list = option([1, 2, 5, 10], "reference frames ahead in the actor's goal")
+    max_episode_s: float = option(10.0, "episode time-out")
     # Reset height: when the reference's lowest foot point is within init_snap_height of the floor (a stance,
     # not the flight phase of a jump), the root is shifted so that this point starts init_foot_clearance above
     # the floor: reference feet float a few mm above it or dip into it, and the robot would drop or pop out.
-    "init_foot_clearance": 0.0,
-    "init_snap_height": 0.03,
-    "random_start": True,
-    "termination": {
-        "min_pelvis_height": 0.4,  # also allowed below when the reference itself is lower (squat), see _terminations
-        "pelvis_height_margin": 0.15,
-        "max_tilt_deg": 60.0,  # torso tilt beyond the reference's own tilt
-        "ground_contact_height": 0.05,  # a non-foot keypoint this close to the floor counts as touching it
-        "max_keypoint_error": 0.25,  # mean keypoint error (m); <= 0 disables
-    },
-    "reward": {
-        "weights": {"joint_pos": 0.3, "joint_vel": 0.05, "keypoints": 0.3, "root_pos": 0.15, "root_ori": 0.2,
-                    "stumble": -0.05, "slip": -0.1, "foot_orientation": -0.05, "action_rate": -0.002,
-                    "torque": -1.0e-5, "power": -5.0e-5},
-        "params": {"joint_pos": {"sigma": 0.2}, "joint_vel": {"sigma": 1.0}, "keypoints": {"sigma": 0.1},
-                   "root_pos": {"sigma": 0.3}, "root_ori": {"sigma": 0.4}, "stumble": {"force": 100.0},
-                   "slip": {"contact_force": 5.0}},
-    },
-    "randomization": {
-        "enabled": True,
-        "pool_size": 64,
-        "friction": [0.8, 1.2],
-        "mass": [0.8, 1.2],
-        "strength": [0.8, 1.2],
-        "push_interval_s": [3.0, 8.0],
-        "push_velocity": 0.5,  # m/s, uniform in [-v, v] on x and y
-    },
-    "sampling": {"alpha": 1.0, "eps": 0.1, "eta": 0.99},
-    "obs_scales": {"joint_vel": 0.05, "ang_vel": 0.25, "lin_vel": 0.5, "force": 0.005},
-}
+    init_foot_clearance: float = option(0.0, "m above the floor of the lowest foot point at a reset in a stance")
+    init_snap_height: float = option(0.03, "a reference foot this close to the floor is snapped to it at a reset")
+    random_start: bool = option(True, "episodes start at a random phase of their clip")
+    termination: TerminationConfig = option(TerminationConfig, "")
+    reward: RewardConfig = option(RewardConfig, "")
+    randomization: RandomizationConfig = option(RandomizationConfig, "")
+    sampling: SamplingConfig = option(SamplingConfig, "")
+    obs_scales: ObsScalesConfig = option(ObsScalesConfig, "")
+
+
+DEFAULT_ENV_CONFIG: dict = config_to_dict(EnvConfig())
 
 _KEEP_SENSORS = {"upvector_torso", "left_foot_global_linvel", "right_foot_global_linvel", "left_foot_upvector",
                  "right_foot_upvector"}
@@ -79,14 +108,10 @@ _KEEP_SENSORS = {"upvector_torso", "left_foot_global_linvel", "right_foot_global
 _BODY_KP = np.array([i for i, n in enumerate(KEYPOINT_NAMES) if not n.endswith(("ankle", "toe"))])
 
 
-def merge_config(base: dict, override: dict | None) -> dict:
-    out = copy.deepcopy(base)
-    for k, v in (override or {}).items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = merge_config(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
+def merge_config(base: dict | None, override: dict | None) -> dict:
+    """The env config `base` with `override` merged in (nested sections key by key), over EnvConfig's defaults ->
+    a new dict. A key EnvConfig does not have is a MotionGenError (reward weights and params are open)."""
+    return config_to_dict(build_config(EnvConfig, base, override, source="env config"))
 
 
 def build_sim_spec(sim_dt: float) -> mujoco.MjSpec:

@@ -2,7 +2,8 @@
 
 A checkpoint folder holds config.json (the full tracker config + observation sizes), model.safetensors
 (actor.* and critic.* state dicts of rsl_rl's MLPModels, observation normalisers included), optional
-optimizer.safetensors/optimizer.json and trainer_state.json (for resuming), and MANIFEST.json.
+optimizer.safetensors/optimizer.json (motiongen.training.save_optimizer) and trainer_state.json (for resuming),
+and MANIFEST.json.
 Everything is written to a temporary folder and renamed into place; loading never unpickles.
 """
 from __future__ import annotations
@@ -20,22 +21,7 @@ CKPT_PREFIX = "ckpt_"
 
 
 from motiongen.io import git_commit, write_atomic_dir  # noqa: E402  (shared)
-
-
-def _flatten_optimizer(opt_state: dict):
-    tensors, meta = {}, {"param_groups": opt_state["param_groups"], "state": {}}
-    for pid, st in opt_state["state"].items():
-        meta["state"][str(pid)] = []
-        for k, v in st.items():
-            if torch.is_tensor(v):
-                tensors[f"{pid}.{k}"] = v.detach().clone().contiguous()
-                meta["state"][str(pid)].append(k)
-    return tensors, meta
-
-
-def _unflatten_optimizer(tensors: dict, meta: dict) -> dict:
-    state = {int(pid): {k: tensors[f"{pid}.{k}"] for k in keys} for pid, keys in meta["state"].items()}
-    return {"state": state, "param_groups": meta["param_groups"]}
+from motiongen.training import load_optimizer, save_optimizer  # noqa: E402  (optimizer state <-> safetensors)
 
 
 def save_checkpoint(path, config: dict, actor_state: dict, critic_state: dict | None = None,
@@ -52,9 +38,7 @@ def save_checkpoint(path, config: dict, actor_state: dict, critic_state: dict | 
         save_file(tensors, tmp / "model.safetensors")
         (tmp / "config.json").write_text(json.dumps(config, indent=1, default=_json_default))
         if optimizer_state is not None:
-            ot, meta = _flatten_optimizer(optimizer_state)
-            save_file(ot, tmp / "optimizer.safetensors")
-            (tmp / "optimizer.json").write_text(json.dumps(meta))
+            save_optimizer(tmp, optimizer_state)
         if run_state is not None:
             save_file({k: v.contiguous() for k, v in run_state.items()}, tmp / "run_state.safetensors")
         if trainer_state is not None:
@@ -106,10 +90,8 @@ def load_run_state(ckpt: Path) -> dict | None:
 
 
 def load_optimizer_state(ckpt: Path) -> dict | None:
-    if not (ckpt / "optimizer.safetensors").exists():
-        return None
-    return _unflatten_optimizer(load_file(str(ckpt / "optimizer.safetensors")),
-                                json.loads((ckpt / "optimizer.json").read_text()))
+    """The optimizer state dict saved in `ckpt` (None if it has none)."""
+    return load_optimizer(ckpt)
 
 
 def sub_state(tensors: dict, prefix: str) -> dict:

@@ -2,7 +2,10 @@
 
 Writes TensorBoard logs to the run folder, a safetensors checkpoint every `save_interval` iterations under
 run_dir/checkpoints/ckpt_<iteration>/ (the last few kept), and resumes from the latest one when restarted with
-the same run folder. `--max-minutes` stops at the first checkpoint after that much wall time.
+the same run folder (the resume rule of motiongen.training: a checkpoint of other networks or observation sizes is
+an error). `--max-minutes` stops at the first checkpoint after that much wall time. Config: `TrackerConfig` (env:
+tracker.env.EnvConfig, ppo: rsl_rl's runner config) from the YAML file plus `key=value` / `section.key=value`
+overrides.
 """
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import json
 import shutil
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,55 +24,82 @@ from rsl_rl.runners import OnPolicyRunner
 
 from motiongen.errors import MotionGenError
 from motiongen.io import trim_jsonl, write_atomic_dir, write_atomic_file
-from tracker.env import DEFAULT_ENV_CONFIG, TrackingEnv, build_sim_spec, merge_config
+from motiongen.training import add_config_arguments, check_same_model, config_to_dict, option
+from tracker.env import EnvConfig, TrackingEnv, build_sim_spec
 from tracker.motion_lib import MotionLibrary, clips_from_split
 from tracker.policy import (CKPT_PREFIX, list_checkpoints, load_optimizer_state, load_run_state, load_tensors,
                             save_checkpoint, sub_state)
 from tracker.vecenv import RslVecEnv
 
-DEFAULT_CONFIG: dict = {
-    "seed": 0,
-    "corpus": "data/corpus",
-    "split": "train",
-    "max_clips": None,
-    "run_dir": "runs/tracker",
-    "iterations": 20000,
-    "keep_checkpoints": 3,
-    "torch_threads": 1,
+@dataclass
+class PPOConfig:
+    """rsl_rl's OnPolicyRunner config. algorithm / actor / critic: `class_name` and that class's constructor
+    arguments (checked against its signature when the config is loaded); sub-keys merge key by key."""
+
+    num_steps_per_env: int = option(24, "environment steps per PPO iteration")
+    save_interval: int = option(50, "iterations between checkpoints")
+    obs_groups: dict = option({"actor": ["actor"], "critic": ["critic"]}, "observation sets of each model")
+    logger: str = option("tensorboard", "rsl_rl logger")
+    algorithm: dict = option({"class_name": "PPO", "num_learning_epochs": 5, "num_mini_batches": 4,
+                              "clip_param": 0.2, "gamma": 0.99, "lam": 0.95, "value_loss_coef": 1.0,
+                              "entropy_coef": 0.005, "learning_rate": 1.0e-3, "max_grad_norm": 1.0,
+                              "schedule": "adaptive", "desired_kl": 0.01}, "rsl_rl algorithm and its arguments")
+    actor: dict = option({"class_name": "MLPModel", "hidden_dims": [512, 256, 128], "activation": "elu",
+                          "obs_normalization": True,
+                          "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 1.0,
+                                               "std_type": "scalar"}}, "rsl_rl actor model and its arguments")
+    critic: dict = option({"class_name": "MLPModel", "hidden_dims": [512, 256, 128], "activation": "elu",
+                           "obs_normalization": True}, "rsl_rl critic model and its arguments")
+
+
+@dataclass
+class TrackerConfig:
+    seed: int = option(0, "environment, sampling and torch seed")
+    corpus: str | None = option("data/corpus", "corpus folder (motiongen data build)")
+    split: str = option("train", "corpus split the policy trains on")
+    max_clips: int | None = option(None, "limit the clips (smoke runs)")
+    run_dir: str = option("runs/tracker", "run folder: checkpoints/, progress.jsonl, TensorBoard logs")
+    iterations: int = option(20000, "total PPO iterations")
+    keep_checkpoints: int = option(3, "newest checkpoints kept")
+    torch_threads: int = option(1, "torch CPU threads")
     # Success on a fixed subset of val clips (from their first frame, no randomisation) at every eval_interval-th
     # iteration (0: off), logged in progress.jsonl and TensorBoard (Val/...).
-    "eval_interval": 0,
-    "eval_split": "val",
-    "eval_clips": 100,
-    "env": DEFAULT_ENV_CONFIG,
-    "ppo": {
-        "num_steps_per_env": 24,
-        "save_interval": 50,
-        "obs_groups": {"actor": ["actor"], "critic": ["critic"]},
-        "logger": "tensorboard",
-        "algorithm": {"class_name": "PPO", "num_learning_epochs": 5, "num_mini_batches": 4, "clip_param": 0.2,
-                      "gamma": 0.99, "lam": 0.95, "value_loss_coef": 1.0, "entropy_coef": 0.005,
-                      "learning_rate": 1.0e-3, "max_grad_norm": 1.0, "schedule": "adaptive", "desired_kl": 0.01},
-        "actor": {"class_name": "MLPModel", "hidden_dims": [512, 256, 128], "activation": "elu",
-                  "obs_normalization": True,
-                  "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 1.0, "std_type": "scalar"}},
-        "critic": {"class_name": "MLPModel", "hidden_dims": [512, 256, 128], "activation": "elu",
-                   "obs_normalization": True},
-    },
-}
+    eval_interval: int = option(0, "iterations between validations on fixed val clips (0: off)")
+    eval_split: str = option("val", "split of the validation clips")
+    eval_clips: int = option(100, "validation clips")
+    env: EnvConfig = option(EnvConfig, "the batched MuJoCo environment (tracker.env.EnvConfig)")
+    ppo: PPOConfig = option(PPOConfig, "PPO (rsl_rl)")
 
 
-def load_config(path=None, overrides: dict | None = None) -> dict:
-    cfg = copy.deepcopy(DEFAULT_CONFIG)
-    if path is not None:
-        path = Path(path)
-        if not path.exists():
-            raise MotionGenError(f"{path}: config not found")
+def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
+    """ppo.algorithm / actor / critic: each key must be an argument of the rsl_rl class its class_name names."""
+    import inspect
+
+    from rsl_rl.utils import resolve_callable
+
+    for name in ("algorithm", "actor", "critic"):
+        sec = cfg["ppo"][name]
         try:
-            cfg = merge_config(cfg, yaml.safe_load(path.read_text()) or {})
-        except yaml.YAMLError as exc:
-            raise MotionGenError(f"{path}: invalid YAML ({exc})") from None
-    return merge_config(cfg, overrides)
+            params = inspect.signature(resolve_callable(sec["class_name"])).parameters
+        except Exception as exc:  # a missing or unknown class_name
+            raise MotionGenError(f"{source}: ppo.{name}.class_name: {exc}") from None
+        if any(p.kind == p.VAR_KEYWORD for p in params.values()):
+            continue
+        allowed = ["class_name", *params, *(["share_cnn_encoders"] if name == "algorithm" else [])]
+        bad = [k for k in sec if k not in allowed]
+        if bad:
+            raise MotionGenError(f"{source}: ppo.{name}: unknown keys {', '.join(bad)} "
+                                 f"(allowed: {', '.join(allowed)})")
+
+
+def load_config(path=None, overrides=None, extra: dict | None = None) -> dict:
+    """configs/tracker*.yaml (optional) + `overrides` (["env.num_envs=64", ...] or a nested dict) + `extra` -> the
+    full config dict (TrackerConfig's defaults filled in)."""
+    from motiongen.training import load_config as load
+
+    cfg = config_to_dict(load(TrackerConfig, path, overrides, extra))
+    _check_rsl_rl_arguments(cfg, str(path) if path is not None else "tracker config")
+    return cfg
 
 
 def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = None) -> MotionLibrary:
@@ -86,6 +117,13 @@ def build_env(cfg: dict, num_envs: int | None = None, randomize: bool | None = N
               seed: int | None = None) -> TrackingEnv:
     return TrackingEnv(cfg["env"], build_motions(cfg, split), num_envs=num_envs,
                        seed=cfg["seed"] if seed is None else seed, randomize=randomize)
+
+
+def _model_config(config: dict) -> dict:
+    """What the checkpointed networks depend on: the actor and critic configs and the observation/action sizes."""
+    ppo = config.get("ppo") or {}
+    return {"actor": ppo.get("actor"), "critic": ppo.get("critic"), "obs_sizes": config.get("obs_sizes"),
+            "num_actions": config.get("num_actions")}
 
 
 class _StopTraining(Exception):
@@ -182,6 +220,9 @@ class TrackerRunner(OnPolicyRunner):
         if not ck:
             return None
         last = ck[-1]
+        saved = json.loads((last / "config.json").read_text())
+        check_same_model(last, _model_config(saved), _model_config(self.checkpoint_config()),
+                         remedy="use another --run-dir, or delete its checkpoints/ to start over")
         tensors = load_tensors(last)
         loaded = {"actor_state_dict": sub_state(tensors, "actor"), "critic_state_dict": sub_state(tensors, "critic")}
         opt = load_optimizer_state(last)
@@ -255,11 +296,16 @@ def add_arguments(p):
     p.add_argument("--iterations", type=int, default=None, help="total PPO iterations (default: from the config)")
     p.add_argument("--num-envs", type=int, default=None, help="parallel environments (default: from the config)")
     p.add_argument("--max-minutes", type=float, default=None, help="stop at the first checkpoint after this long")
-    p.add_argument("--no-resume", action="store_true", help="start fresh even if the run folder has checkpoints")
+    p.add_argument("--no-resume", action="store_true",
+                   help="start a new run (refused when the run folder already has checkpoints)")
     p.add_argument("--resume-from", metavar="DIR", help="when the run folder has no checkpoint yet, start it from "
                    "this saved run state (e.g. state/tracker, committed at the end of a session) and go on exactly")
     p.add_argument("--save-state", metavar="DIR", help="copy the run's latest checkpoint (the whole run state, "
                    "~5 MB) and its progress log to DIR, then exit (no training)")
+    add_config_arguments(p, TrackerConfig, "env.num_envs=64 ppo.algorithm.learning_rate=5e-4")
+    p.description = (p.description or "") + (
+        ". Re-running the same command resumes from the run folder's newest checkpoint (a different network or "
+        "observation config there is an error).")
 
 
 def run(args) -> int:
@@ -270,7 +316,7 @@ def run(args) -> int:
         over["iterations"] = args.iterations
     if args.num_envs is not None:
         over["env"] = {"num_envs": args.num_envs}
-    cfg = load_config(args.config, over)
+    cfg = load_config(args.config, getattr(args, "overrides", None), over)
     run_dir = args.run_dir or cfg["run_dir"]
     if args.save_state:
         out = copy_run_state(run_dir, args.save_state)

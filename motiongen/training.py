@@ -1,0 +1,365 @@
+"""The trainers' small shared toolkit: one learning-rate schedule, one optimizer-state <-> safetensors pair, one
+config mechanism and one resume rule, used by train-vqvae, train-lm, train-evaluator and train-tracker (and the
+config loading of eval/ablation.py). A base-layer module: it imports only the standard library, `motiongen.errors`
+and (inside functions) yaml, torch and safetensors.
+
+Schedule
+    `lr_at(step, lr=..., warmup_steps=..., total_steps=..., min_lr_ratio=..., time_progress=0.0)`: linear warmup
+    over `warmup_steps`, then cosine decay to `min_lr_ratio * lr` at `total_steps`; with `time_progress` (the LM's
+    wall-clock budget) the cosine follows whichever of step and time is further along.
+
+Optimizer state
+    `save_optimizer(folder, opt)` writes `optimizer.safetensors` (every tensor as `<param id>.<key>`) and
+    `optimizer.json` (param groups + non-tensor values); `load_optimizer(folder, opt)` reads them back. Nothing is
+    pickled. `optimizer_to_flat` / `optimizer_from_flat` are the same conversion without files.
+
+Config
+    A config is a tree of dataclasses: each field has a type, a default and a help text (`option(default, help)`),
+    a dataclass-typed field is a nested section (`model:`, `train:` in YAML), a dict-typed field is a mapping whose
+    keys are open by nature (e.g. reward weights) and is merged key by key. `load_config(Schema, path, overrides)`
+    reads the YAML file, then applies command-line overrides
+
+        key=value            a top-level key
+        section.key=value    a key of a section (any depth: env.reward.weights.slip=-0.2)
+
+    where each value is parsed as a YAML scalar (3, 0.5, 5e-4, true, null, [1, 2], {a: 1}, text). An unknown key,
+    in the YAML file or in an override, is a one-line MotionGenError naming the key and the allowed ones. The
+    trainers keep the result as a plain nested dict (`config_to_dict`), which is what their checkpoints and
+    MANIFEST.json record.
+
+Resume rule (every trainer)
+    - Re-running the same command resumes from the run's last complete checkpoint (`<output_dir>/last`,
+      `<work_dir>/last`, or the tracker's newest `checkpoints/ckpt_*`) and continues exactly as an uninterrupted
+      run would (model, optimizer, RNG states and bookkeeping are restored; what a kill in the middle of a write
+      left behind is cleaned up first, `motiongen.io.recover_atomic_dir`). Training settings (steps, time
+      budget, paths) may change between invocations.
+    - A checkpoint written with a different model config is an error naming its folder (`check_same_model`),
+      never a silent fresh start.
+    - Starting over: `--fresh` (train-evaluator) ignores the saved state; `--no-resume` (train-tracker) starts a
+      new run and refuses a run folder that already has checkpoints; train-vqvae and train-lm start over in a
+      new (or deleted) output folder.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import re
+import types
+import typing
+from pathlib import Path
+
+from motiongen.errors import MotionGenError
+
+# --------------------------------------------------------------------------------------------------
+# Learning-rate schedule
+
+
+def lr_at(step: int, *, lr: float, warmup_steps: int, total_steps: int, min_lr_ratio: float,
+          time_progress: float = 0.0) -> float:
+    """The learning rate for optimizer step `step` (0-based): `lr * (step + 1) / warmup_steps` during warmup, then
+    `lr * (r + (1 - r) * (1 + cos(pi * p)) / 2)` with r = min_lr_ratio and p = the fraction of the steps after
+    warmup done (or `time_progress` when larger), capped at 1."""
+    if step < warmup_steps:
+        return lr * (step + 1) / warmup_steps
+    progress = max((step - warmup_steps) / max(1, total_steps - warmup_steps), time_progress)
+    return lr * (min_lr_ratio + (1 - min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * min(1.0, progress))))
+
+
+# --------------------------------------------------------------------------------------------------
+# Optimizer state <-> safetensors
+
+OPTIMIZER_TENSORS, OPTIMIZER_JSON = "optimizer.safetensors", "optimizer.json"
+
+
+def optimizer_to_flat(optimizer) -> tuple[dict, dict]:
+    """A torch optimizer (or its `state_dict()`) -> (tensors named `<param id>.<key>` for safetensors, JSON-able
+    rest: {"param_groups": ..., "scalars": {"<param id>.<key>": value}})."""
+    import torch
+
+    sd = optimizer if isinstance(optimizer, dict) else optimizer.state_dict()
+    tensors, scalars = {}, {}
+    for pid, st in sd["state"].items():
+        for k, v in st.items():
+            if torch.is_tensor(v):
+                tensors[f"{pid}.{k}"] = v.detach().cpu().contiguous().clone()
+            else:
+                scalars[f"{pid}.{k}"] = v
+    return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
+
+
+def optimizer_from_flat(tensors: dict, meta: dict) -> dict:
+    """The inverse of `optimizer_to_flat`: -> a state dict for `optimizer.load_state_dict`. Also reads the older
+    tracker layout (`meta["state"]`: the tensor keys of each parameter, no scalars)."""
+    state: dict = {int(pid): {} for pid in meta.get("state") or {}}
+    for key, v in list(tensors.items()) + list((meta.get("scalars") or {}).items()):
+        pid, k = key.split(".", 1)
+        state.setdefault(int(pid), {})[k] = v
+    return {"state": state, "param_groups": meta["param_groups"]}
+
+
+def save_optimizer(folder, optimizer) -> None:
+    """Write `optimizer` (a torch optimizer or its state dict) as optimizer.safetensors + optimizer.json in `folder`."""
+    from safetensors.torch import save_file
+
+    tensors, meta = optimizer_to_flat(optimizer)
+    save_file(tensors, str(Path(folder) / OPTIMIZER_TENSORS))
+    (Path(folder) / OPTIMIZER_JSON).write_text(json.dumps(meta, indent=1))
+
+
+def load_optimizer(folder, optimizer=None, meta: dict | None = None) -> dict | None:
+    """Read what `save_optimizer` wrote in `folder` -> the state dict (None when the folder has none), loaded into
+    `optimizer` when given. `meta` replaces optimizer.json (a layout that kept it elsewhere)."""
+    from safetensors.torch import load_file
+
+    folder = Path(folder)
+    if not (folder / OPTIMIZER_TENSORS).is_file() or (meta is None and not (folder / OPTIMIZER_JSON).is_file()):
+        return None
+    if meta is None:
+        meta = json.loads((folder / OPTIMIZER_JSON).read_text())
+    sd = optimizer_from_flat(load_file(str(folder / OPTIMIZER_TENSORS)), meta)
+    if optimizer is not None:
+        optimizer.load_state_dict(sd)
+    return sd
+
+
+# --------------------------------------------------------------------------------------------------
+# Config
+
+
+def option(default, help: str = ""):  # noqa: A002  (argparse's word)
+    """A config field with its default and help text (mutable defaults are copied per instance)."""
+    if isinstance(default, type) and dataclasses.is_dataclass(default):
+        return dataclasses.field(default_factory=default, metadata={"help": help})
+    if isinstance(default, (list, dict)):
+        return dataclasses.field(default_factory=lambda: copy.deepcopy(default), metadata={"help": help})
+    return dataclasses.field(default=default, metadata={"help": help})
+
+
+def _hints(schema) -> dict:
+    return typing.get_type_hints(schema)
+
+
+def _section(hint):
+    """The dataclass a field's type names (a nested section), or None."""
+    return hint if isinstance(hint, type) and dataclasses.is_dataclass(hint) else None
+
+
+def _scalar_types(hint) -> set:
+    args = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+    return {a for a in args if a is not type(None)}
+
+
+_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def parse_scalar(text: str):
+    """A command-line value as YAML reads it (3 -> int, 0.5 -> float, true, null, [1, 2], text), and also the
+    exponent floats YAML 1.1 leaves as strings (5e-4, 1e3)."""
+    import yaml
+
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if isinstance(value, str) and _FLOAT.match(text.strip()):  # unquoted only: '3' stays text
+        return float(value)
+    return value
+
+
+def _coerce(value, hint, where: str):
+    """Numbers written as strings in a number field (YAML 1.1 reads 1e-3 as a string) become numbers."""
+    types = _scalar_types(hint)
+    if isinstance(value, str) and types and types <= {int, float}:
+        if _FLOAT.match(value.strip()):
+            return float(value) if float in types else int(float(value))
+        raise MotionGenError(f"{where}: expected a number, got {value!r}")
+    return value
+
+
+def _merge_open(base, layer):
+    """Deep merge of open mappings: nested dicts key by key, anything else replaced."""
+    if not isinstance(base, dict) or not isinstance(layer, dict):
+        return copy.deepcopy(layer)
+    out = copy.deepcopy(base)
+    for k, v in layer.items():
+        out[k] = _merge_open(out.get(k), v) if k in out else copy.deepcopy(v)
+    return out
+
+
+def _merge(schema, base: dict, layer, source: str, path: str = "") -> dict:
+    label = f"{source}: {path}" if path else source
+    if not isinstance(layer, dict):
+        raise MotionGenError(f"{label}: expected a mapping of keys, got {layer!r}")
+    hints = _hints(schema)
+    names = [f.name for f in dataclasses.fields(schema)]
+    bad = [k for k in layer if k not in names]
+    if bad:
+        hint = ""
+        if source == "command line" and not path and names and all(_section(hints[n]) for n in names):
+            hint = f"; overrides are section.key=value, e.g. {names[-1]}.<key>=<value>"
+        prefix = f"{source}: {path.rstrip('.')}: " if path else f"{source}: "
+        raise MotionGenError(f"{prefix}unknown keys {', '.join(map(str, bad))} (allowed: {', '.join(names)}{hint})")
+    out = dict(base)
+    for k, v in layer.items():
+        sub = _section(hints[k])
+        if sub is not None:
+            out[k] = _merge(sub, out[k], {} if v is None else v, source, f"{path}{k}.")
+        elif isinstance(out.get(k), dict) and isinstance(v, dict):
+            out[k] = _merge_open(out[k], v)
+        else:
+            out[k] = _coerce(copy.deepcopy(v), hints[k], f"{source}: {path}{k}")
+    return out
+
+
+def _build(schema, data: dict):
+    hints = _hints(schema)
+    kw = {k: _build(_section(hints[k]), v) if _section(hints[k]) else v for k, v in data.items()}
+    return schema(**kw)
+
+
+def config_to_dict(cfg) -> dict:
+    """A config dataclass -> a plain nested dict (what checkpoints and manifests record)."""
+    return dataclasses.asdict(cfg)
+
+
+def build_config(schema, *layers, source: str = "config"):
+    """`schema`'s defaults with each layer (a nested dict, e.g. parsed YAML or `parse_overrides` output) merged in
+    order, every key checked -> a `schema` instance. A layer may be a (dict, source) pair, `source` naming it in
+    error messages (a file, "command line")."""
+    data = config_to_dict(schema())
+    for layer in layers:
+        layer, where = layer if isinstance(layer, tuple) else (layer, source)
+        if layer is not None:
+            data = _merge(schema, data, layer, where)
+    return _build(schema, data)
+
+
+def parse_overrides(items) -> dict:
+    """["train.lr=5e-4", "seed=1"] -> {"train": {"lr": 0.0005}, "seed": 1} (values parsed as YAML scalars)."""
+    out: dict = {}
+    for item in items or ():
+        key, sep, text = str(item).partition("=")
+        parts = key.strip().split(".")
+        if not sep or not all(parts):
+            raise MotionGenError(f"override {item!r}: expected key=value or section.key=value, e.g. train.lr=5e-4")
+        node = out
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise MotionGenError(f"override {item!r}: {p} was given a value and keys")
+        node[parts[-1]] = parse_scalar(text)
+    return out
+
+
+def read_yaml(path) -> dict:
+    """A YAML config file -> its mapping ({} when empty); missing file or bad YAML -> MotionGenError."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise MotionGenError(f"{path}: config file not found")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise MotionGenError(f"{path}: invalid YAML ({str(exc).splitlines()[0]})") from None
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise MotionGenError(f"{path}: expected a mapping of keys at the top")
+    return raw
+
+
+def load_config(schema, path=None, overrides=None, extra: dict | None = None):
+    """`schema` from a YAML file (optional), then `overrides` (["section.key=value", ...] or a nested dict), then
+    `extra` (a nested dict, e.g. from command-line options) -> a `schema` instance. Unknown keys are errors."""
+    layers = []
+    if path is not None:
+        layers.append((read_yaml(path), str(path)))
+    if overrides:
+        layers.append((overrides if isinstance(overrides, dict) else parse_overrides(overrides), "command line"))
+    if extra:
+        layers.append((extra, "options"))
+    return build_config(schema, *layers)
+
+
+def _fmt(v) -> str:
+    return json.dumps(v) if not isinstance(v, str) else v
+
+
+def config_help(schema, prefix: str = "") -> str:
+    """One line per key: `section.key = default  help`, for `--help`."""
+    lines = []
+    inst = schema()
+    hints = _hints(schema)
+    for f in dataclasses.fields(schema):
+        sub = _section(hints[f.name])
+        if sub is not None:
+            lines.append(config_help(sub, f"{prefix}{f.name}."))
+            continue
+        text, value = f.metadata.get("help", ""), getattr(inst, f.name)
+        if isinstance(value, dict) and value:  # an open mapping: one line per (nested) key
+            lines.append(f"  {prefix + f.name + '.<key>':<40} {text}".rstrip())
+            lines += [f"    {k} = {_fmt(v)}" for k, v in _flat_items(value, f"{prefix}{f.name}.")]
+        else:
+            lines.append(f"  {prefix + f.name + ' = ' + _fmt(value):<40} {text}".rstrip())
+    return "\n".join(lines)
+
+
+def _flat_items(d: dict, prefix: str):
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            yield from _flat_items(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
+OVERRIDE_HELP = ("Overrides: KEY=VALUE arguments, all together after the options: key=value for a top-level key, "
+                 "section.key=value for a key of a section (e.g. {example}); each value is read as YAML (3, 0.5, "
+                 "5e-4, true, null, [1, 2], text); an unknown key is an error. They apply after the YAML file; the "
+                 "options above apply last.")
+
+
+def add_config_arguments(parser, schema, example: str) -> None:
+    """The `overrides` positional (KEY=VALUE ...) and an epilog listing every config key with its default."""
+    import argparse
+
+    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
+                        help=f"config overrides, e.g. {example} (values parsed as YAML)")
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = (OVERRIDE_HELP.format(example=example) + "\n\nConfig keys (defaults; the YAML file sets "
+                     "its own):\n" + config_help(schema))
+
+
+# --------------------------------------------------------------------------------------------------
+# Resume
+
+
+def _json(d):
+    return json.loads(json.dumps(d, default=str))
+
+
+def check_same_model(folder, saved, current, schema=None, remedy: str = "") -> None:
+    """The resume rule's check: the model config a checkpoint in `folder` was trained with (`saved`) must equal
+    the configured one (`current`), both completed with `schema`'s defaults when given (a checkpoint written before
+    a key had a default still matches); otherwise a MotionGenError naming the folder and the differing keys."""
+    def norm(d):
+        if schema is not None and isinstance(d, dict):
+            try:
+                return _json(config_to_dict(build_config(schema, d)))
+            except (MotionGenError, TypeError):
+                pass
+        return _json(d)
+
+    a, b = norm(saved), norm(current)
+    if a == b:
+        return
+    if isinstance(a, dict) and isinstance(b, dict):
+        keys = list(a) + [k for k in b if k not in a]
+        diff = [f"{k}: {a.get(k, '<unset>')!r} -> {b.get(k, '<unset>')!r}" for k in keys
+                if a.get(k, "<unset>") != b.get(k, "<unset>")]
+    else:
+        diff = [f"{a!r} -> {b!r}"]
+    raise MotionGenError(f"{folder}: checkpoint was trained with a different model config "
+                         f"({'; '.join(diff)[:300]}); {remedy or 'use another output folder or delete this one'}")
