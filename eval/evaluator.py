@@ -287,6 +287,7 @@ class Evaluator:
 
     @classmethod
     def from_pretrained(cls, path) -> "Evaluator":
+        from safetensors import SafetensorError
         from safetensors.torch import load_file
 
         path = Path(path)
@@ -305,8 +306,8 @@ class Evaluator:
         model = TextMotionModel(EvaluatorConfig.from_dict(raw["config"]))
         try:
             model.load_state_dict(load_file(str(path / "model.safetensors")), strict=True)
-        except Exception as exc:
-            raise MotionGenError(f"{path}: weights do not match config.json ({str(exc).splitlines()[0]})") from None
+        except (SafetensorError, OSError, RuntimeError) as exc:  # bad file, missing keys, wrong shapes
+            raise MotionGenError(f"{path}: weights do not match config.json ({str(exc).splitlines()[0]})") from exc
         manifest = {}
         if (path / "MANIFEST.json").is_file():
             manifest = json.loads((path / "MANIFEST.json").read_text())

@@ -111,8 +111,8 @@ def _resolve(p) -> Path:
 
 def cached_sentence_embeddings(texts: list[str], cache_file: Path, progress: bool = True) -> dict[str, np.ndarray]:
     """MiniLM embeddings for `texts`, read from / added to one safetensors cache file (atomic rewrite)."""
+    from safetensors import SafetensorError, safe_open
     from safetensors.numpy import load_file, save_file
-    from safetensors import safe_open
 
     table: dict[str, np.ndarray] = {}
     if cache_file.is_file():
@@ -122,7 +122,7 @@ def cached_sentence_embeddings(texts: list[str], cache_file: Path, progress: boo
             emb = load_file(str(cache_file))["embeddings"]
             if len(cached_texts) == len(emb):
                 table = dict(zip(cached_texts, emb))
-        except Exception:  # a corrupt or foreign cache is just recomputed
+        except (SafetensorError, OSError, KeyError, TypeError, ValueError):  # a corrupt or foreign cache is recomputed
             table = {}
     missing = sorted(set(texts) - set(table))
     if missing:

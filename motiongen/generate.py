@@ -13,6 +13,7 @@ the start pose's position and heading. Sampling is constrained so every completi
 from __future__ import annotations
 
 import sys
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,10 +67,8 @@ def load_start_pose(path) -> np.ndarray:
             if "keypoints" not in z:
                 raise MotionGenError(f"{path}: no 'keypoints' array in this file (has: {', '.join(z.files)})")
             kp = z["keypoints"]
-    except MotionGenError:
-        raise
-    except Exception as exc:
-        raise MotionGenError(f"{path}: not a readable .npz file ({type(exc).__name__})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # what np.load raises for a bad file
+        raise MotionGenError(f"{path}: not a readable .npz file ({type(exc).__name__})") from exc
     if kp.ndim == 2:
         kp = kp[None]
     return check_keypoints(kp, f"{path}: keypoints")[-1]

@@ -166,5 +166,5 @@ def git_commit() -> str:
     try:
         return subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True,
                               check=True).stdout.strip()
-    except Exception:
+    except (OSError, subprocess.CalledProcessError):  # no git, or not a checkout
         return "unknown"

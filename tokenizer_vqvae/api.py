@@ -54,6 +54,7 @@ class MotionVQVAE:
     # ---------------------------------------------------------------- checkpoints
     @classmethod
     def from_pretrained(cls, path: str | os.PathLike, device="cpu") -> "MotionVQVAE":
+        from safetensors import SafetensorError
         from safetensors.torch import load_file
 
         from tokenizer_vqvae.checkpoint import load_state
@@ -78,8 +79,8 @@ class MotionVQVAE:
         try:
             state = load_file(str(w_path))
             load_state(model, state)
-        except Exception as exc:  # safetensors header errors, missing/unexpected keys, shape mismatches
-            raise MotionGenError(f"{path}: weights do not match its config ({str(exc).splitlines()[0]})") from None
+        except (SafetensorError, OSError, RuntimeError, KeyError) as exc:  # bad file, missing keys, wrong shapes
+            raise MotionGenError(f"{path}: weights do not match its config ({str(exc).splitlines()[0]})") from exc
         return cls(config, model, device)
 
     def save_pretrained(self, path: str | os.PathLike, manifest: dict | None = None, inference_only: bool = True) -> Path:

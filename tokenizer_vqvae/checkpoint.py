@@ -64,9 +64,10 @@ def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, t
 
 
 def load_model_weights(model, folder: Path):
+    from safetensors import SafetensorError
     from safetensors.torch import load_file
 
     try:
         load_state(model, load_file(str(Path(folder) / "model.safetensors")))
-    except Exception as exc:
-        raise MotionGenError(f"{folder}: checkpoint does not match the configured model ({str(exc).splitlines()[0]})") from None
+    except (SafetensorError, OSError, RuntimeError, KeyError) as exc:  # bad file, missing keys, wrong shapes
+        raise MotionGenError(f"{folder}: checkpoint does not match the configured model ({str(exc).splitlines()[0]})") from exc

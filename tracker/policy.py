@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from motiongen.errors import MotionGenError
@@ -80,8 +81,8 @@ def resolve_checkpoint(path) -> Path:
 def load_tensors(ckpt: Path) -> dict:
     try:
         return load_file(str(ckpt / "model.safetensors"))
-    except Exception as exc:
-        raise MotionGenError(f"{ckpt}: cannot read model.safetensors ({exc})") from None
+    except (SafetensorError, OSError) as exc:
+        raise MotionGenError(f"{ckpt}: cannot read model.safetensors ({exc})") from exc
 
 
 def load_run_state(ckpt: Path) -> dict | None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -30,8 +31,8 @@ def load_motion(path) -> dict:
         raise MotionGenError(f"{path}: motion file not found")
     try:
         z = np.load(path, allow_pickle=False)
-    except Exception as exc:
-        raise MotionGenError(f"{path}: not a readable .npz ({exc})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # what np.load raises for a bad file
+        raise MotionGenError(f"{path}: not a readable .npz ({exc})") from exc
     if "keypoints" not in z:
         raise MotionGenError(f"{path}: no 'keypoints' array (expected (T, 15, 3))")
     kp = check_keypoints(z["keypoints"], f"{path.name} keypoints")
@@ -168,8 +169,8 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
     W, H = size
     try:
         renderer = mujoco.Renderer(m, H, W)
-    except Exception as exc:
-        raise MotionGenError(f"offscreen rendering failed (set MUJOCO_GL=egl or osmesa): {exc}") from None
+    except Exception as exc:  # GL backends raise their own error types; the cause stays chained
+        raise MotionGenError(f"offscreen rendering failed (set MUJOCO_GL=egl or osmesa): {exc}") from exc
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
     cam.trackbodyid = m.body("pelvis").id

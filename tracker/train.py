@@ -81,8 +81,8 @@ def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
         sec = cfg["ppo"][name]
         try:
             params = inspect.signature(resolve_callable(sec["class_name"])).parameters
-        except Exception as exc:  # a missing or unknown class_name
-            raise MotionGenError(f"{source}: ppo.{name}.class_name: {exc}") from None
+        except (KeyError, ValueError, TypeError, ImportError, AttributeError) as exc:  # missing or unknown class_name
+            raise MotionGenError(f"{source}: ppo.{name}.class_name: {exc}") from exc
         if any(p.kind == p.VAR_KEYWORD for p in params.values()):
             continue
         allowed = ["class_name", *params, *(["share_cnn_encoders"] if name == "algorithm" else [])]

@@ -57,8 +57,8 @@ def load_corpus(path: str | os.PathLike):
         raise MotionGenError(f"{path}: corpus folder not found (build one with `motiongen data build --out {path}`)")
     try:
         dd = hfd.load_from_disk(str(path))
-    except Exception as exc:  # datasets raises several types for a malformed folder
-        raise MotionGenError(f"{path}: not a corpus saved by motiongen ({type(exc).__name__}: {exc})") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:  # what datasets raises for a malformed folder
+        raise MotionGenError(f"{path}: not a corpus saved by motiongen ({type(exc).__name__}: {exc})") from exc
     if not isinstance(dd, hfd.DatasetDict) or any(s not in dd for s in SPLITS):
         raise MotionGenError(f"{path}: expected splits {', '.join(SPLITS)}")
     missing = [c for c in COLUMNS if c not in dd["train"].column_names]
