@@ -28,7 +28,7 @@ from tokenizer_vqvae.features import keypoints_to_features, features_to_keypoint
 from tokenizer_vqvae.model import DOWNSAMPLE, VQVAE, VQVAEConfig
 
 from tokenizer_vqvae.checkpoint import MODEL_TYPE
-CONFIG_FILE, WEIGHTS_FILE, MANIFEST_FILE = "config.json", "model.safetensors", "MANIFEST.json"
+CONFIG_FILE, WEIGHTS_FILE = "config.json", "model.safetensors"
 
 
 def pad_to_multiple(kp: np.ndarray, multiple: int = DOWNSAMPLE) -> np.ndarray:

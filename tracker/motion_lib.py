@@ -27,7 +27,10 @@ def xyzw_to_wxyz(q):
 
 
 def is_jump(category: str) -> bool:
-    return any(p.startswith("jump") for p in str(category).split("+"))
+    """A jump clip, or a composition with a jump in it."""
+    from motiongen.data.motions import JUMP_CATEGORIES
+
+    return any(p in JUMP_CATEGORIES for p in str(category).split("+"))
 
 
 @dataclass

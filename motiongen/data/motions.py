@@ -721,7 +721,4 @@ def cat_jump_forward(rng, rest, state, short):
 
 
 CATEGORIES = {name[4:]: fn for name, fn in list(globals().items()) if name.startswith("cat_")}
-JUMP_CATEGORIES = ("jump_in_place", "jump_forward")
-# Categories that move the body along the floor (compositions chain their end states).
-LOCOMOTION = ("walk_forward", "walk_backward", "side_step_left", "side_step_right", "turn_left", "turn_right",
-              "jump_forward")
+JUMP_CATEGORIES = ("jump_in_place", "jump_forward")  # both feet leave the floor (the tracker's harder class)

@@ -4,7 +4,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
 
 from motiongen.errors import MotionGenError
 from motiongen.skeleton import NUM_KEYPOINTS
@@ -66,6 +65,3 @@ def load_corpus(path: str | os.PathLike):
         raise MotionGenError(f"{path}: missing columns {', '.join(missing)}")
     return dd.with_format("numpy")
 
-
-def clip_keypoints(split, index: int) -> np.ndarray:
-    return np.asarray(split[int(index)]["keypoints"], dtype=np.float32)
