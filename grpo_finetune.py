@@ -3,10 +3,18 @@
 
     accelerate launch grpo_finetune.py --config configs/grpo.yaml [key=value ...] [--select-before-surge]
     python grpo_finetune.py --config configs/grpo.yaml max_steps=5            # one CPU process
-    accelerate launch --cpu --num_processes 2 grpo_finetune.py --config configs/grpo.yaml max_steps=5
+    accelerate launch --multi_gpu --num_processes 2 grpo_finetune.py --config configs/grpo.yaml max_steps=5
+        # two CPU processes (gloo, as the config says use_cpu: true); accelerate's --cpu starts only one
+
+Config: one YAML (plus key=value overrides, YAML values) holding TRL's own `GRPOConfig` fields (learning_rate,
+num_generations, beta, loss_type, ...; TRL's defaults apply to those left out) and our keys (`MotionArgs` below:
+model, corpus, vqvae, prompts, LoRA; `rewards.config.RewardConfig`: reward weights and settings), parsed with
+transformers' HfArgumentParser; an unknown key is an error. `--help` lists our keys.
 
 Rewards (paper eq. 10): R = R_smooth (or R+) + R_skeleton + R_cons + w_SFT * R_SFT, one TRL reward function per
-term (`rewards.trl_adapters`), combined by TRL's `reward_weights`. Prompts come from the training split with the
+term (`rewards.trl_adapters`), weighted by TRL's `reward_weights` and combined into advantages as
+`rewards.functions.advantages` states (configs/grpo.yaml: normalize_then_sum). Completions are sampled within
+the motion grammar (`motiongen.lm.grammar`, constrained_sampling). Prompts come from the training split with the
 pose slot filled by real poses (a clip's own first frame, the last frame of another clip, or the stand pose),
 so the consistency reward has something to teach. Logs per step go to TensorBoard and `log.jsonl` in the output
 folder; checkpoints every `save_steps`; re-running the same command resumes from the last checkpoint.
@@ -14,7 +22,7 @@ folder; checkpoints every `save_steps`; re-running the same command resumes from
 Kill-safe: a run killed at any moment (SIGKILL, OOM) and re-run with the same command ends with the same weights
 as an uninterrupted one (bitwise on CPU). Each `checkpoint-N` is written into `.checkpoint-N.partial/` and renamed
 into place when whole, so a checkpoint folder is either complete or absent; resume takes the last complete one
-(`motiongen.training_logs.last_complete_checkpoint`). Optimizer, LR-scheduler and RNG states are stored as
+(`rewards.training_logs.last_complete_checkpoint`). Optimizer, LR-scheduler and RNG states are stored as
 safetensors / JSON (not pickles; legacy `.pt`/`.pth` checkpoints still resume through transformers' loader with
 `weights_only=True`), together with our own counters (`motiongen_state.json`) and, for a checkpoint inside a
 generation block (num_iterations > 1), TRL's buffered completions (`generation_buffer.safetensors`). `log.jsonl`
@@ -27,11 +35,14 @@ Multi-GPU: the same script under `accelerate launch --config_file <your accelera
 from __future__ import annotations
 
 import argparse
+import difflib
+import functools
 import json
 import os
 import shutil
 import sys
 import time
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -43,7 +54,58 @@ import yaml  # noqa: E402
 from motiongen.errors import MotionGenError  # noqa: E402
 from motiongen.io import git_commit, write_atomic_dir, write_atomic_file  # noqa: E402
 
-REWARD_KEYS = ("smooth_variant", "mu", "sigma", "skeleton_profile", "k", "w_smooth", "w_skeleton", "w_consistency", "w_sft")
+# ---- config: one YAML for our keys (MotionArgs), the reward settings (RewardConfig) and TRL's GRPOConfig -------
+def _pose_sources() -> dict:
+    return {"first_frame": 0.4, "other_last_frame": 0.4, "stand": 0.2}
+
+
+@dataclass
+class MotionArgs:
+    """grpo_finetune.py's own config keys (the reward keys are `rewards.config.RewardConfig`'s, every other key
+    is a field of TRL's `GRPOConfig`)."""
+
+    model: str = field(metadata={"help": "the SFT LM folder GRPO starts from (`motiongen train-lm`)"})
+    corpus: str = field(metadata={"help": "corpus folder (`motiongen data build`); prompts come from its train split"})
+    vqvae: str | None = field(default=None, metadata={
+        "help": "VQ-VAE checkpoint decoding completions for the rewards (default: the model's motiongen.json vqvae_dir)"})
+    n_prompts: int = field(default=2000, metadata={"help": "training-split clips turned into prompts"})
+    pose_sources: dict = field(default_factory=_pose_sources, metadata={
+        "help": "fractions of prompts whose pose slot holds the clip's first_frame, the last frame of another clip "
+                "(other_last_frame: a robot mid-task) or the stand pose"})
+    constrained_sampling: bool = field(default=True, metadata={
+        "help": "sample only well-formed motion (motiongen.lm.grammar); false: raw LM sampling"})
+    lora: bool = field(default=False, metadata={"help": "train a LoRA (peft), merged into the weights when saved"})
+    lora_r: int = field(default=16, metadata={"help": "LoRA rank"})
+    lora_alpha: int = field(default=32, metadata={"help": "LoRA alpha"})
+    lora_dropout: float = field(default=0.0, metadata={"help": "LoRA dropout"})
+    lora_target_modules: list[str] = field(default_factory=lambda: ["c_attn", "c_proj"], metadata={
+        "help": "modules LoRA adapts (GPT-2 names)"})
+    num_threads: int = field(default=1, metadata={
+        "help": "torch CPU threads per process (1 beats 2 on a shared 2-core CPU)"})
+
+    def __post_init__(self):
+        if not isinstance(self.pose_sources, dict) or set(self.pose_sources) != set(_pose_sources()):
+            raise MotionGenError(f"config: pose_sources needs the fractions {', '.join(_pose_sources())}, "
+                                 f"got {self.pose_sources!r}")
+
+
+def _config_types():
+    from trl import GRPOConfig
+
+    from rewards.config import RewardConfig
+
+    return MotionArgs, RewardConfig, GRPOConfig
+
+
+def _keys(dc) -> set[str]:
+    return {f.name for f in fields(dc) if f.init}
+
+
+@functools.lru_cache(maxsize=1)
+def _parser():
+    from transformers import HfArgumentParser
+
+    return HfArgumentParser(_config_types())
 
 
 def parse_overrides(pairs: list[str]) -> dict:
@@ -57,29 +119,81 @@ def parse_overrides(pairs: list[str]) -> dict:
 
 
 def load_config(path: str, overrides: list[str]) -> dict:
+    """The YAML file with the key=value overrides (YAML values) applied: every key checked against the config
+    dataclasses and typed as its field (YAML reads `1e-4` as a string), our defaults filled in. TRL's keys stay
+    as given; `build_trainer` turns them into a GRPOConfig, whose defaults are TRL's."""
+    from transformers.hf_argparser import string_to_bool
+
     p = Path(path)
     if not p.exists():
         raise MotionGenError(f"config {path} not found")
     cfg = yaml.safe_load(p.read_text()) or {}
-    ov = parse_overrides(overrides)
-    unknown = sorted(set(ov) - set(cfg))
+    if not isinstance(cfg, dict):
+        raise MotionGenError(f"config {path} is not a YAML mapping")
+    cfg.update(parse_overrides(overrides))
+    known = set().union(*map(_keys, _config_types()))
+    unknown = [f"{k!r}" + (f" (did you mean {m[0]!r}?)" if (m := difflib.get_close_matches(k, known, n=1)) else "")
+               for k in sorted(set(cfg) - known)]
     if unknown:
-        raise MotionGenError(f"unknown config key(s) {', '.join(unknown)} (known: {', '.join(sorted(cfg))})")
-    cfg.update(ov)
-    return cfg
+        raise MotionGenError(f"unknown config key(s) {', '.join(unknown)}: the keys are grpo_finetune.py's "
+                             f"(see --help) and the fields of TRL's GRPOConfig")
+    if "reward_weights" in cfg:  # a TRL field, but one value in two places would be one too many
+        raise MotionGenError("config key 'reward_weights' cannot be set: it is set from w_smooth, w_skeleton, "
+                             "w_consistency, w_sft")
+    missing = [f.name for f in fields(MotionArgs) if f.default is MISSING and f.default_factory is MISSING
+               and f.name not in cfg]
+    if missing:
+        raise MotionGenError(f"config {path}: missing key(s) {', '.join(missing)}")
+    actions = _parser()._option_string_actions
+    for key, value in cfg.items():
+        typ = actions[f"--{key}"].type
+        if isinstance(value, str) and typ in (int, float, string_to_bool):
+            try:
+                cfg[key] = typ(value)
+            except (TypeError, ValueError):
+                raise MotionGenError(f"config key {key}: {value!r} is not a {getattr(typ, '__name__', typ)}") from None
+    ours = {k: v for t in _config_types()[:2] for k, v in asdict(t(**_pick(cfg, t))).items()}  # with defaults
+    return {**ours, **cfg}
 
 
-def build_prompts(cfg: dict, vq, split, rng: np.random.Generator):
+def _pick(cfg: dict, dc) -> dict:
+    return {k: v for k, v in cfg.items() if k in _keys(dc)}
+
+
+def _config_help() -> str:
+    from rewards.config import RewardConfig
+
+    keys = [f"  {f.name}: {f.metadata['help']}" for t in (MotionArgs, RewardConfig) for f in fields(t)]
+    return "config keys besides the fields of TRL's GRPOConfig (YAML, or key=value overrides):\n" + "\n".join(keys)
+
+
+def parse_config(cfg: dict):
+    """(MotionArgs, RewardConfig, GRPOConfig) from a `load_config` dict; a value TRL refuses is a MotionGenError."""
+    from rewards.functions import AGGREGATIONS
+    from rewards.trl_adapters import reward_weights
+
+    margs_t, reward_t, grpo_t = _config_types()
+    margs, reward_cfg = margs_t(**_pick(cfg, margs_t)), reward_t(**_pick(cfg, reward_t))
+    try:
+        args = grpo_t(**_pick(cfg, grpo_t), reward_weights=reward_weights(reward_cfg))
+    except ValueError as exc:
+        raise MotionGenError(f"config: {str(exc).strip().splitlines()[0]}") from None
+    if args.multi_objective_aggregation not in AGGREGATIONS:  # TRL would only notice at the first step
+        raise MotionGenError(f"config: multi_objective_aggregation must be one of {', '.join(AGGREGATIONS)}")
+    return margs, reward_cfg, args
+
+
+def build_prompts(margs: MotionArgs, vq, split, rng: np.random.Generator):
     """Rows (prompt, gt_index, pose) and the canonical ground-truth motions they point to."""
     from motiongen.geometry import canonicalize
     from motiongen.lm.prompt import build_prompt
     from motiongen.robot import stand_keypoints
 
-    n = min(int(cfg["n_prompts"]), len(split))
+    n = min(margs.n_prompts, len(split))
     picked = rng.choice(len(split), size=n, replace=False)
     gts, rows = [], []
     stand = canonicalize(stand_keypoints()[None])[0][0]
-    fr = cfg["pose_sources"]
+    fr = margs.pose_sources
     probs = np.array([fr["first_frame"], fr["other_last_frame"], fr["stand"]], dtype=np.float64)
     probs /= probs.sum()
     all_kp = split["keypoints"]
@@ -105,7 +219,7 @@ def build_prompts(cfg: dict, vq, split, rng: np.random.Generator):
 def _jsonl_callback(path: Path):
     from transformers import TrainerCallback
 
-    from motiongen.training_logs import truncate_jsonl
+    from motiongen.io import trim_jsonl
 
     class JsonlLogger(TrainerCallback):
         """Every log event as one JSON line (main process only), appended so resumed runs keep their history.
@@ -114,7 +228,8 @@ def _jsonl_callback(path: Path):
 
         def on_train_begin(self, args, state, control, **kwargs):
             if state.is_world_process_zero:
-                truncate_jsonl(path, int(state.global_step))
+                step = int(state.global_step)
+                trim_jsonl(path, lambda row: isinstance(row, dict) and int(row.get("step", 0)) <= step)
 
         def on_log(self, args, state, control, logs=None, **kwargs):
             if not state.is_world_process_zero or not logs:
@@ -271,12 +386,14 @@ def generation_buffer_from_safetensors(path, device) -> list[dict]:
 
 
 def _trainer_class():
-    """GRPOTrainer with atomic checkpoint folders and pickle-free optimizer / scheduler / RNG state."""
+    """GRPOTrainer sampling within the motion grammar, with atomic checkpoint folders and pickle-free optimizer /
+    scheduler / RNG state."""
     import random
 
     import torch
     from safetensors import safe_open
     from safetensors.torch import save_file
+    from transformers import LogitsProcessorList
     from transformers import utils as tu
     from transformers.trainer_utils import PREFIX_CHECKPOINT_DIR, rotate_checkpoints
     from transformers.training_args import ParallelMode
@@ -288,7 +405,34 @@ def _trainer_class():
 
     class KillSafeGRPOTrainer(GRPOTrainer):
         extra_state = None  # (get: () -> dict, set: dict -> None) for our own counters, see build_trainer
+        motion_grammar = None  # a MotionGrammarLogitsProcessor for every sampling call, see _generate_single_turn
         _staging: Path | None = None
+
+        # -- sampling within the motion grammar ----------------------------------------------------------------
+        def _generate_single_turn(self, *args, **kwargs):
+            """TRL 1.20 samples with `unwrapped_model.generate(**inputs, generation_config=...)`, and a
+            GenerationConfig (hence `generation_kwargs`) refuses a logits processor; so the grammar goes to that
+            `generate` call as its `logits_processor` argument, for the call only. Sampling that never reached
+            the processor (a TRL path around `generate`) is an error, never silently raw sampling."""
+            grammar = self.motion_grammar
+            if grammar is None:
+                return super()._generate_single_turn(*args, **kwargs)
+            model = self.accelerator.unwrap_model(self.model_wrapped)  # the model TRL calls generate on
+            plain = model.generate
+
+            def generate(*a, logits_processor=None, **kw):
+                return plain(*a, logits_processor=LogitsProcessorList([*(logits_processor or []), grammar]), **kw)
+
+            calls = grammar.calls
+            model.generate = generate
+            try:
+                out = super()._generate_single_turn(*args, **kwargs)
+            finally:
+                del model.generate  # the class's own method again
+            if grammar.calls == calls:
+                raise MotionGenError("TRL sampled without calling `generate`, so without the motion grammar "
+                                     "(set constrained_sampling: false to allow that)")
+            return out
 
         # -- checkpoint folder: written aside, renamed into place when whole ------------------------------------
         def _get_output_dir(self, trial):
@@ -431,80 +575,55 @@ def _trainer_class():
 
 
 def build_trainer(cfg: dict, output_dir: Path):
+    """The GRPO trainer of a `load_config` dict, writing into `output_dir`; returns (trainer, reward suite,
+    tokenizer, step timer)."""
     import torch
     from datasets import Dataset
     from transformers import AutoModelForCausalLM, AutoTokenizer
-    from trl import GRPOConfig
 
     from motiongen.data.schema import load_corpus
+    from motiongen.lm.grammar import MotionGrammarLogitsProcessor
     from motiongen.lm.vocab import MotionVocab
-    from rewards.config import RewardConfig
+    from motiongen.skeleton import NUM_PARTS
     from rewards.trl_adapters import MotionRewardSuite
     from tokenizer_vqvae import MotionVQVAE
 
-    torch.set_num_threads(int(cfg.get("num_threads", 2)))
-    model_dir = Path(cfg["model"])
+    margs, reward_cfg, args = parse_config({**cfg, "output_dir": str(output_dir)})
+    if margs.constrained_sampling and (args.use_vllm or args.use_transformers_continuous_batching):
+        # those samplers take no logits processor from us: their completions would silently ignore the grammar
+        raise MotionGenError("constrained_sampling needs TRL's transformers `generate` sampling: set use_vllm and "
+                             "use_transformers_continuous_batching to false (or constrained_sampling to false)")
+    torch.set_num_threads(margs.num_threads)
+    model_dir = Path(margs.model)
     if not (model_dir / "config.json").exists():
         raise MotionGenError(f"model folder {model_dir} has no config.json (train one with `motiongen train-lm`)")
     tok = AutoTokenizer.from_pretrained(str(model_dir))
     vocab = MotionVocab.from_tokenizer(tok)
-    vq_dir = cfg.get("vqvae")
+    vq_dir = margs.vqvae
     if not vq_dir:
         meta = json.loads((model_dir / "motiongen.json").read_text()) if (model_dir / "motiongen.json").exists() else {}
-        vq_dir = meta.get("vqvae_dir", "checkpoints/vqvae")
+        vq_dir = meta.get("vqvae_dir")
+        if not vq_dir:
+            raise MotionGenError(f"{model_dir}/motiongen.json names no vqvae_dir: set the config key vqvae")
     vq = MotionVQVAE.from_pretrained(vq_dir)
-    dd = load_corpus(cfg["corpus"])
-    rng = np.random.default_rng(int(cfg["seed"]))
-    rows, gts = build_prompts(cfg, vq, dd["train"], rng)
+    dd = load_corpus(margs.corpus)
+    rng = np.random.default_rng(args.seed)
+    rows, gts = build_prompts(margs, vq, dd["train"], rng)
     dataset = Dataset.from_list(rows)
 
     model = AutoModelForCausalLM.from_pretrained(str(model_dir), dtype=torch.float32)
     # TRL stops generation at the model's eos; ours is the end-of-motion marker
     model.generation_config.eos_token_id = vocab.end_id
     model.generation_config.pad_token_id = vocab.pad_id
-    reward_cfg = RewardConfig.from_dict({k: cfg[k] for k in REWARD_KEYS if k in cfg})
-    max_steps_motion = int(cfg["max_completion_length"]) // 5
+    max_steps_motion = args.max_completion_length // NUM_PARTS
     suite = MotionRewardSuite(vq, vocab, gts, reward_cfg, max_steps=max_steps_motion)
 
     peft_config = None
-    if cfg.get("lora"):
+    if margs.lora:
         from peft import LoraConfig
 
-        peft_config = LoraConfig(r=int(cfg.get("lora_r", 16)), lora_alpha=int(cfg.get("lora_alpha", 32)),
-                                 lora_dropout=0.0, target_modules=cfg.get("lora_target_modules", ["c_attn", "c_proj"]),
-                                 task_type="CAUSAL_LM")
-    use_cpu = bool(cfg.get("use_cpu", not torch.cuda.is_available()))
-    args = GRPOConfig(
-        output_dir=str(output_dir),
-        seed=int(cfg["seed"]),
-        use_cpu=use_cpu,
-        bf16=bool(cfg.get("bf16", False)) and not use_cpu,
-        learning_rate=float(cfg["learning_rate"]),
-        lr_scheduler_type=cfg.get("lr_scheduler_type", "constant_with_warmup"),
-        warmup_steps=int(cfg.get("warmup_steps", 0)),
-        max_steps=int(cfg["max_steps"]),
-        per_device_train_batch_size=int(cfg["per_device_train_batch_size"]),
-        gradient_accumulation_steps=int(cfg.get("gradient_accumulation_steps", 1)),
-        num_generations=int(cfg["num_generations"]),
-        max_completion_length=int(cfg["max_completion_length"]),
-        temperature=float(cfg.get("temperature", 1.0)),
-        top_k=cfg.get("top_k"),
-        beta=float(cfg["beta"]),
-        num_iterations=int(cfg.get("num_iterations", 1)),
-        reward_weights=suite.reward_weights(),
-        scale_rewards=cfg.get("scale_rewards", "group"),
-        multi_objective_aggregation=cfg.get("multi_objective_aggregation", "sum_then_normalize"),
-        loss_type=cfg.get("loss_type", "dapo"),
-        logging_steps=1,
-        save_steps=int(cfg["save_steps"]),
-        save_total_limit=cfg.get("save_total_limit"),
-        save_only_model=bool(cfg.get("save_only_model", False)),
-        report_to=cfg.get("report_to", ["tensorboard"]),
-        disable_dropout=True,
-        remove_unused_columns=False,
-        dataloader_num_workers=0,
-        log_completions=False,
-    )
+        peft_config = LoraConfig(r=margs.lora_r, lora_alpha=margs.lora_alpha, lora_dropout=margs.lora_dropout,
+                                 target_modules=margs.lora_target_modules, task_type="CAUSAL_LM")
     timer: dict = {}
     trainer = _trainer_class()(model=model, reward_funcs=suite.reward_funcs(), args=args, train_dataset=dataset,
                                processing_class=tok, peft_config=peft_config,
@@ -518,11 +637,9 @@ def build_trainer(cfg: dict, output_dir: Path):
         timer["steps"] = [float(x) for x in d.get("step_seconds", [])]
 
     trainer.extra_state = (get_extra, set_extra)
-    if cfg.get("constrained_sampling", True):
-        # sample within the motion grammar (see motiongen.lm.grammar); rewards still parse every completion
-        from motiongen.lm.grammar import constrain_generate
-
-        constrain_generate(trainer.model, vocab, min_steps=1, max_steps=max_steps_motion)
+    if margs.constrained_sampling:
+        # sample within the motion grammar; the rewards still parse every completion
+        trainer.motion_grammar = MotionGrammarLogitsProcessor(vocab, min_steps=1, max_steps=max_steps_motion)
     return trainer, suite, tok, timer
 
 
@@ -560,7 +677,8 @@ def copy_checkpoint_as_model(ckpt: Path, model_dir: Path, out: Path, manifest: d
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog=_config_help())
     ap.add_argument("--config", default="configs/grpo.yaml")
     ap.add_argument("overrides", nargs="*", help="key=value overrides of the config (YAML values)")
     ap.add_argument("--select-before-surge", action="store_true",
@@ -569,6 +687,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         cfg = load_config(args.config, args.overrides)
+        if not cfg.get("output_dir"):
+            raise MotionGenError(f"config {args.config}: set output_dir")
         out = Path(cfg["output_dir"])
         out.mkdir(parents=True, exist_ok=True)
         return _run(cfg, out, args)
@@ -578,7 +698,7 @@ def main(argv=None) -> int:
 
 
 def _run(cfg: dict, out: Path, args) -> int:
-    from motiongen.training_logs import checkpoint_before, detect_surge, last_complete_checkpoint, plot_curves, read_jsonl
+    from rewards.training_logs import checkpoint_before, detect_surge, last_complete_checkpoint, plot_curves, read_jsonl
 
     model_dir = Path(cfg["model"])
     # `accelerate launch` sets ACCELERATE_* variables (and WORLD_SIZE) for its workers
@@ -605,11 +725,10 @@ def _run(cfg: dict, out: Path, args) -> int:
             trainer.train(resume_from_checkpoint=str(resume) if resume is not None else None)
         if not trainer.accelerator.is_main_process:
             return 0
-        rows = read_jsonl(out / "log.jsonl")
         manifest = {
-            "command": command, "config": cfg, "seed": cfg["seed"], "git_commit": git_commit(),
+            "command": command, "config": cfg, "seed": trainer.args.seed, "git_commit": git_commit(),
             "base_model": str(model_dir), "w_sft": cfg["w_sft"], "smooth_variant": cfg["smooth_variant"],
-            "steps": int(trainer.state.global_step),
+            "steps": int(trainer.state.global_step), "world_size": trainer.args.world_size,
             "invalid_completions": {"seen": suite.n_seen, "invalid": suite.n_invalid},
             "mean_step_seconds": float(np.mean(timer["steps"][1:])) if len(timer.get("steps", [])) > 1 else None,
         }
@@ -624,7 +743,7 @@ def _run(cfg: dict, out: Path, args) -> int:
     print(f"reward-hacking check: {surge.reason}")
     if args.select_before_surge:
         ckpt = checkpoint_before(out, surge.step, complete_only=True)
-        manifest = {"command": command, "config": cfg, "seed": cfg["seed"], "git_commit": git_commit(),
+        manifest = {"command": command, "config": cfg, "seed": cfg.get("seed"), "git_commit": git_commit(),
                     "w_sft": cfg["w_sft"], "smooth_variant": cfg["smooth_variant"], "surge": surge.reason,
                     "surge_step": surge.step}
         if surge.step is None and (out / "final").exists():

@@ -1,4 +1,6 @@
 # Humanoid-R0 GRPO fine-tuning: `accelerate launch grpo_finetune.py --config configs/grpo.yaml [key=value ...]`
+# Our keys (model ... lora_*, num_threads; `python grpo_finetune.py --help`) and TRL GRPOConfig fields (the rest;
+# TRL's defaults apply to any left out). An unknown key is an error.
 model: checkpoints/lm-pose-sft      # the SFT LM GRPO starts from: base SFT -> pose-aware SFT (configs/lm_pose.yaml)
                                     # -> GRPO; any LM folder from `motiongen train-lm` (e.g. checkpoints/lm-base)
 vqvae: checkpoints/vqvae            # decoder used by every reward
@@ -42,9 +44,12 @@ max_steps: 150
 save_steps: 10
 save_total_limit: null
 save_only_model: false
+logging_steps: 1                    # one log.jsonl row per step (the surge detector reads them)
+disable_dropout: true
 lora: false                         # LoRA through peft (merged into the weights when saved)
 lora_r: 16
 lora_alpha: 32
+lora_target_modules: [c_attn, c_proj]
 use_cpu: true                       # multi-GPU: false, with bf16: true and an accelerate/DeepSpeed config
 bf16: false
 num_threads: 1                      # 1 beats 2 on a shared 2-core CPU; raise on an idle machine

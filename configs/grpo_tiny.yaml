@@ -34,6 +34,8 @@ max_steps: 2
 save_steps: 1
 save_total_limit: null
 save_only_model: false
+logging_steps: 1
+disable_dropout: true
 lora: false
 lora_r: 4
 lora_alpha: 8

@@ -1,7 +1,10 @@
-"""Weights and hyperparameters of the total reward (paper eq. 10), as one small dataclass."""
+"""Weights and hyperparameters of the reward terms (paper eq. 10), as one small dataclass.
+
+Its fields are config keys of grpo_finetune.py (parsed with TRL's GRPOConfig from the same YAML), so the help
+texts below are what `python grpo_finetune.py --help` prints for them."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, field
 
 from motiongen.errors import MotionGenError
 
@@ -15,24 +18,30 @@ DEFAULT_SIGMA = 0.104177
 DEFAULT_SKELETON_K = 100.0
 
 
+def _help(text: str, default):
+    return field(default=default, metadata={"help": text})
+
+
 @dataclass
 class RewardConfig:
     """R = w_smooth * (R_smooth or R+_smooth) + w_skeleton * R_skeleton + w_consistency * R_cons
-    + w_sft * R_SFT.
+    + w_sft * R_SFT; GRPO gets the weights as TRL's `reward_weights` (`rewards.functions.advantages` is how it
+    combines the terms).
 
     The paper fixes the three task weights at 1 and ablates w_SFT, finding 0.8 the balanced choice
     (Table 2), hence the defaults.
     """
 
-    smooth_variant: str = "plain"  # "plain": -s (eq. 5); "normalized": exp(-|s - mu| / sigma) (eq. 6)
-    mu: float = DEFAULT_MU
-    sigma: float = DEFAULT_SIGMA
-    skeleton_profile: str = "g1"
-    k: float = DEFAULT_SKELETON_K
-    w_smooth: float = 1.0
-    w_skeleton: float = 1.0
-    w_consistency: float = 1.0
-    w_sft: float = 0.8
+    smooth_variant: str = _help("plain: R_smooth = -s (eq. 5); normalized: R+ = exp(-|s - mu| / sigma) (eq. 6)",
+                                "plain")
+    mu: float = _help("target smoothness s of R+ (normalized variant), metres per frame", DEFAULT_MU)
+    sigma: float = _help("width of R+ (normalized variant), > 0", DEFAULT_SIGMA)
+    skeleton_profile: str = _help("bone-length band of R_skeleton: g1 or humanml3d", "g1")
+    k: float = _help("decay of R_skeleton outside the band, per metre (>= 0)", DEFAULT_SKELETON_K)
+    w_smooth: float = _help("weight of the smoothness reward", 1.0)
+    w_skeleton: float = _help("weight of the skeleton reward", 1.0)
+    w_consistency: float = _help("weight of the keyframe-consistency reward (eq. 8)", 1.0)
+    w_sft: float = _help("weight of the SFT reward (eq. 9), the paper's ablated w_SFT", 0.8)
 
     def __post_init__(self):
         if self.smooth_variant not in SMOOTH_VARIANTS:
@@ -44,18 +53,3 @@ class RewardConfig:
             raise MotionGenError(f"reward config: sigma must be > 0, got {self.sigma}")
         if not self.k >= 0:
             raise MotionGenError(f"reward config: k must be >= 0, got {self.k}")
-
-    @classmethod
-    def from_dict(cls, d: dict | None) -> "RewardConfig":
-        """Build from a YAML mapping; unknown keys are an error (a typo would silently do nothing)."""
-        d = dict(d or {})
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise MotionGenError(
-                f"reward config: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
-            )
-        return cls(**d)
-
-    def to_dict(self) -> dict:
-        return asdict(self)

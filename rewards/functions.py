@@ -1,9 +1,10 @@
 """Motion rewards of Humanoid-R0 (paper section 3.2, eqs. 5-10) as pure functions of decoded keypoints.
 
 Every function takes keypoints P of shape (T, 15, 3) in metres (the layout of `motiongen.skeleton`) and
-returns one Python float; `*_batch` variants take lists (motions differ in length) and return lists of
-floats, the shape TRL reward callables return. Inputs are validated by `check_keypoints` (bad shape,
-NaN/inf -> MotionGenError) and computed in float64, vectorised over frames.
+returns one Python float; the `*_batch` variants of the table metrics take lists (motions differ in length)
+and return lists of floats. Inputs are validated by `check_keypoints` (bad shape, NaN/inf -> MotionGenError)
+and computed in float64, vectorised over frames. The terms reach GRPO through `rewards.trl_adapters`;
+`advantages` is how TRL's GRPOTrainer turns them into the objective it trains (eq. 10's weights included).
 
 Sign conventions (the tables and the rewards differ):
 - `smoothness(P)` is the *metric* s >= 0 ("Smooth" column, lower is better); `smooth_reward(P) = -s` is
@@ -21,7 +22,7 @@ import numpy as np
 
 from motiongen.errors import MotionGenError
 from motiongen.skeleton import NUM_KEYPOINTS, SkeletonProfile, check_keypoints, segment_lengths, skeleton_profile
-from rewards.config import DEFAULT_MU, DEFAULT_SIGMA, DEFAULT_SKELETON_K, RewardConfig
+from rewards.config import DEFAULT_MU, DEFAULT_SIGMA, DEFAULT_SKELETON_K
 
 # Eq. 8 looks at the first four frames (one VQ token's worth at temporal downsampling 4).
 NUM_CONSISTENCY_FRAMES = 4
@@ -160,39 +161,47 @@ def sft(P, gt) -> float:
 
 
 # --------------------------------------------------------------------------------------------------
-# Total (eq. 10)
+# The GRPO objective: how the terms of eq. 10 become each completion's advantage
+
+AGGREGATIONS = ("normalize_then_sum", "sum_then_normalize")
+_STD_EPS = 1e-4  # TRL's guard against a zero standard deviation
 
 
-def components(P, target=None, gt=None, config: RewardConfig | None = None) -> dict[str, float]:
-    """Unweighted reward terms for one motion: "smooth" (-s or R+ per config.smooth_variant),
-    "skeleton", "consistency" (needs `target`), "sft" (needs `gt`). A term whose weight is 0 and whose
-    input is missing is left out; a missing input for a weighted term is an error."""
-    cfg = config or RewardConfig()
-    arr = _kp(P, "reward: keypoints", min_frames=2)
-    s = _smoothness(arr)
-    out = {
-        "smooth": -s if cfg.smooth_variant == "plain" else _normalized(s, cfg.mu, cfg.sigma),
-        "skeleton": _skeleton(arr, _profile(cfg.skeleton_profile), cfg.k),
-    }
-    if target is not None:
-        out["consistency"] = _consistency(_first4(arr), _target4(target))
-    elif cfg.w_consistency != 0:
-        raise MotionGenError("reward: w_consistency is non-zero but no consistency target was given")
-    if gt is not None:
-        out["sft"] = _sft(arr, _kp(gt, "sft: ground truth"))
-    elif cfg.w_sft != 0:
-        raise MotionGenError("reward: w_sft is non-zero but no ground-truth motion was given")
-    return out
+def advantages(rewards, weights, group_size: int, aggregation: str = "normalize_then_sum",
+               scale_rewards: str = "group") -> np.ndarray:
+    """Each completion's GRPO advantage from its reward terms, as TRL's GRPOTrainer computes it (the loss
+    weights each completion's token log-probs by it). tests/test_grpo_rewards.py checks this against TRL itself.
 
-
-_WEIGHT = {"smooth": "w_smooth", "skeleton": "w_skeleton", "consistency": "w_consistency", "sft": "w_sft"}
-
-
-def total(P, target=None, gt=None, config: RewardConfig | None = None) -> float:
-    """R = w_smooth*R_smooth(+) + w_skeleton*R_skeleton + w_consistency*R_cons + w_sft*R_SFT (eq. 10;
-    the paper's weights are 1, 1, 1, w_SFT). See `components` for the terms."""
-    cfg = config or RewardConfig()
-    return float(sum(getattr(cfg, _WEIGHT[name]) * v for name, v in components(P, target, gt, cfg).items()))
+    `rewards`: (N, K) terms of N completions (K = 4: smooth, skeleton, consistency, sft), in consecutive groups
+    of `group_size` completions of one prompt, N covering every process's completions of one generation step;
+    `weights`: the K weights (TRL's `reward_weights`, `RewardConfig`'s w_*). Standard deviations are sample ones
+    (Bessel's correction), each plus 1e-4.
+    - "normalize_then_sum" (configs/grpo.yaml): each term standardised within its group, so no term wins the
+      ranking by its spread alone, weighted and summed; the sums are then standardised over the batch
+      (`scale_rewards` is not used).
+    - "sum_then_normalize" (TRL's default): R = the weighted sum of eq. 10, minus its group mean, divided by
+      the std of R within the group ("group"), over the batch ("batch"), or by nothing ("none")."""
+    r, w = np.asarray(rewards, dtype=np.float64), np.asarray(weights, dtype=np.float64)
+    if r.ndim != 2 or r.shape[1] != len(w) or group_size < 2 or len(r) % group_size:
+        raise MotionGenError(f"advantages: need (N, {len(w)}) rewards in groups of >= 2, got shape {r.shape} "
+                             f"and group_size {group_size}")
+    if aggregation == "normalize_then_sum":
+        g = r.reshape(-1, group_size, r.shape[1])
+        z = (g - g.mean(axis=1, keepdims=True)) / (g.std(axis=1, ddof=1, keepdims=True) + _STD_EPS)
+        total = z.reshape(r.shape) @ w
+        return (total - total.mean()) / (total.std(ddof=1) + _STD_EPS)
+    if aggregation != "sum_then_normalize":
+        raise MotionGenError(f"advantages: aggregation must be one of {', '.join(AGGREGATIONS)}, got {aggregation!r}")
+    total = r @ w
+    g = total.reshape(-1, group_size)
+    adv = (g - g.mean(axis=1, keepdims=True)).reshape(-1)
+    if scale_rewards == "group":
+        return adv / (np.repeat(g.std(axis=1, ddof=1), group_size) + _STD_EPS)
+    if scale_rewards == "batch":
+        return adv / (total.std(ddof=1) + _STD_EPS)
+    if scale_rewards == "none":
+        return adv
+    raise MotionGenError(f"advantages: scale_rewards must be group, batch or none, got {scale_rewards!r}")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -212,34 +221,10 @@ def smoothness_batch(Ps: Sequence) -> list[float]:
     return [smoothness(P) for P in Ps]
 
 
-def smooth_reward_batch(Ps: Sequence) -> list[float]:
-    return [smooth_reward(P) for P in Ps]
-
-
-def normalized_smoothness_batch(Ps: Sequence, mu: float = DEFAULT_MU, sigma: float = DEFAULT_SIGMA) -> list[float]:
-    return [normalized_smoothness(P, mu, sigma) for P in Ps]
-
-
 def skeleton_batch(Ps: Sequence, profile="g1", k: float = DEFAULT_SKELETON_K) -> list[float]:
     prof = _profile(profile)
     return [skeleton(P, prof, k) for P in Ps]
 
 
-def consistency_batch(Ps: Sequence, targets) -> list[float]:
-    """`targets`: one target array shared by all motions, or a list with one target per motion."""
-    return [consistency(P, t) for P, t in zip(Ps, _per_item(targets, len(Ps), "consistency targets"))]
-
-
 def consistency_error_mm_batch(Ps: Sequence, targets) -> list[float]:
     return [consistency_error_mm(P, t) for P, t in zip(Ps, _per_item(targets, len(Ps), "consistency targets"))]
-
-
-def sft_batch(Ps: Sequence, gts) -> list[float]:
-    """`gts`: one ground-truth clip shared by all motions (a GRPO group), or a list, one per motion."""
-    return [sft(P, g) for P, g in zip(Ps, _per_item(gts, len(Ps), "ground-truth motions"))]
-
-
-def total_batch(Ps: Sequence, targets=None, gts=None, config: RewardConfig | None = None) -> list[float]:
-    tl = _per_item(targets, len(Ps), "consistency targets")
-    gl = _per_item(gts, len(Ps), "ground-truth motions")
-    return [total(P, t, g, config) for P, t, g in zip(Ps, tl, gl)]

@@ -31,6 +31,12 @@ INVALID_PENALTY = {
     "sft": -1.0,  # m^2 per frame
 }
 MIN_FRAMES_FOR_REWARD = 4  # consistency needs 4 frames (one VQ step)
+REWARD_NAMES = ("smooth", "skeleton", "consistency", "sft")  # eq. 10's order: TRL's reward_funcs and reward_weights
+
+
+def reward_weights(config: RewardConfig) -> list[float]:
+    """TRL's `reward_weights`: the config's w_* in REWARD_NAMES order."""
+    return [float(getattr(config, f"w_{name}")) for name in REWARD_NAMES]
 
 
 class MotionRewardSuite:
@@ -116,7 +122,7 @@ class MotionRewardSuite:
     def reward_funcs(self):
         """The four callables in eq. 10's order, with TRL-friendly names."""
         funcs = []
-        for name in ("smooth", "skeleton", "consistency", "sft"):
+        for name in REWARD_NAMES:
             f = getattr(self, name)
 
             def wrapped(*args, _f=f, **kw):
@@ -126,6 +132,3 @@ class MotionRewardSuite:
             funcs.append(wrapped)
         return funcs
 
-    def reward_weights(self) -> list[float]:
-        c = self.config
-        return [c.w_smooth, c.w_skeleton, c.w_consistency, c.w_sft]

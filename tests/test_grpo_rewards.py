@@ -1,4 +1,5 @@
-"""TRL reward adapters: completion ids -> repaired/rejected codes -> decoded motion -> reward per component."""
+"""TRL reward adapters: completion ids -> repaired/rejected codes -> decoded motion -> reward per component; the
+advantages TRL's GRPOTrainer makes of them; sampling within the motion grammar through HF generate."""
 import numpy as np
 import pytest
 
@@ -7,7 +8,7 @@ from motiongen.lm.vocab import MotionVocab, train_text_tokenizer
 from motiongen.robot import stand_keypoints
 from rewards import functions as F
 from rewards.config import RewardConfig
-from rewards.trl_adapters import INVALID_PENALTY, MotionRewardSuite
+from rewards.trl_adapters import INVALID_PENALTY, MotionRewardSuite, reward_weights
 
 CODE_NUM = 8
 
@@ -53,7 +54,7 @@ def test_rewards_match_pure_functions(suite):
     assert s.consistency(completion_ids=ids, pose=[pose])[0] == pytest.approx(F.consistency(motion, stand_keypoints()))
     assert s.sft(completion_ids=ids, gt_index=[0])[0] == pytest.approx(F.sft(motion, s.gt[0]))
     assert logged["invalid_rate"] == 0.0
-    assert s.reward_weights() == [1.0, 1.0, 1.0, 0.5]
+    assert reward_weights(s.config) == [1.0, 1.0, 1.0, 0.5]
     assert [f.__name__ for f in s.reward_funcs()] == ["smooth", "skeleton", "consistency", "sft"]
 
 
@@ -92,23 +93,37 @@ def test_normalized_variant(suite):
     assert 0 < r <= 1
 
 
-def test_grammar_constrained_hf_generate_is_always_parseable():
-    """An untrained LM sampled through HF generate (as TRL does) still yields well-formed motion."""
+PROMPT = "wave your hand <|pose|> <to_1> <ll_2> <rl_3> <la_4> <ra_5> <|motion|>"
+
+
+def _tiny_lm(tok, vocab):
     import torch
     from transformers import GPT2Config, GPT2LMHeadModel
 
-    from motiongen.lm.grammar import constrain_generate
-    from motiongen.lm.prompt import parse_completion
-
-    tok = train_text_tokenizer(["wave your hand", "squat down"], code_num=CODE_NUM)
-    vocab = MotionVocab.from_tokenizer(tok)
     torch.manual_seed(0)
     model = GPT2LMHeadModel(GPT2Config(vocab_size=len(tok), n_positions=128, n_embd=16, n_layer=1, n_head=2))
     model.generation_config.eos_token_id = vocab.end_id
     model.generation_config.pad_token_id = vocab.pad_id
-    constrain_generate(model, vocab, min_steps=1, max_steps=6)
-    enc = tok(["wave your hand <|pose|> <to_1> <ll_2> <rl_3> <la_4> <ra_5> <|motion|>"] * 16, return_tensors="pt")
-    out = model.generate(**enc, do_sample=True, max_new_tokens=40)
+    return model
+
+
+def test_grammar_constrained_hf_generate_is_always_parseable():
+    """An untrained LM sampled through HF generate (as TRL does) still yields well-formed motion, whatever the
+    prompt lengths and padding of the call."""
+    from transformers import LogitsProcessorList
+
+    from motiongen.lm.grammar import MotionGrammarLogitsProcessor
+    from motiongen.lm.prompt import parse_completion
+
+    tok = train_text_tokenizer(["wave your hand", "squat down"], code_num=CODE_NUM)
+    vocab = MotionVocab.from_tokenizer(tok)
+    model = _tiny_lm(tok, vocab)
+    grammar = MotionGrammarLogitsProcessor(vocab, min_steps=1, max_steps=6)
+    tok.padding_side = "left"
+    short = "squat <|pose|> <to_1> <ll_2> <rl_3> <la_4> <ra_5> <|motion|>"
+    enc = tok([PROMPT] * 12 + [short] * 4, return_tensors="pt", padding=True)
+    out = model.generate(**enc, do_sample=True, max_new_tokens=40, logits_processor=LogitsProcessorList([grammar]))
+    assert grammar.calls > 0
     statuses = []
     for row in out[:, enc.input_ids.shape[1]:].tolist():
         codes, status = parse_completion(row, vocab, max_steps=6)
@@ -116,3 +131,43 @@ def test_grammar_constrained_hf_generate_is_always_parseable():
         statuses.append(status)
     assert all(s in ("ok", "repaired:no_end") for s in statuses)
     assert "ok" in statuses  # the end marker is reachable (at step boundaries, at the latest at max_steps)
+
+
+@pytest.fixture(scope="module")
+def trl_trainer(tmp_path_factory):
+    """A TRL GRPOTrainer on a tiny LM whose four reward functions return known values (column `known`)."""
+    from datasets import Dataset
+    from trl import GRPOConfig, GRPOTrainer
+
+    tok = train_text_tokenizer(["wave your hand", "squat down"], code_num=CODE_NUM)
+    vocab = MotionVocab.from_tokenizer(tok)
+
+    def term(k):
+        def f(completions=None, known=None, **kw):
+            return [row[k] for row in known]
+        f.__name__ = f"term{k}"
+        return f
+
+    weights = reward_weights(RewardConfig(w_skeleton=0.5, w_consistency=2.0))
+    args = GRPOConfig(output_dir=str(tmp_path_factory.mktemp("trl")), use_cpu=True, bf16=False, report_to=[],
+                      per_device_train_batch_size=12, num_generations=4, max_completion_length=3, beta=0.0,
+                      reward_weights=weights, seed=0)
+    trainer = GRPOTrainer(model=_tiny_lm(tok, vocab), reward_funcs=[term(k) for k in range(4)], args=args,
+                          train_dataset=Dataset.from_list([{"prompt": PROMPT, "known": [0.0] * 4}] * 12),
+                          processing_class=tok)
+    trainer.model.train()
+    return trainer, weights
+
+
+@pytest.mark.parametrize("aggregation,scale", [("normalize_then_sum", "group"), ("sum_then_normalize", "group"),
+                                               ("sum_then_normalize", "batch"), ("sum_then_normalize", "none")])
+def test_advantages_are_the_ones_trl_trains_on(trl_trainer, aggregation, scale):
+    """rewards.functions.advantages (the objective as tested) against TRL's own computation (as trained), from the
+    same known reward values: 3 groups of 4 completions, four terms with the spreads of ours (R_SFT the widest)."""
+    trainer, weights = trl_trainer
+    trainer.multi_objective_aggregation, trainer.scale_rewards = aggregation, scale
+    rng = np.random.default_rng(0)
+    known = rng.normal(size=(12, 4)) * [0.01, 0.05, 0.1, 1.5] + [-0.1, 0.9, -0.2, -2.0]
+    out = trainer._generate_and_score_completions([{"prompt": PROMPT, "known": list(r)} for r in known])
+    np.testing.assert_allclose(out["advantages"].numpy(), F.advantages(known, weights, 4, aggregation, scale),
+                               rtol=1e-4, atol=1e-5)

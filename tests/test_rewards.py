@@ -140,65 +140,56 @@ def test_sft_hand_values_and_length_alignment():
     assert rewards.sft(gt, gt) == 0.0
 
 
-# ----------------------------------------------------------------------------- total / config / batch
+# ----------------------------------------------------------------------------- GRPO objective / config / batch
 
 
-def test_total_is_weighted_sum_of_components():
-    rng = np.random.default_rng(3)
-    P = rng.normal(size=(8, 15, 3)) * 0.05
-    target, gt = P[0] + 0.01, P[:6] + 0.02
-    s = rewards.smoothness(P)
-    sk = rewards.skeleton(P)
-    cons = rewards.consistency(P, target)
-    sf = rewards.sft(P, gt)
-    assert rewards.total(P, target, gt) == pytest.approx(-s + sk + cons + 0.8 * sf)
-    cfg = RewardConfig(smooth_variant="normalized", mu=0.1, sigma=0.2, skeleton_profile="humanml3d", k=50.0,
-                       w_smooth=2.0, w_skeleton=0.5, w_consistency=0.25, w_sft=1.5)
-    expected = (2.0 * math.exp(-abs(s - 0.1) / 0.2) + 0.5 * rewards.skeleton(P, "humanml3d", 50.0)
-                + 0.25 * cons + 1.5 * sf)
-    assert rewards.total(P, target, gt, cfg) == pytest.approx(expected)
-    comps = rewards.components(P, target, gt, cfg)
-    assert set(comps) == {"smooth", "skeleton", "consistency", "sft"}
-    # Terms with zero weight may omit their input.
-    cfg0 = RewardConfig(w_consistency=0.0, w_sft=0.0)
-    assert rewards.total(P, config=cfg0) == pytest.approx(-s + sk)
-    with pytest.raises(MotionGenError, match="w_sft"):
-        rewards.total(P, target=target)
-    with pytest.raises(MotionGenError, match="w_consistency"):
-        rewards.total(P, gt=gt)
+def test_advantages_by_hand():
+    """Two groups of two completions (a sample std of two values is |a - b| / sqrt(2)); TRL's own computation is
+    checked against `advantages` in tests/test_grpo_rewards.py."""
+    r = np.array([[1.0, 10.0], [3.0, 10.0], [0.0, 0.0], [0.0, 4.0]])
+    s2, eps = math.sqrt(2), 1e-4
+    # sum_then_normalize: R = r @ w = [11, 13, 0, 4]; group means 12 and 2; group stds sqrt(2) and 2 sqrt(2)
+    group = rewards.advantages(r, [1.0, 1.0], 2, "sum_then_normalize", "group")
+    np.testing.assert_allclose(group, [-1 / (s2 + eps), 1 / (s2 + eps), -2 / (2 * s2 + eps), 2 / (2 * s2 + eps)])
+    np.testing.assert_allclose(rewards.advantages(r, [1.0, 1.0], 2, "sum_then_normalize", "none"), [-1, 1, -2, 2])
+    # normalize_then_sum: each term standardised in its group first, so a constant term adds nothing and the
+    # spread of a term does not set its influence: both groups come out the same
+    z1, z2 = 1 / (s2 + eps), 2 / (2 * s2 + eps)  # deviations +-1 and +-2 over their group's std
+    total = np.array([-z1, z1, -z2, z2])  # term 1 in group 1, term 2 in group 2; the constant terms give 0
+    expected = (total - total.mean()) / (total.std(ddof=1) + eps)
+    np.testing.assert_allclose(rewards.advantages(r, [1.0, 1.0], 2), expected)
+    scaled = r * [100.0, 0.1]  # rescaling a term leaves normalize_then_sum unchanged (up to the 1e-4 guard)
+    np.testing.assert_allclose(rewards.advantages(scaled, [1.0, 1.0], 2), expected, rtol=1e-3)
+    with pytest.raises(MotionGenError, match="groups"):
+        rewards.advantages(r, [1.0, 1.0], 3)
+    with pytest.raises(MotionGenError, match="aggregation"):
+        rewards.advantages(r, [1.0, 1.0], 2, "sum")
+    with pytest.raises(MotionGenError, match="scale_rewards"):
+        rewards.advantages(r, [1.0, 1.0], 2, "sum_then_normalize", "std")
 
 
 def test_batch_variants_match_singles():
     rng = np.random.default_rng(4)
     Ps = [rng.normal(size=(T, 15, 3)) * 0.05 for T in (4, 7, 12)]
-    gt = rng.normal(size=(9, 15, 3)) * 0.05
-    target = gt[0]
+    target = rng.normal(size=(15, 3)) * 0.05
     assert rewards.smoothness_batch(Ps) == [rewards.smoothness(P) for P in Ps]
-    assert rewards.smooth_reward_batch(Ps) == [-rewards.smoothness(P) for P in Ps]
-    assert rewards.normalized_smoothness_batch(Ps) == [rewards.normalized_smoothness(P) for P in Ps]
     assert rewards.skeleton_batch(Ps) == [rewards.skeleton(P) for P in Ps]
-    assert rewards.consistency_batch(Ps, target) == [rewards.consistency(P, target) for P in Ps]
+    assert rewards.consistency_error_mm_batch(Ps, target) == [rewards.consistency_error_mm(P, target) for P in Ps]
     per_item = [P[:4] for P in Ps]
-    assert rewards.consistency_batch(Ps, per_item) == [0.0, 0.0, 0.0]
     assert rewards.consistency_error_mm_batch(Ps, per_item) == [0.0, 0.0, 0.0]
-    assert rewards.sft_batch(Ps, gt) == [rewards.sft(P, gt) for P in Ps]
-    assert rewards.total_batch(Ps, target, gt) == [rewards.total(P, target, gt) for P in Ps]
-    out = rewards.total_batch(Ps, target, gt)
-    assert all(isinstance(v, float) for v in out)
+    assert all(isinstance(v, float) for v in rewards.skeleton_batch(Ps))
     with pytest.raises(MotionGenError, match="2 for 3"):
-        rewards.sft_batch(Ps, [gt, gt])
+        rewards.consistency_error_mm_batch(Ps, [target, target])
 
 
 def test_reward_config_validation():
-    assert RewardConfig.from_dict({"w_sft": 0.5}).w_sft == 0.5
-    assert RewardConfig.from_dict(None) == RewardConfig()
-    assert RewardConfig.from_dict(RewardConfig().to_dict()) == RewardConfig()
-    with pytest.raises(MotionGenError, match="w_sfft"):
-        RewardConfig.from_dict({"w_sfft": 0.5})
+    assert RewardConfig(w_sft=0.5).w_sft == 0.5
     with pytest.raises(MotionGenError, match="smooth_variant"):
         RewardConfig(smooth_variant="fancy")
     with pytest.raises(MotionGenError, match="sigma"):
         RewardConfig(sigma=0.0)
+    with pytest.raises(MotionGenError, match="k must be"):
+        RewardConfig(k=-1.0)
 
 
 # ----------------------------------------------------------------------------- bad inputs

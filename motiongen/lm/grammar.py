@@ -1,5 +1,6 @@
 """The motion-token grammar as a `transformers` logits processor, for sampling through HF `generate`
-(TRL's GRPOTrainer samples this way).
+(`generate(..., logits_processor=LogitsProcessorList([MotionGrammarLogitsProcessor(vocab)]))`; TRL's
+GRPOTrainer samples this way, see grpo_finetune.py).
 
 After the prompt's `<|motion|>` marker a completion is: steps of five motion tokens, one per part in PART order,
 then `<|endmotion|>`. The processor masks every other token, so sampled completions are always well formed
@@ -11,49 +12,45 @@ outside the grammar, so no reward is wasted on unparseable output.
 from __future__ import annotations
 
 import torch
-from transformers import LogitsProcessor, LogitsProcessorList
+from transformers import LogitsProcessor
 
+from motiongen.errors import MotionGenError
 from motiongen.lm.vocab import MotionVocab
 from motiongen.skeleton import NUM_PARTS
 
 
 class MotionGrammarLogitsProcessor(LogitsProcessor):
-    def __init__(self, vocab: MotionVocab, prompt_length: int, min_steps: int = 1, max_steps: int | None = None):
-        self.vocab, self.prompt_length = vocab, int(prompt_length)
-        self.min_steps, self.max_steps = int(min_steps), max_steps
-        self._masks: dict[tuple[int, bool, bool], torch.Tensor] = {}
+    """Each row's position in the grammar is counted from its last `<|motion|>` marker (a completion never holds
+    one), so one instance serves any number of `generate` calls, prompt lengths and paddings. `calls` counts the
+    generation steps it masked, for callers to check that it was applied."""
 
-    def _mask(self, part: int, may_end: bool, must_end: bool, size: int, device) -> torch.Tensor:
-        key = (part, may_end, must_end)
-        m = self._masks.get(key)
-        if m is None or m.shape[0] != size:
-            m = torch.full((size,), float("-inf"))
+    def __init__(self, vocab: MotionVocab, min_steps: int = 1, max_steps: int | None = None):
+        self.vocab, self.min_steps, self.max_steps = vocab, int(min_steps), max_steps
+        self.calls = 0
+        self._allowed: torch.Tensor | None = None
+
+    def _allowed_table(self, size: int, device) -> torch.Tensor:
+        """(NUM_PARTS + 1, vocab) bool: row p = the codes of part p, row NUM_PARTS = the end marker."""
+        t = self._allowed
+        if t is None or t.shape[1] != size or t.device != device:
             v = self.vocab
-            if not must_end:
+            t = torch.zeros(NUM_PARTS + 1, size, dtype=torch.bool)
+            for part in range(NUM_PARTS):
                 lo = v.motion_offset + part * v.code_num
-                m[lo:lo + v.code_num] = 0.0
-            if may_end or must_end:
-                m[v.end_id] = 0.0
-            self._masks[key] = m
-        return m.to(device)
+                t[part, lo:lo + v.code_num] = True
+            t[NUM_PARTS, v.end_id] = True
+            self._allowed = t = t.to(device)
+        return t
 
     def __call__(self, input_ids: torch.LongTensor, scores: torch.FloatTensor) -> torch.FloatTensor:
-        k = input_ids.shape[1] - self.prompt_length  # tokens generated so far (prompts are left-padded)
-        step, part = divmod(max(k, 0), NUM_PARTS)
-        may_end = part == 0 and step >= self.min_steps
-        must_end = self.max_steps is not None and part == 0 and step >= self.max_steps
-        return scores + self._mask(part, may_end, must_end, scores.shape[-1], scores.device)
-
-
-def constrain_generate(model, vocab: MotionVocab, min_steps: int = 1, max_steps: int | None = None):
-    """Patch `model.generate` (this instance only) so every call samples within the motion grammar."""
-    original = model.generate
-
-    def generate(*args, **kwargs):
-        ids = kwargs.get("input_ids", args[0] if args else None)
-        procs = kwargs.pop("logits_processor", None) or LogitsProcessorList()
-        procs.append(MotionGrammarLogitsProcessor(vocab, ids.shape[1], min_steps, max_steps))
-        return original(*args, logits_processor=procs, **kwargs)
-
-    model.generate = generate
-    return model
+        self.calls += 1
+        marker = input_ids == self.vocab.motion_id
+        if not bool(marker.any(dim=1).all()):
+            raise MotionGenError("motion grammar: a prompt has no <|motion|> marker")
+        k = marker.flip(1).int().argmax(dim=1)  # tokens generated after each row's last marker
+        step, part = k // NUM_PARTS, k % NUM_PARTS
+        may_end = (part == 0) & (step >= self.min_steps)
+        must_end = (part == 0) & (step >= self.max_steps) if self.max_steps is not None else torch.zeros_like(may_end)
+        table = self._allowed_table(scores.shape[-1], scores.device)
+        keep = (table[part] & ~must_end[:, None]) | (table[NUM_PARTS] & (may_end | must_end)[:, None])
+        return scores.masked_fill(~keep, float("-inf"))

@@ -1,4 +1,5 @@
-"""Reading training logs (JSONL), detecting the reward-hacking surge of Humanoid-R0 §4.3, and plotting curves.
+"""A GRPO run's logs and checkpoints (grpo_finetune.py): reading `log.jsonl`, detecting the reward-hacking surge
+of Humanoid-R0 §4.3, telling complete checkpoints from cut ones, and plotting curves.
 
 The paper observes that rewards first rise gently and then surge while KL to the reference and the completion
 length jump: the model has found a shortcut. `detect_surge` finds the first step where the total reward jumps
@@ -6,7 +7,7 @@ far above its recent trend *and* KL or length jumps with it; `checkpoint_before`
 before that step.
 
 `checkpoint_complete` / `last_complete_checkpoint` tell a whole `checkpoint-N` folder from one cut short by a kill
-(or one half deleted by checkpoint rotation), and `truncate_jsonl` drops the log rows of steps a resumed run redoes.
+(or one half deleted by checkpoint rotation).
 """
 from __future__ import annotations
 
@@ -31,30 +32,6 @@ def read_jsonl(path: str | Path) -> list[dict]:
             except json.JSONDecodeError:
                 continue  # a line cut by a crash
     return rows
-
-
-def truncate_jsonl(path: str | Path, max_step: int) -> int:
-    """Keep the rows with `step <= max_step` (and drop lines cut by a crash), rewriting the file atomically.
-
-    Called when a run (re)starts from step `max_step`: the rows of later steps were logged by a run that was killed
-    before its next checkpoint, and the steps are about to be trained (and logged) again. Returns the rows dropped."""
-    from motiongen.io import write_atomic_file
-
-    p = Path(path)
-    if not p.exists():
-        return 0
-    lines = p.read_text().splitlines()
-    kept = []
-    for line in lines:
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if isinstance(row, dict) and int(row.get("step", 0)) <= max_step:
-            kept.append(line)
-    if len(kept) != len(lines):
-        write_atomic_file(p, "".join(line + "\n" for line in kept))
-    return len(lines) - len(kept)
 
 
 def series(rows: list[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
