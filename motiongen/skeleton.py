@@ -1,12 +1,10 @@
 """The 15-keypoint G1 skeleton: the single source of truth for keypoint names, indices,
-body parts, bone segments and skeleton profiles. Every other module imports from here.
+body parts and bone segments. Every other module imports from here (the valid bone-length bands, which need
+the G1 model, are in motiongen/profiles.py, so this module imports nothing but errors).
 
 Units are metres, z up, x forward, 20 fps.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -57,44 +55,6 @@ SKELETON_EDGES: tuple[tuple[int, int], ...] = (
     (0, 12), (12, 13), (13, 14),
     (9, 12),
 )
-
-# Human-scale ranges printed in the Humanoid-R0 paper (appendix D, Table 4), metres.
-_HUMANML3D_RANGES = {
-    "elbow_hand": (0.26, 0.27),
-    "toe_ankle": (0.14, 0.15),
-    "knee_ankle": (0.42, 0.44),
-}
-# Half-width of the valid band around each measured G1 length (same 1 cm width as the paper's ranges).
-G1_RANGE_HALF_WIDTH = 0.005
-PROFILE_NAMES = ("g1", "humanml3d")
-
-
-@dataclass(frozen=True)
-class SkeletonProfile:
-    """Valid length range [lo, hi] per bone segment, in BONE_SEGMENTS order."""
-
-    name: str
-    lo: np.ndarray  # (6,)
-    hi: np.ndarray  # (6,)
-    nominal: np.ndarray  # (6,)
-
-
-@lru_cache(maxsize=None)
-def skeleton_profile(name: str = "g1") -> SkeletonProfile:
-    """`g1`: lengths measured on the G1 MJCF by forward kinematics (±5 mm band);
-    `humanml3d`: the paper's human-scale ranges."""
-    if name == "g1":
-        from motiongen.robot import g1_segment_lengths  # lazy: loads the MJCF
-
-        nominal = g1_segment_lengths()
-        return SkeletonProfile("g1", nominal - G1_RANGE_HALF_WIDTH, nominal + G1_RANGE_HALF_WIDTH, nominal)
-    if name == "humanml3d":
-        ranges = [_HUMANML3D_RANGES[seg.split("_", 1)[1]] for seg in SEGMENT_NAMES]
-        lo = np.array([r[0] for r in ranges])
-        hi = np.array([r[1] for r in ranges])
-        return SkeletonProfile("humanml3d", lo, hi, (lo + hi) / 2)
-    raise MotionGenError(f"unknown skeleton profile {name!r}; choose one of {', '.join(PROFILE_NAMES)}")
-
 
 def segment_lengths(keypoints: np.ndarray) -> np.ndarray:
     """(..., 15, 3) -> (..., 6) lengths of the six bone segments."""

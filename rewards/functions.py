@@ -21,7 +21,8 @@ from typing import Sequence
 import numpy as np
 
 from motiongen.errors import MotionGenError
-from motiongen.skeleton import NUM_KEYPOINTS, SkeletonProfile, check_keypoints, segment_lengths, skeleton_profile
+from motiongen.profiles import SkeletonProfile, skeleton_profile
+from motiongen.skeleton import NUM_KEYPOINTS, check_keypoints, segment_lengths
 from rewards.config import DEFAULT_MU, DEFAULT_SIGMA, DEFAULT_SKELETON_K
 
 # Eq. 8 looks at the first four frames (one VQ token's worth at temporal downsampling 4).

@@ -11,7 +11,8 @@ from motiongen.data.schema import COLUMNS, load_corpus
 from motiongen.data.stats import clip_physics, corpus_stats
 from motiongen.errors import MotionGenError
 from motiongen.robot import g1_kinematics
-from motiongen.skeleton import segment_lengths, skeleton_profile
+from motiongen.profiles import skeleton_profile
+from motiongen.skeleton import segment_lengths
 
 
 def test_at_least_24_categories_each_makes_a_valid_clip():

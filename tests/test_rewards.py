@@ -6,7 +6,8 @@ import pytest
 
 import rewards
 from motiongen.errors import MotionGenError
-from motiongen.skeleton import BONE_SEGMENTS, SkeletonProfile, segment_lengths, skeleton_profile
+from motiongen.profiles import SkeletonProfile, skeleton_profile
+from motiongen.skeleton import BONE_SEGMENTS, segment_lengths
 from rewards import RewardConfig
 
 

@@ -6,9 +6,8 @@ from motiongen.errors import MotionGenError
 from motiongen.robot import (
     LegIK, NUM_JOINTS, SITE_PREFIX, g1_kinematics, g1_segment_lengths, load_g1_model, menagerie_scene_path, stand_keypoints,
 )
-from motiongen.skeleton import (
-    BONE_SEGMENTS, KEYPOINT_NAMES, PARTS, check_keypoints, segment_lengths, skeleton_profile,
-)
+from motiongen.profiles import skeleton_profile
+from motiongen.skeleton import BONE_SEGMENTS, KEYPOINT_NAMES, PARTS, check_keypoints, segment_lengths
 
 
 def test_keypoint_order_parts_and_segments():

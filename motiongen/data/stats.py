@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from motiongen.robot import g1_kinematics
-from motiongen.skeleton import FPS, SEGMENT_NAMES, segment_lengths, skeleton_profile
+from motiongen.profiles import skeleton_profile
+from motiongen.skeleton import FPS, SEGMENT_NAMES, segment_lengths
 
 STANCE_HEIGHT = 0.005  # a foot whose lowest sole point is within 5 mm of the floor is planted
 MIN_STANCE_FRAMES = 3
