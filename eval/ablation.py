@@ -22,7 +22,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from eval.tables import Column, scatter_plot, write_table
+from eval.tables import Column, print_written, scatter_plot, write_table
 from motiongen.errors import MotionGenError
 from motiongen.io import write_atomic_file
 from motiongen.training import add_config_arguments, config_to_dict, option
@@ -264,14 +264,11 @@ def main(argv=None) -> int:
             "config": cfg, "train_wall_s": round(train_wall, 1), "eval_wall_s": round(eval_wall, 1)}
     out = _resolve(args.out or cfg.get("out", "eval/results/table2"))
     paths = table2(rows, out, notes, meta)
-    print(Path(paths["md"]).read_text())
-    print(json.dumps({k: str(v) for k, v in paths.items()}))
+    print_written(paths)
     return 0
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except MotionGenError as exc:
-        print(f"ablation: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.ablation")

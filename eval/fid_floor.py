@@ -44,4 +44,6 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.fid_floor")

@@ -13,7 +13,6 @@ as `eval/lm_category_check.py` (generation from the stand pose, the LM issue's c
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
@@ -113,4 +112,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.r0_compare")

@@ -67,4 +67,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.select_sampling")

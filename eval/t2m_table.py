@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from eval.metrics import diversity, fid, matching_stats, mean_ci, multimodality
-from eval.tables import Column, bar_plot, write_table
+from eval.tables import Column, bar_plot, print_written, write_table
 from motiongen.geometry import canonicalize
 from motiongen.errors import MotionGenError
 
@@ -325,14 +325,11 @@ def main(argv=None) -> int:
             "wall_s": round(wall, 1), "evaluator": args.evaluator, "corpus": args.corpus}
     paths = table1(rows, REPO_ROOT / args.out if not Path(args.out).is_absolute() else args.out,
                    repeats_note, notes, meta, args.with_start_pose)
-    print(Path(paths["md"]).read_text())
-    print(json.dumps({k: str(v) for k, v in paths.items()}))
+    print_written(paths)
     return 0
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except MotionGenError as exc:
-        print(f"t2m_table: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.t2m_table")

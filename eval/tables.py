@@ -121,6 +121,12 @@ def write_table(out_stem, rows: list[dict], columns: list[Column], title: str, n
     return paths
 
 
+def print_written(paths: dict) -> None:
+    """What a table script prints when done: the Markdown table, then the files it wrote (one JSON line)."""
+    print(Path(paths["md"]).read_text())
+    print(json.dumps({k: str(v) for k, v in paths.items()}))
+
+
 def _json_default(o):
     try:
         import numpy as np

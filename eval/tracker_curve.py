@@ -69,10 +69,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    import sys
+    from motiongen.errors import run_script
 
-    try:
-        sys.exit(main())
-    except MotionGenError as exc:
-        print(f"tracker_curve: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    run_script(main, "python -m eval.tracker_curve")

@@ -34,12 +34,15 @@ from eval.evaluator import (
     write_atomic_dir,
 )
 from motiongen.training import (
-    add_config_arguments,
+    add_trainer_arguments,
+    command_line,
     check_same_model,
     config_to_dict,
+    load_config as load_run_config,
     load_optimizer,
     lr_at,
     option,
+    trainer_config,
     save_optimizer,
 )
 
@@ -73,28 +76,18 @@ class EvaluatorRunConfig:
     train: EvaluatorTrainConfig = option(EvaluatorTrainConfig, "training")
 
 
-# command-line option -> train key (the options apply after the YAML file and the key=value overrides)
-OPTION_KEYS = (("output_dir", "output_dir"), ("corpus", "corpus"), ("max_minutes", "max_minutes"))
+FLAGS = ("output_dir", "corpus", "max_minutes")
 
 
 def add_arguments(parser):
-    parser.add_argument("--config", default="configs/evaluator.yaml", help="YAML config (model: / train: sections)")
-    parser.add_argument("--output-dir", help="override train.output_dir (the checkpoint folder)")
-    parser.add_argument("--corpus", help="override train.corpus")
-    parser.add_argument("--max-minutes", type=float, help="override train.max_minutes (wall-clock budget)")
+    add_trainer_arguments(parser, EvaluatorRunConfig, FLAGS, "train.lr=5e-4 model.dropout=0.2",
+                          "Re-running the same command resumes from <work_dir>/last (a different model config "
+                          "there is an error); --fresh starts over.", config_default="configs/evaluator.yaml")
     parser.add_argument("--fresh", action="store_true", help="start over: ignore the resume state in work_dir")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_config_arguments(parser, EvaluatorRunConfig, "train.lr=5e-4 model.dropout=0.2")
-    parser.description = (parser.description or "") + (
-        ". Re-running the same command resumes from <work_dir>/last (a different model config there is an "
-        "error); --fresh starts over.")
 
 
 def load_config(path, overrides=(), extra: dict | None = None) -> dict:
-    """configs/evaluator*.yaml + `overrides` (["train.lr=5e-4", ...]) + `extra` -> {"model", "train"} dicts."""
-    from motiongen.training import load_config as load
-
-    return config_to_dict(load(EvaluatorRunConfig, path, overrides, extra))
+    return config_to_dict(load_run_config(EvaluatorRunConfig, path, overrides, extra))  # configs/evaluator*.yaml -> dicts
 
 
 from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state  # noqa: E402
@@ -340,9 +333,8 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
 
 
 def run(args):
-    extra = {"train": {key: getattr(args, attr) for attr, key in OPTION_KEYS if getattr(args, attr, None) is not None}}
-    cfg = load_config(args.config, args.overrides, extra)
-    command = "motiongen train-evaluator " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 else ""
+    cfg = trainer_config(EvaluatorRunConfig, args, FLAGS)
+    command = command_line("train-evaluator")
     manifest = train(cfg, command=command, progress=not args.no_progress, fresh=args.fresh)
     real = manifest["metrics"]["real_test"]
     summary = {"output_dir": cfg["train"]["output_dir"], "best_epoch": manifest["best_epoch"],

@@ -105,4 +105,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.vqvae_eval")

@@ -332,6 +332,51 @@ def add_config_arguments(parser, schema, example: str) -> None:
                      "its own):\n" + config_help(schema))
 
 
+# The trainers' shared command-line options: flag -> (train key, type, help). They apply after the YAML file and
+# the key=value overrides.
+TRAINER_FLAGS = {
+    "corpus": ("corpus", str, "override train.corpus"),
+    "vqvae": ("vqvae_dir", str, "override train.vqvae_dir"),
+    "output_dir": ("output_dir", str, "override train.output_dir"),
+    "export_dir": ("export_dir", str, "override train.export_dir"),
+    "max_steps": ("max_steps", int, "override train.max_steps"),
+    "threads": ("num_threads", int, "override train.num_threads (torch CPU threads)"),
+    "max_minutes": ("max_minutes", float, "stop and save after this many minutes"),
+}
+
+
+RESUME_FROM_LAST = ("Re-running the same command resumes from <output_dir>/last (a different model config there "
+                    "is an error); start over with another --output-dir.")
+
+
+def command_line(name: str) -> str:
+    """The command as the user typed it, for manifests ("motiongen train-lm --config ...")."""
+    import sys
+
+    args = sys.argv[2:] if sys.argv[1:2] == [name] else sys.argv[1:]
+    return " ".join(["motiongen", name, *args])
+
+
+def add_trainer_arguments(parser, schema, flags: tuple[str, ...], example: str, resume: str = RESUME_FROM_LAST,
+                          config_default: str | None = None) -> None:
+    """--config, the chosen TRAINER_FLAGS, --no-progress and the KEY=VALUE overrides; `resume` (how a re-run
+    resumes, how to start over) goes into the description."""
+    parser.add_argument("--config", required=config_default is None, default=config_default,
+                        help="YAML config" + (" (default %(default)s)" if config_default else ""))
+    for name in flags:
+        _, typ, help_ = TRAINER_FLAGS[name]
+        parser.add_argument("--" + name.replace("_", "-"), type=typ, help=help_)
+    parser.add_argument("--no-progress", action="store_true", help="disable the progress bars")
+    add_config_arguments(parser, schema, example)
+    parser.description = (parser.description or "") + ". " + resume
+
+
+def trainer_config(schema, args, flags: tuple[str, ...]) -> dict:
+    """The config a trainer's CLI asked for (YAML, then overrides, then flags), as plain dicts."""
+    extra = {"train": {TRAINER_FLAGS[f][0]: getattr(args, f) for f in flags if getattr(args, f, None) is not None}}
+    return config_to_dict(load_config(schema, args.config, getattr(args, "overrides", None), extra))
+
+
 # --------------------------------------------------------------------------------------------------
 # Resume
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,12 +26,15 @@ import torch  # noqa: E402
 
 from motiongen.skeleton import PART_NAMES  # noqa: E402
 from motiongen.training import (  # noqa: E402
-    add_config_arguments,
+    add_trainer_arguments,
+    command_line,
     check_same_model,
     config_to_dict,
+    load_config as load_run_config,
     load_optimizer,
     lr_at,
     option,
+    trainer_config,
 )
 from tokenizer_vqvae.model import LossWeights, VQVAEConfig  # noqa: E402
 
@@ -67,39 +69,23 @@ class VQVAERunConfig:
 
 
 # command-line option -> config key (the options apply after the YAML file and the key=value overrides)
-OPTION_KEYS = (("corpus", "corpus"), ("output_dir", "output_dir"), ("max_steps", "max_steps"),
-               ("threads", "num_threads"), ("max_minutes", "max_minutes"))
+FLAGS = ("corpus", "output_dir", "max_steps", "threads", "max_minutes")
 
 
 def add_arguments(parser):
-    parser.add_argument("--config", required=True, help="YAML config with model/loss/train sections")
-    parser.add_argument("--corpus", help="override train.corpus")
-    parser.add_argument("--output-dir", help="override train.output_dir")
-    parser.add_argument("--max-steps", type=int, help="override train.max_steps")
-    parser.add_argument("--threads", type=int, help="override train.num_threads (torch CPU threads)")
-    parser.add_argument("--max-minutes", type=float, help="stop and save after this many minutes")
-    parser.add_argument("--no-progress", action="store_true", help="disable the progress bar")
-    add_config_arguments(parser, VQVAERunConfig, "train.lr=5e-4 model.code_num=256")
-    parser.description = (parser.description or "") + (
-        ". Re-running the same command resumes from <output_dir>/last (a different model config there is an "
-        "error); start over with another --output-dir.")
+    add_trainer_arguments(parser, VQVAERunConfig, FLAGS, "train.lr=5e-4 model.code_num=256")
 
 
 def load_config(path, overrides=(), extra: dict | None = None) -> dict:
-    """configs/vqvae*.yaml + `overrides` (["train.lr=5e-4", ...]) + `extra` -> {"model", "loss", "train"} dicts."""
-    from motiongen.training import load_config as load
-
-    return config_to_dict(load(VQVAERunConfig, path, overrides, extra))
+    return config_to_dict(load_run_config(VQVAERunConfig, path, overrides, extra))  # configs/vqvae*.yaml -> dicts
 
 
 from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state, trim_jsonl  # noqa: E402
 
 
 def run(args):
-    extra = {"train": {key: getattr(args, attr) for attr, key in OPTION_KEYS if getattr(args, attr, None) is not None}}
-    cfg = load_config(args.config, getattr(args, "overrides", None), extra)
-    command = "motiongen train-vqvae " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["train-vqvae"] else sys.argv[1:])
-    train(cfg, command=command, progress=not getattr(args, "no_progress", False))
+    cfg = trainer_config(VQVAERunConfig, args, FLAGS)
+    train(cfg, command=command_line("train-vqvae"), progress=not args.no_progress)
     return 0
 
 

@@ -95,4 +95,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.benchmarks.sim_throughput")

@@ -10,7 +10,6 @@ import argparse
 import json
 import os
 import resource
-import sys
 import time
 from pathlib import Path
 
@@ -93,4 +92,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.benchmarks.vqvae_throughput")
