@@ -192,4 +192,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.lm_category_check")

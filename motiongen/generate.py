@@ -125,9 +125,23 @@ class MotionGenerator:
         return self.stand_pose
 
     def unknown_words(self, text: str) -> list[str]:
+        """Words the text tokens cannot represent: not in a word-level vocabulary (read as `<|unk|>`), or, with
+        the pretrained text encoder (minilm), holding characters outside its vocabulary (read as [UNK])."""
         from motiongen.lm.vocab import unknown_words
 
         return unknown_words(self.tokenizer, text)
+
+    def unseen_words(self, text: str) -> list[str]:
+        """With the pretrained text encoder: readable words that never occur in the LM's training texts
+        (motiongen.json "train_words"); the motion follows what MiniLM makes of them. [] for a word-level LM
+        (its unseen words are its unknown words) or a checkpoint that did not record its training words."""
+        from motiongen.lm.vocab import unseen_words
+
+        seen = self.meta.get("train_words")
+        if self.vocab.text_offset is None or not seen:
+            return []
+        unknown = set(self.unknown_words(text))
+        return [w for w in unseen_words(self.tokenizer, text, seen) if w not in unknown]
 
     def _pose_codes(self, poses: np.ndarray) -> list[np.ndarray]:
         """(N, 15, 3) checked poses -> their 5 pose-slot codes each. Cached by pose: a chained command and the
@@ -174,7 +188,7 @@ class MotionGenerator:
                      guidance: float | None = None) -> list[np.ndarray]:
         """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
         guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
-        same pose slot under a content-free text (`<|unk|>`), see MotionSampler.sample."""
+        same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample."""
         dflt = self.sampling_defaults()
         temperature = dflt["temperature"] if temperature is None else temperature
         top_k = dflt["top_k"] if top_k is None else (None if int(top_k) == 0 else top_k)
@@ -198,10 +212,8 @@ class MotionGenerator:
 
         prompts = [self.encoder.prompt_ids(check_text(t), pc) for t, pc in zip(texts, pose_codes)]
         uncond = None
-        if guidance != 1.0:
-            v = self.vocab
-            uncond = [[v.unk_id, v.pose_id] + [v.token_id(p, int(c)) for p, c in enumerate(pc)] + [v.motion_id]
-                      for pc in pose_codes]
+        if guidance != 1.0:  # the same pose slot, content-free text (<|unk|>, or no text for the minilm LM)
+            uncond = [self.encoder.uncond_prompt_ids(pc) for pc in pose_codes]
         return self.sampler.sample(prompts, max_steps=max_steps, min_steps=min_steps, temperature=temperature,
                                    top_k=top_k, top_p=top_p, greedy=greedy, seed=seed, uncond_prompts=uncond,
                                    guidance=guidance)
@@ -259,7 +271,9 @@ class MotionGenerator:
 
 # ---------------------------------------------------------------------------------------------------- CLI
 def add_arguments(parser):
-    parser.add_argument("text", help='the command, e.g. "wave then squat" (steps split at then / after that / , / ;)')
+    parser.add_argument("text", help='the command, e.g. "wave then squat" (steps split at then / and then / after that / '
+                        'finally / and / , / ; -- "raise your hand and wave" or "clap while walking" stay one step; '
+                        'see motiongen.data.texts)')
     parser.add_argument("--out", default="motion.npz", help="output .npz (keypoints, fps, texts, segments, tokens); "
                         "default motion.npz")
     parser.add_argument("--render", metavar="FILE", help="also write a stick-figure animation (.gif or .mp4)")
@@ -304,15 +318,7 @@ def run(args):
     if args.json:
         check_output_path(args.json, (".json",), "result")
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads, sampler_threads=args.threads)
-    unknown = gen.unknown_words(args.text)
-    if unknown:
-        print(f"motiongen generate: note: not in the model's vocabulary (read as <|unk|>): {', '.join(unknown)}",
-              file=sys.stderr)
-        from motiongen.lm.vocab import text_words
-
-        if len(unknown) == len(set(text_words(gen.tokenizer, args.text.lower()))):
-            raise MotionGenError("none of the prompt's words is in the model's vocabulary: "
-                                 + ", ".join(unknown))
+    _text_notes(gen, args.text)
     start = load_start_pose(args.start_pose) if args.start_pose else None
     if args.simulate:
         return _run_simulated(gen, args, start)
@@ -331,6 +337,33 @@ def run(args):
         render_stick_figures([res.keypoints], [args.text], args.render, fps=FPS, frame_captions=[captions])
         print(f"wrote {args.render}")
     return 0
+
+
+def _text_notes(gen, text: str):
+    """Tell the user which words the model cannot read (word-level LM: not in its vocabulary; minilm LM: characters
+    outside MiniLM's vocabulary) and, for the minilm LM, which words it never saw in training (it reads them
+    through the pretrained encoder, so the motion follows what was understood). A prompt with no readable word at
+    all is an error."""
+    from motiongen.lm.vocab import text_words
+
+    unknown = gen.unknown_words(text)
+    words = set(text_words(gen.tokenizer, text.lower()))
+    if gen.vocab.text_offset is None:
+        if unknown:
+            print(f"motiongen generate: note: not in the model's vocabulary (read as <|unk|>): {', '.join(unknown)}",
+                  file=sys.stderr)
+            if len(unknown) == len(words):
+                raise MotionGenError("none of the prompt's words is in the model's vocabulary: " + ", ".join(unknown))
+        return
+    if unknown:
+        print(f"motiongen generate: note: characters the text encoder cannot read (read as [UNK]): "
+              f"{', '.join(unknown)}", file=sys.stderr)
+        if len(unknown) == len(words):
+            raise MotionGenError("none of the prompt's words can be read by the text encoder: " + ", ".join(unknown))
+    unseen = gen.unseen_words(text)
+    if unseen:
+        print(f"motiongen generate: note: not in the training texts (read through the pretrained text encoder): "
+              f"{', '.join(unseen)}", file=sys.stderr)
 
 
 def _run_simulated(gen, args, start) -> int:

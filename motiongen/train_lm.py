@@ -4,7 +4,14 @@ Each epoch every training clip gives one example with one of its texts picked at
 prompt = text + pose slot + <|motion|>, completion = the clip's VQ codes step by step + <|endmotion|>; the loss
 is eq. 3 of the paper (next-token NLL of the completion given the text and pose). The pose slot holds the
 standard standing pose for every example (the base model, as in the paper) or, with
-`train.pose_conditioning: true`, the clip's own first pose (the pose-aware variant).
+`train.pose_conditioning: true`, the clip's own first pose (the pose-aware variant). With
+`train.start_pose: any_frame` as well, a fraction `any_frame_rate` of each epoch's examples instead starts from a
+frame anywhere in another clip (mid-squat, mid-lunge, mid-step), the target being a transition from that pose into
+the clip followed by the clip (motiongen.lm.start_poses). `train.cond_drop` replaces a fraction of the texts by
+the content-free one, so the model also learns the unconditional distribution that guidance contrasts with.
+
+Text conditioning (`model.text_encoder`): `words` (a word-level vocabulary trained on the corpus texts, the
+first-round checkpoints) or `minilm` (the frozen pretrained MiniLM, motiongen.lm.textlm).
 
 accelerate + AdamW with warmup and cosine decay, length-bucketed batches, validation loss on the val split
 (one fixed text per clip), an atomic `last/` checkpoint (model + tokenizer + optimizer + trainer and RNG state)
@@ -17,7 +24,6 @@ is motiongen.training's.
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,12 +34,15 @@ import torch
 from motiongen.errors import MotionGenError
 from motiongen.lm.model import DEFAULT_MODEL
 from motiongen.training import (
-    add_config_arguments,
+    add_trainer_arguments,
+    command_line,
     check_same_model,
     config_to_dict,
+    load_config as load_run_config,
     load_optimizer,
     lr_at,
     option,
+    trainer_config,
     save_optimizer,
 )
 
@@ -49,6 +58,9 @@ class LMModelConfig:
     dropout: float = option(DEFAULT_MODEL["dropout"], "residual, embedding and attention dropout")
     init_from: str | None = option(DEFAULT_MODEL["init_from"],
                                    "a local HF causal-LM folder to start from instead of a fresh GPT-2")
+    text_encoder: str = option(DEFAULT_MODEL["text_encoder"],
+                               "words: word-level text vocabulary trained on the corpus; minilm: the frozen "
+                               "pretrained MiniLM reads the text (motiongen.lm.textlm)")
 
 
 @dataclass
@@ -60,6 +72,13 @@ class LMTrainConfig:
     export_dir: str | None = option(None, "where best/ is copied at the end (e.g. checkpoints/lm-base)")
     export_fp16: bool = option(False, "export the weights in float16")
     pose_conditioning: bool = option(False, "pose slot = each clip's first pose (else the stand pose)")
+    start_pose: str = option("first_frame", "with pose_conditioning: first_frame (the clip's own first pose) or "
+                                            "any_frame (also starts from any frame of other clips, see "
+                                            "motiongen.lm.start_poses)")
+    any_frame_rate: float = option(0.5, "start_pose any_frame: fraction of each epoch's examples that start from "
+                                        "another clip's frame")
+    any_frame_variants: int = option(2, "start_pose any_frame: precomputed (source frame, transition) pairs per clip")
+    cond_drop: float = option(0.0, "fraction of training texts replaced by the content-free text (for guidance)")
     seed: int = option(0, "torch seed and the epochs' order / text picks")
     batch_size: int = option(32, "examples per step (length-bucketed)")
     lr: float = option(1.0e-3, "peak AdamW learning rate")
@@ -90,42 +109,23 @@ class LMRunConfig:
 
 
 # command-line option -> train key (the options apply after the YAML file and the key=value overrides)
-OPTION_KEYS = (("corpus", "corpus"), ("vqvae", "vqvae_dir"), ("output_dir", "output_dir"),
-               ("export_dir", "export_dir"), ("max_steps", "max_steps"), ("threads", "num_threads"),
-               ("max_minutes", "max_minutes"))
+FLAGS = ("corpus", "vqvae", "output_dir", "export_dir", "max_steps", "threads", "max_minutes")
 
 
 def add_arguments(parser):
-    parser.add_argument("--config", required=True, help="YAML config with model/train sections")
-    parser.add_argument("--corpus", help="override train.corpus")
-    parser.add_argument("--vqvae", help="override train.vqvae_dir")
-    parser.add_argument("--output-dir", help="override train.output_dir")
-    parser.add_argument("--export-dir", help="override train.export_dir")
-    parser.add_argument("--max-steps", type=int, help="override train.max_steps")
-    parser.add_argument("--threads", type=int, help="override train.num_threads (torch CPU threads)")
-    parser.add_argument("--max-minutes", type=float, help="stop and save after this many minutes")
-    parser.add_argument("--no-progress", action="store_true", help="disable the progress bar")
-    add_config_arguments(parser, LMRunConfig, "train.lr=5e-4 train.cache_dir=/tmp/lm_cache")
-    parser.description = (parser.description or "") + (
-        ". Re-running the same command resumes from <output_dir>/last (a different model config there is an "
-        "error); start over with another --output-dir.")
+    add_trainer_arguments(parser, LMRunConfig, FLAGS, "train.lr=5e-4 train.cache_dir=/tmp/lm_cache")
 
 
 def load_config(path, overrides=(), extra: dict | None = None) -> dict:
-    """configs/lm*.yaml + `overrides` (["train.lr=5e-4", ...]) + `extra` -> {"model", "train"} dicts."""
-    from motiongen.training import load_config as load
-
-    return config_to_dict(load(LMRunConfig, path, overrides, extra))
+    return config_to_dict(load_run_config(LMRunConfig, path, overrides, extra))  # configs/lm*.yaml -> dicts
 
 
 from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state, trim_jsonl  # noqa: E402
 
 
 def run(args):
-    extra = {"train": {key: getattr(args, attr) for attr, key in OPTION_KEYS if getattr(args, attr, None) is not None}}
-    cfg = load_config(args.config, getattr(args, "overrides", None), extra)
-    command = "motiongen train-lm " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["train-lm"] else sys.argv[1:])
-    train(cfg, command=command, progress=not getattr(args, "no_progress", False))
+    cfg = trainer_config(LMRunConfig, args, FLAGS)
+    train(cfg, command=command_line("train-lm"), progress=not args.no_progress)
     return 0
 
 
@@ -143,11 +143,12 @@ def _tokenizer_and_model(cfg: dict, texts: list[str], code_num: int):
 
     from motiongen.lm.checkpoint import META_FILE
     from motiongen.lm.model import build_model
-    from motiongen.lm.vocab import MotionVocab, extend_pretrained_tokenizer, train_text_tokenizer
+    from motiongen.lm.vocab import MotionVocab, extend_pretrained_tokenizer, minilm_tokenizer, train_text_tokenizer
 
     src = cfg["model"].get("init_from")
     if not src:
-        tok = train_text_tokenizer(texts, code_num)
+        tok = minilm_tokenizer(code_num) if cfg["model"].get("text_encoder") == "minilm" else \
+            train_text_tokenizer(texts, code_num)
     else:
         src = Path(src)
         if not src.is_dir():
@@ -157,6 +158,8 @@ def _tokenizer_and_model(cfg: dict, texts: list[str], code_num: int):
             if MotionVocab.from_tokenizer(tok).code_num != code_num:
                 raise MotionGenError(f"{src}: its motion vocabulary does not match the VQ-VAE ({code_num} codes)")
         else:
+            if cfg["model"].get("text_encoder") == "minilm":
+                raise MotionGenError(f"{src}: text_encoder minilm starts fresh or from a minilm motiongen LM")
             tok = extend_pretrained_tokenizer(tok, code_num)
     vocab = MotionVocab.from_tokenizer(tok)
     return tok, vocab, build_model(cfg["model"], tok, vocab)
@@ -178,6 +181,14 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     from motiongen.lm.checkpoint import quiet_transformers
 
     t = cfg["train"]
+    if t["start_pose"] not in ("first_frame", "any_frame"):
+        raise MotionGenError(f"train.start_pose must be first_frame or any_frame, got {t['start_pose']!r}")
+    if t["start_pose"] == "any_frame" and not t["pose_conditioning"]:
+        raise MotionGenError("train.start_pose any_frame needs train.pose_conditioning: true")
+    if not 0.0 <= float(t["cond_drop"]) < 1.0 or not 0.0 <= float(t["any_frame_rate"]) <= 1.0:
+        raise MotionGenError("train.cond_drop must be in [0, 1) and train.any_frame_rate in [0, 1]")
+    if int(t["any_frame_variants"]) < 1:
+        raise MotionGenError("train.any_frame_variants must be >= 1")
     torch.set_num_threads(int(t["num_threads"]))
     quiet_transformers()
     accelerator = Accelerator(cpu=not torch.cuda.is_available())
@@ -242,10 +253,37 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     val_examples = [enc.example(val_split.texts[i][i % len(val_split.texts[i])], pose_for(val_split, i),
                                 val_split.tokens[i][:max_len], n_pos) for i in range(n_val)]
     train_lengths = np.array([len(train_split.tokens[i][:max_len]) for i in range(n_train)])
+    if vocab.text_offset is not None:
+        # the frozen MiniLM's outputs for every train/val text, computed once in large batches and kept in memory
+        # (~25 KB per text) instead of once per step
+        from motiongen.lm.textlm import text_encoder
+
+        distinct = {x for split_, n in ((train_split, n_train), (val_split, n_val)) for ts in split_.texts[:n] for x in ts}
+        text_encoder().preload([()] + [tuple(i - vocab.text_offset for i in enc.text_ids(x)) for x in sorted(distinct)])
+    any_frame = t["start_pose"] == "any_frame"
+    train_starts = val_any = None
+    if any_frame:
+        from motiongen.lm.start_poses import transition_set
+
+        train_starts = transition_set(t["corpus"], vqvae_dir, t["cache_dir"], "train", n_train,
+                                      int(t["any_frame_variants"]), seed=0, progress=progress)
+        vs = transition_set(t["corpus"], vqvae_dir, t["cache_dir"], "val", n_val, 1, seed=0, progress=progress)
+        # the same val texts, every clip started from a frame of another val clip (reported, not used for best/)
+        val_any = [enc.example(val_split.texts[i][i % len(val_split.texts[i])], vs.pose[i, 0], vs.tokens[i][0][:max_len],
+                               n_pos) for i in range(n_val)]
 
     def meta():
+        extra = {}
+        if vocab.text_offset is not None:
+            # the words of the training texts: `motiongen generate` notes the words it reads only through MiniLM
+            from motiongen.lm.vocab import text_words
+
+            extra["train_words"] = sorted({w for ts in train_split.texts[:n_train] for x in ts
+                                           for w in text_words(tok, x.lower()) if w.isalpha()})
         return {"vqvae_dir": portable_path(vqvae_dir), "vocab": vocab.to_dict(), "max_steps": max_len,
-                "pose_conditioning": bool(t["pose_conditioning"]), "stand_pose": stand.round(6).tolist(),
+                "text_encoder": "minilm" if vocab.text_offset is not None else "words", **extra,
+                "pose_conditioning": bool(t["pose_conditioning"]), "train_start_pose": t["start_pose"] if t["pose_conditioning"] else "stand",
+                "stand_pose": stand.round(6).tolist(),
                 "stand_pose_tokens": [int(c) for c in stand_tokens], "fps": 20, "frames_per_step": 4,
                 "prompt_format": "<text> <|pose|> <to_a> <ll_b> <rl_c> <la_d> <ra_e> <|motion|>",
                 # plain sampling until `python eval/select_sampling.py --model DIR --write` picks top-k and
@@ -279,12 +317,17 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         save_lm(path, raw, tok, meta(), manifest=manifest(metrics), extra=extra)
 
     @torch.inference_mode()
-    def validate() -> dict:
+    def validate(examples=None) -> dict:
+        if examples is None:
+            out = validate(val_examples)
+            if val_any is not None:
+                out.update({k.replace("val_", "val_any_frame_"): v for k, v in validate(val_any).items()})
+            return out
         raw.eval()
         tot, n, correct = 0.0, 0, 0
-        order = np.argsort([len(e[0]) for e in val_examples])
+        order = np.argsort([len(e[0]) for e in examples])
         for s in range(0, len(order), t["batch_size"]):
-            ids, labels = pad_batch([val_examples[i] for i in order[s:s + t["batch_size"]]], vocab.pad_id)
+            ids, labels = pad_batch([examples[i] for i in order[s:s + t["batch_size"]]], vocab.pad_id)
             ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
             with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])):
                 hidden = raw.base_model(input_ids=ids).last_hidden_state[:, :-1]
@@ -310,17 +353,33 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
 
     def finished() -> bool:
         return step >= t["max_steps"] or time_progress() >= 1.0
+
+    def example(i, text_index, from_other_frame, variant, drop_text):
+        """Training pair of clip i: its text `text_index` (or the content-free text), from its own first pose (or
+        the stand pose), or from another clip's frame through precomputed transition `variant`."""
+        text = train_split.texts[i][text_index]
+        if from_other_frame:
+            return enc.example(text, train_starts.pose[i, variant], train_starts.tokens[i][variant][:max_len], n_pos,
+                               drop_text=bool(drop_text))
+        return enc.example(text, pose_for(train_split, i), train_split.tokens[i][:max_len], n_pos,
+                           drop_text=bool(drop_text))
+
     bar = tqdm(total=t["max_steps"], initial=step, desc="train-lm", disable=not progress or not accelerator.is_main_process)
     model.train()
     while not finished():
         rng = np.random.default_rng([t["seed"], epoch])  # the epoch's order and text picks, same on resume
         text_pick = [int(rng.integers(len(train_split.texts[i]))) for i in range(n_train)]
         batches = length_batches(train_lengths, t["batch_size"], rng)
+        # any-frame starts and text dropout draw from their own stream (the one above stays as it always was)
+        xrng = np.random.default_rng([t["seed"], epoch, 104729])
+        drop = xrng.random(n_train) < float(t["cond_drop"])
+        use_start = xrng.random(n_train) < float(t["any_frame_rate"]) if any_frame else np.zeros(n_train, bool)
+        start_pick = xrng.integers(int(t["any_frame_variants"]), size=n_train)
+        picks = list(zip(text_pick, use_start, start_pick, drop))
         while batch_in_epoch < len(batches) and not finished():
             idx = batches[batch_in_epoch]
             batch_in_epoch += 1
-            ex = [enc.example(train_split.texts[i][text_pick[i]], pose_for(train_split, i),
-                              train_split.tokens[i][:max_len], n_pos) for i in idx]
+            ex = [example(i, *picks[i]) for i in idx]
             ids, labels = pad_batch(ex, vocab.pad_id)
             ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
             lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
@@ -356,7 +415,9 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
                         f.write(json.dumps({"step": step, "val": metrics}) + "\n")
                     history.append({"step": step, **metrics})
                     bar.write(f"step {step} (epoch {metrics['epoch']:.2f}): val loss {metrics['val_loss']:.4f}, "
-                              f"token acc {100 * metrics['val_token_acc']:.1f}%")
+                              f"token acc {100 * metrics['val_token_acc']:.1f}%"
+                              + (f", any-frame starts {metrics['val_any_frame_loss']:.4f}"
+                                 if "val_any_frame_loss" in metrics else ""))
                     if metrics["val_loss"] < best_val:
                         best_val, best_metrics = metrics["val_loss"], dict(metrics)
                         save(best, metrics, with_state=False)

@@ -105,11 +105,30 @@ def test_compositions_are_continuous():
     solver = Solver()
     clip = make_clip(5, 0, solver, categories=["wave_right", "squat"])
     assert clip.category == "wave_right+squat"
-    assert any(w in t for t in clip.texts for w in ("then", "after that", ","))
+    from motiongen.lm.prompt import split_command
+
+    assert all(len(split_command(t)) == 2 for t in clip.texts), clip.texts  # every text splits back into its parts
     seam = clip.starts[1]
     assert 0 < seam < len(clip.keypoints) - 1
     step = np.linalg.norm(np.diff(clip.keypoints[seam - 2:seam + 3], axis=0), axis=-1).max()
     assert step < 0.01  # both parts are at rest at the seam: no jump (m per frame at 20 fps)
+
+
+def test_motions_do_not_depend_on_the_texts(monkeypatch):
+    """Texts are drawn after a clip's motion from its own stream: other templates give other texts and the same
+    motion, byte for byte (so widening the texts leaves every corpus motion as it was)."""
+    from motiongen.data import corpus, texts
+
+    solver = Solver()
+    before = corpus.make_clips(3, [0, 1, 2, 7], solver)
+    other = {c: tuple([["{subj} does it"]] * 2 + [["do it {reps}", "again"]] * 2) for c in texts.T}
+    monkeypatch.setattr(texts, "T", other)
+    monkeypatch.setattr(corpus, "describe", texts.describe)
+    after = corpus.make_clips(3, [0, 1, 2, 7], solver)
+    for a, b in zip(before, after):
+        assert a.texts != b.texts
+        for name in ("keypoints", "joint_pos", "root_pos", "root_quat"):
+            assert getattr(a, name).tobytes() == getattr(b, name).tobytes()
 
 
 def test_bad_inputs(tmp_path):

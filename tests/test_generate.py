@@ -182,3 +182,57 @@ def test_select_sampling_picks_best_on_val_and_writes_it(tiny, tiny_corpus, tmp_
     assert written["top_k"] in (None, 3) and written["guidance"] in (1.0, 2.0)
     # the copy was changed, the shared fixture folder was not
     assert "generation_selected_by" not in json.loads((tiny[1] / "motiongen.json").read_text())
+
+
+# ---------------------------------------------------------------------------------------- pretrained text encoder
+@pytest.fixture(scope="module")
+def tiny_minilm(tiny, tiny_corpus, tmp_path_factory):
+    from motiongen.lm.testing import train_tiny
+
+    return train_tiny(tmp_path_factory.mktemp("gen_minilm"), tiny_corpus, lm_steps=8, text_encoder="minilm",
+                      vq_dir=tiny[0], cond_drop=0.2)
+
+
+def test_minilm_cli_follows_what_was_understood(tiny_minilm, tmp_path, capsys):
+    """With the pretrained encoder an unseen word is no <|unk|>: the note names the words the LM never saw in
+    training (and characters MiniLM cannot read), and the motion is generated from the whole text."""
+    out = tmp_path / "m.npz"
+    assert main(["generate", "amble forward, then salute \U0001F600", "--model", str(tiny_minilm[1]),
+                 "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "not in the training texts" in err and "amble" in err and "salute" in err
+    assert "cannot read" in err and "\U0001F600" in err and "<|unk|>" not in err
+    assert list(np.load(out)["texts"]) == ["amble forward", "salute \U0001F600"]
+    assert main(["generate", "squat", "--model", str(tiny_minilm[1]), "--out", str(out)]) == 0
+    assert "note" not in capsys.readouterr().err
+    assert main(["generate", "\U0001F600 \U0001F642", "--model", str(tiny_minilm[1]), "--out", str(out)]) == 2
+    assert "none of the prompt's words" in capsys.readouterr().err
+
+
+def test_minilm_guidance_uses_the_empty_text(tiny_minilm):
+    from motiongen.generate import MotionGenerator
+
+    gen = MotionGenerator.from_pretrained(tiny_minilm[1])
+    v = gen.vocab
+    pose = gen._pose_codes(gen._stand()[None])[0]
+    assert gen.encoder.uncond_prompt_ids(pose) == [v.pose_id] + [v.token_id(p, int(c)) for p, c in enumerate(pose)] \
+        + [v.motion_id]
+    a = gen.sample_codes(["wave your right hand"], seed=1, guidance=2.0, top_k=5)
+    b = gen.sample_codes(["wave your right hand"], seed=1, guidance=2.0, top_k=5)
+    assert np.array_equal(a[0], b[0])
+    g0 = gen.sample_codes(["wave your right hand", "bow"], greedy=True, guidance=0.0)
+    assert np.array_equal(g0[0], g0[1])  # guidance 0: the content-free prompt alone, the same for every text
+
+
+def test_paraphrase_check_runs(tiny_minilm, tiny_corpus, tmp_path):
+    import json
+
+    from eval.paraphrase_check import main as check
+
+    out = tmp_path / "p.json"
+    res = check(["--model", str(tiny_minilm[1]), "--corpus", str(tiny_corpus), "--cache-dir", str(tmp_path / "c"),
+                 "--split", "train", "--max-clips", "12", "--threads", "1", "--out", str(out)])
+    assert res["clips"] == 12 and 0.0 <= res["paraphrase_category_match"] <= 1.0
+    assert 0.0 <= res["judge_ceiling_on_real_vq_motions"] <= 1.0 and res["corpus_text_category_match"] is not None
+    assert json.loads(out.read_text())["held_out_templates"]["walk_forward"] == "an individual ambles onward"
+    assert res["words_the_model_cannot_read"] == []

@@ -155,6 +155,28 @@ def test_parse_completion_rejects(vocab):
     ("the robot boxes, punching with the left fist", ["the robot boxes, punching with the left fist"]),
     ("with the left arm, point up, then squat", ["with the left arm, point up", "squat"]),
     ("squat", ["squat"]),
+    # "and", lists, "finally", a leading "first"
+    ("wave and squat", ["wave", "squat"]),
+    ("wave, squat and jump", ["wave", "squat", "jump"]),
+    ("wave, squat, and then jump", ["wave", "squat", "jump"]),
+    ("first wave, then squat, finally bow", ["wave", "squat", "bow"]),
+    ("kick with your left leg, after that, jump forward and finally sit down",
+     ["kick with your left leg", "jump forward", "sit down"]),
+    ("walk forward followed by a turn to the left", ["walk forward", "a turn to the left"]),
+    ("amble forward and salute", ["amble forward", "salute"]),
+    # one step: a verb pair the corpus uses for one motion, how a step ends, sides and directions
+    ("raise your right hand and wave", ["raise your right hand and wave"]),
+    ("bend your knees and squat, then jump", ["bend your knees and squat", "jump"]),
+    ("squat and stand back up, then jump", ["squat and stand back up", "jump"]),
+    ("lift your arm and lower it", ["lift your arm and lower it"]),
+    ("hop up and down twice and then bow", ["hop up and down twice", "bow"]),
+    ("turn left and right", ["turn left and right"]),
+    ("hand up, the right one", ["hand up, the right one"]),
+    ("to the left, turn", ["to the left, turn"]),
+    # simultaneous phrasings stay one step
+    ("clap while walking", ["clap while walking"]),
+    ("walk and wave at the same time", ["walk and wave at the same time"]),
+    ("while walking, clap, then bow", ["while walking, clap", "bow"]),
 ])
 def test_split_command(command, steps):
     assert split_command(command) == steps
@@ -332,3 +354,242 @@ def test_sampler_guidance(tok, vocab, tiny_model):
     # guidance 0 samples from the unconditional prompt alone
     g0 = s.sample(prompts, 6, greedy=True, uncond_prompts=uncond, guidance=0.0)
     assert all(np.array_equal(a, b) for a, b in zip(g0, s.sample(uncond, 6, greedy=True)))
+
+
+# ---------------------------------------------------------------------------------------- pretrained text encoder
+@pytest.fixture(scope="module")
+def mtok():
+    from motiongen.lm.vocab import minilm_tokenizer
+
+    return minilm_tokenizer(code_num=K)
+
+
+@pytest.fixture(scope="module")
+def mvocab(mtok):
+    return MotionVocab.from_tokenizer(mtok)
+
+
+@pytest.fixture(scope="module")
+def mini_model(mtok, mvocab):
+    torch.manual_seed(0)
+    m = build_model({"n_layer": 2, "n_embd": 32, "n_head": 4, "n_positions": 128, "dropout": 0.0,
+                     "text_encoder": "minilm"}, mtok, mvocab)
+    return m.eval()
+
+
+def test_minilm_tokenizer_layout_and_ids(mtok, mvocab, tmp_path):
+    """Markers, then motion tokens, then MiniLM's WordPiece vocabulary shifted by text_offset: the text ids minus
+    the offset are exactly the MiniLM tokenizer's (without [CLS]/[SEP]); markers cannot be injected."""
+    from transformers import AutoTokenizer
+
+    from motiongen.lm.textlm import minilm_path
+
+    assert mvocab.motion_offset == 5 and mvocab.text_offset == 5 + 5 * K and mvocab.code_num == K
+    ref = AutoTokenizer.from_pretrained(str(minilm_path()))
+    for text in TEXTS + ["A person ambles forward, then salutes!", "héllo wörld 0.5 m"]:
+        ids = mtok(text, add_special_tokens=False)["input_ids"]
+        assert [i - mvocab.text_offset for i in ids] == ref(text, add_special_tokens=False)["input_ids"]
+    prompt = build_prompt("wave then squat", [1, 2, 3, 4, 5]) + " " + completion_string(np.array([[1, 2, 3, 4, 5]]))
+    ids = mtok(prompt)["input_ids"]  # TRL tokenises with the default add_special_tokens=True: no extra tokens
+    assert ids == mtok(prompt, add_special_tokens=False)["input_ids"] and mtok.decode(ids) == prompt
+    assert ids[3:10] == [mvocab.pose_id] + [mvocab.token_id(p, p + 1) for p in range(5)] + [mvocab.motion_id]
+    assert all(i >= mvocab.text_offset for i in ids[:3])
+    assert all(i >= mvocab.text_offset for i in mtok("[CLS] <pose> hi", add_special_tokens=False)["input_ids"])
+    enc = PromptEncoder(mtok, mvocab)
+    assert enc.prompt_ids("squat down slowly", [3, 0, 15, 2, 9]) == \
+        mtok(build_prompt("squat down slowly", [3, 0, 15, 2, 9]), add_special_tokens=False)["input_ids"]
+    assert enc.uncond_prompt_ids([1, 2, 3, 4, 5]) == enc.prompt_ids("", [1, 2, 3, 4, 5]) == ids[3:10]
+    mtok.save_pretrained(str(tmp_path))
+    again = AutoTokenizer.from_pretrained(str(tmp_path))
+    assert again(prompt)["input_ids"] == ids and MotionVocab.from_tokenizer(again) == mvocab
+    # word-level tokenizers have no text range
+    assert MotionVocab.from_tokenizer(train_text_tokenizer(TEXTS, code_num=K)).text_offset is None
+
+
+def test_minilm_unknown_words(mtok):
+    assert unknown_words(mtok, "amble forward gracefully, then moonwalk") == []  # any word is spelt in pieces
+    assert unknown_words(mtok, "wave \U0001F600 now") == ["\U0001F600"]
+    from motiongen.lm.vocab import unseen_words
+
+    assert unseen_words(mtok, "Amble forward, then wave", {"forward", "then", "wave"}) == ["amble"]
+
+
+def test_minilm_conditioning_reads_the_frozen_encoder(mtok, mvocab, mini_model):
+    """Text positions carry a projection of MiniLM's token states, the <|pose|> marker a projection of its
+    sentence embedding (the one sentence-transformers computes); the encoder is not part of the model."""
+    from motiongen.lm.textlm import MotionLMForCausalLM, text_encoder
+
+    assert isinstance(mini_model, MotionLMForCausalLM)
+    assert mini_model.lm_head.weight is mini_model.transformer.wte.weight
+    assert mini_model.get_output_embeddings().weight.shape[0] == mvocab.text_offset  # text is read, not predicted
+    assert not any("encoder" in n or n.startswith("st.") for n in mini_model.state_dict())
+    assert sum(p.numel() for p in mini_model.parameters()) < 500_000  # MiniLM's 22 M are not in it
+    enc = PromptEncoder(mtok, mvocab)
+    p = enc.prompt_ids("wave your right hand", [1, 2, 3, 4, 5])
+    wte = mini_model.transformer.wte
+    with torch.no_grad():
+        emb = wte(torch.tensor([p]))[0]
+        n = len(p) - 7
+        states, sent = text_encoder().encode_ids([tuple(i - mvocab.text_offset for i in p[:n])])[0]
+        assert torch.allclose(emb[:n], wte.text_proj(wte.text_norm(states)), atol=1e-6)
+        assert torch.allclose(emb[n], wte.weight[mvocab.pose_id] + wte.sent_proj(sent * wte.sent_scale), atol=1e-6)
+        assert torch.equal(emb[n + 1:], wte.weight[p[n + 1:]])
+    ref = text_encoder().st.encode(["wave your right hand"], convert_to_tensor=True)[0]
+    assert torch.allclose(sent, ref, atol=1e-5)
+    # the text changes the prediction; the content-free prompt is the pose slot alone
+    with torch.no_grad():
+        a = mini_model(torch.tensor([enc.prompt_ids("squat", [1, 2, 3, 4, 5])])).logits[0, -1]
+        b = mini_model(torch.tensor([enc.prompt_ids("jump forward", [1, 2, 3, 4, 5])])).logits[0, -1]
+    assert not torch.allclose(a, b)
+
+
+def test_minilm_fast_sampler_matches_hf_forward_and_generate(mtok, mvocab, mini_model):
+    """The KV-cache loop computes HF's logits, and its greedy samples equal HF `generate` with the motion
+    grammar (what TRL samples with), for prompts of different lengths."""
+    from transformers import LogitsProcessorList
+
+    from motiongen.lm.grammar import MotionGrammarLogitsProcessor
+
+    s = MotionSampler(mini_model, mvocab)
+    assert s.fast is not None and s.fast.embed_module is not None
+    enc = PromptEncoder(mtok, mvocab)
+    p = enc.prompt_ids("squat down slowly", [1, 2, 3, 4, 5])
+    codes = s.sample([p], max_steps=6, min_steps=6, seed=3)[0]
+    seq = torch.tensor([p + completion_ids(codes, mvocab, end=False)])
+    with torch.no_grad():
+        ref = mini_model(seq).logits[0]
+        cache = s.fast.new_cache(1, seq.shape[1], torch.float32)
+        h = [s.fast.forward(seq[:, :len(p)], torch.arange(len(p))[None], cache, 0, None)[:, -1]]
+        for j in range(len(p), seq.shape[1]):
+            h.append(s.fast.forward(seq[:, j:j + 1], torch.tensor([[j]]), cache, j, None)[:, -1])
+        fast = torch.cat(h) @ mini_model.lm_head.weight.T
+    assert torch.allclose(fast, ref[len(p) - 1:], atol=1e-4)
+    prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS[:4]]
+    ours = s.sample(prompts, 6, greedy=True)
+    for prompt, c in zip(prompts, ours):
+        out = mini_model.generate(input_ids=torch.tensor([prompt]), attention_mask=torch.ones(1, len(prompt), dtype=torch.long),
+                                  do_sample=False, max_new_tokens=31, pad_token_id=mvocab.pad_id, eos_token_id=mvocab.end_id,
+                                  logits_processor=LogitsProcessorList([MotionGrammarLogitsProcessor(mvocab, max_steps=6)]))
+        hf, status = parse_completion(out[0, len(prompt):], mvocab, max_steps=6)
+        assert np.array_equal(hf, c), status
+
+
+def test_minilm_sampler_guidance_dropping_and_cache(mtok, mvocab, mini_model):
+    from motiongen.lm.textlm import text_encoder
+
+    fast = MotionSampler(mini_model, mvocab)
+    slow = MotionSampler(mini_model, mvocab)
+    slow.fast = None
+    enc = PromptEncoder(mtok, mvocab)
+    prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS[:4]] * 3
+    uncond = [enc.uncond_prompt_ids([0, 1, 2, 3, 4])] * len(prompts)
+    for kw in ({}, {"uncond_prompts": uncond, "guidance": 2.0, "top_k": 20}):
+        a = fast.sample(prompts, 12, temperature=1.5, seed=4, **kw)
+        b = slow.sample(prompts, 12, temperature=1.5, seed=4, **kw)
+        assert len({len(c) for c in a}) >= 3  # rows finish at different steps: the fast path drops them
+        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    g0 = fast.sample(prompts[:3], 6, greedy=True, uncond_prompts=uncond[:3], guidance=0.0)
+    assert all(np.array_equal(x, y) for x, y in zip(g0, fast.sample(uncond[:3], 6, greedy=True)))
+    # a text is encoded once: sampling it again does not run MiniLM
+    enc_ = text_encoder()
+    fast.sample([enc.prompt_ids("a brand new text for the cache", [0, 1, 2, 3, 4])], 3, seed=0)
+    calls = enc_.calls
+    fast.sample([enc.prompt_ids("a brand new text for the cache", [0, 1, 2, 3, 4])], 3, seed=1)
+    assert enc_.calls == calls
+
+
+def test_minilm_checkpoint_round_trip(mtok, mvocab, mini_model, tmp_path):
+    """save_pretrained / AutoModelForCausalLM.from_pretrained (what TRL does) give the same model; the checkpoint
+    names the encoder package and its weights' checksum, and a different encoder is refused."""
+    import json
+
+    from safetensors import safe_open
+    from transformers import AutoModelForCausalLM
+
+    from motiongen.lm.checkpoint import load_lm, save_lm
+    from motiongen.lm.textlm import MINILM_PACKAGE, minilm_sha256
+
+    save_lm(tmp_path / "m", mini_model, mtok, {"vocab": mvocab.to_dict(), "max_steps": 10})
+    cfg = json.loads((tmp_path / "m" / "config.json").read_text())
+    assert cfg["model_type"] == "motiongen_gpt2" and cfg["conditioning"] == "minilm"
+    assert cfg["conditioning_package"] == MINILM_PACKAGE and cfg["conditioning_sha256"] == minilm_sha256()
+    with safe_open(str(tmp_path / "m" / "model.safetensors"), "pt") as f:
+        assert all(k.startswith(("transformer.", "lm_head.")) and ".encoder." not in k for k in f.keys())
+    again = AutoModelForCausalLM.from_pretrained(str(tmp_path / "m")).eval()
+    seq = torch.tensor([PromptEncoder(mtok, mvocab).prompt_ids("bow politely", [1, 1, 1, 1, 1])])
+    with torch.no_grad():
+        assert torch.equal(again(seq).logits, mini_model(seq).logits)
+    model, tok, vocab, _ = load_lm(tmp_path / "m")
+    assert vocab == mvocab and type(model).__name__ == "MotionLMForCausalLM"
+    cfg["conditioning_sha256"] = "0" * 64
+    (tmp_path / "m" / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(MotionGenError, match="installed package"):
+        load_lm(tmp_path / "m")
+
+
+def test_old_configs_keep_the_word_path_and_new_ones_use_minilm():
+    from motiongen.train_lm import load_config
+
+    for name in ("lm", "lm_base_continue", "lm_pose", "lm_tiny"):
+        cfg = load_config(f"configs/{name}.yaml")
+        assert cfg["model"]["text_encoder"] == "words"
+        assert cfg["train"]["start_pose"] == "first_frame" and cfg["train"]["cond_drop"] == 0.0
+    base, pose = load_config("configs/lm2.yaml"), load_config("configs/lm2_pose.yaml")
+    assert base["model"]["text_encoder"] == pose["model"]["text_encoder"] == "minilm"
+    assert not base["train"]["pose_conditioning"] and base["train"]["export_dir"] == pose["model"]["init_from"]
+    assert pose["train"]["pose_conditioning"] and pose["train"]["start_pose"] == "any_frame"
+
+
+def test_train_minilm_base_then_any_frame_pose_sft(tiny_corpus, tmp_path):
+    """The second round on a tiny model: a minilm base (with text dropout), then pose-aware SFT from it with
+    start poses from anywhere in clips; both load and generate; MiniLM's weights are not in the checkpoints."""
+    from motiongen.generate import MotionGenerator
+    from motiongen.lm.testing import train_tiny
+
+    vq_dir, base = train_tiny(tmp_path / "base", tiny_corpus, lm_steps=6, text_encoder="minilm", cond_drop=0.2)
+    meta = json.loads((base / "motiongen.json").read_text())
+    assert meta["text_encoder"] == "minilm" and "squat" in meta["train_words"] and meta["vocab"]["text_offset"]
+    assert (base / "model.safetensors").stat().st_size < 1_000_000
+    _, pose = train_tiny(tmp_path / "pose", tiny_corpus, lm_steps=4, text_encoder="minilm", vq_dir=vq_dir,
+                         pose_conditioning=True, start_pose="any_frame", any_frame_rate=0.5, init_from=base)
+    log = [json.loads(x) for x in (tmp_path / "pose" / "lm_run" / "log.jsonl").read_text().splitlines()]
+    assert any("val_any_frame_loss" in r.get("val", {}) for r in log)
+    assert json.loads((pose / "motiongen.json").read_text())["train_start_pose"] == "any_frame"
+    for folder in (base, pose):
+        gen = MotionGenerator.from_pretrained(folder)
+        motions = gen.generate_batch(["amble forward", "squat"], max_steps=3, guidance=2.0)
+        assert [m.shape[1:] for m in motions] == [(15, 3), (15, 3)]
+        assert gen.unseen_words("amble forward") == ["amble"]
+    with pytest.raises(MotionGenError, match="pose_conditioning"):
+        train_tiny(tmp_path / "bad", tiny_corpus, lm_steps=1, vq_dir=vq_dir, start_pose="any_frame")
+
+
+def test_any_frame_start_transitions(tiny_corpus, tmp_path):
+    """A start pose from the middle of another clip: the transition starts exactly at that pose (placed at the
+    clip's start position and heading), keeps the G1's bone lengths, keeps the soles on the floor and ends at the
+    clip's first frame; the cached pairs are deterministic."""
+    from motiongen.data.schema import load_corpus
+    from motiongen.lm.start_poses import blend, transition_set
+    from motiongen.robot import g1_kinematics
+    from motiongen.skeleton import segment_lengths
+
+    kin = g1_kinematics()
+    ds = load_corpus(tiny_corpus)["train"]
+    squat = next(i for i, c in enumerate(ds["category"]) if c in ("squat", "lunge", "bow", "pick_up"))
+    src, dst = ds[squat], ds[(squat + 1) % len(ds)]
+    f = len(src["keypoints"]) // 2
+    frame = lambda r, k: (np.asarray(r["joint_pos"][k]), np.asarray(r["root_pos"][k]), np.asarray(r["root_quat"][k]))  # noqa: E731
+    tr, n = blend(kin, frame(src, f), frame(dst, 0))
+    assert n % 4 == 0 and 8 <= n <= 24 and tr.shape == (n, 15, 3)
+    s_kp, d_kp = np.asarray(src["keypoints"][f]), np.asarray(dst["keypoints"][0])
+    rel = lambda k: k[:, 1:] - k[:, :1]  # noqa: E731
+    assert np.allclose(np.linalg.norm(rel(tr[:1]), axis=-1), np.linalg.norm(rel(s_kp[None]), axis=-1), atol=1e-4)
+    assert np.allclose(tr[0, 0, :2], d_kp[0, :2], atol=1e-5)
+    assert np.allclose(segment_lengths(tr), segment_lengths(d_kp[None]), atol=1e-3)
+    assert np.linalg.norm(tr[-1] - d_kp, axis=-1).max() < 0.06
+    assert abs(float(tr[..., 2].min())) < 0.02
+    a = transition_set(tiny_corpus, "checkpoints/vqvae", tmp_path / "c", "train", 6, 2, progress=False)
+    b = transition_set(tiny_corpus, "checkpoints/vqvae", tmp_path / "c", "train", 6, 2, progress=False)
+    assert a.pose.shape == (6, 2, 5) and len(a.tokens[0]) == 2
+    assert all(np.array_equal(x, y) for tx, ty in zip(a.tokens, b.tokens) for x, y in zip(tx, ty))
+    assert (a.source[..., 0] != np.arange(6)[:, None]).all()  # another clip

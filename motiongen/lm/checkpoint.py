@@ -99,6 +99,7 @@ def load_lm(path, dtype=None):
     import torch
     from transformers import AutoModelForCausalLM
 
+    from motiongen.lm import textlm  # registers the text-conditioned model type
     from motiongen.lm.vocab import MotionVocab, load_tokenizer
 
     quiet_transformers()
@@ -111,9 +112,19 @@ def load_lm(path, dtype=None):
         model = AutoModelForCausalLM.from_pretrained(str(path), dtype=dtype or torch.float32, use_safetensors=True)
     except Exception as exc:
         raise MotionGenError(f"{path}: cannot load the LM ({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
-    if model.get_input_embeddings().num_embeddings < len(tok):
+    # a text-conditioned model embeds markers and motion tokens; its text ids (>= text_offset) go to MiniLM
+    conditioned = textlm.is_text_conditioned(model)
+    if conditioned != (vocab.text_offset is not None):
+        raise MotionGenError(f"{path}: the tokenizer's text tokens do not match the model's text conditioning")
+    n_tok = vocab.text_offset if conditioned else len(tok)
+    if model.get_input_embeddings().num_embeddings < n_tok:
         raise MotionGenError(f"{path}: model has {model.get_input_embeddings().num_embeddings} embeddings but the "
-                             f"tokenizer has {len(tok)} tokens")
+                             f"tokenizer has {n_tok} {'marker and motion ' if conditioned else ''}tokens")
+    if conditioned:
+        if model.config.text_offset != vocab.text_offset:
+            raise MotionGenError(f"{path}: model reads text from id {model.config.text_offset}, the tokenizer "
+                                 f"writes it from {vocab.text_offset}")
+        model.check_text_encoder()
     saved = meta.get("vocab")
     if saved and MotionVocab(**saved) != vocab:
         raise MotionGenError(f"{path}: tokenizer does not match the vocabulary recorded in {META_FILE}")

@@ -121,15 +121,30 @@ class PromptEncoder:
             self._text_cache[t] = ids
         return ids
 
-    def prompt_ids(self, text: str, pose_codes) -> list[int]:
+    def pose_slot_ids(self, pose_codes) -> list[int]:
         v = self.vocab
         pose = (v.motion_offset + np.arange(NUM_PARTS) * v.code_num + np.asarray(pose_codes).reshape(-1)).tolist()
-        return self.text_ids(text) + [v.pose_id] + pose + [v.motion_id]
+        return [v.pose_id] + pose + [v.motion_id]
 
-    def example(self, text: str, pose_codes, codes, max_positions: int | None = None) -> tuple[list[int], list[int]]:
+    def content_free_ids(self) -> list[int]:
+        """The text part of the content-free prompt (classifier-free guidance, text dropout in training): `<|unk|>`
+        for a word-level vocabulary; no text at all for a `minilm` one (its pose marker then carries MiniLM's
+        embedding of the empty text, see motiongen.lm.textlm)."""
+        return [] if self.vocab.text_offset is not None else [self.vocab.unk_id]
+
+    def prompt_ids(self, text: str, pose_codes) -> list[int]:
+        return self.text_ids(text) + self.pose_slot_ids(pose_codes)
+
+    def uncond_prompt_ids(self, pose_codes) -> list[int]:
+        """The same pose slot under the content-free text."""
+        return self.content_free_ids() + self.pose_slot_ids(pose_codes)
+
+    def example(self, text: str, pose_codes, codes, max_positions: int | None = None,
+                drop_text: bool = False) -> tuple[list[int], list[int]]:
         """(input ids, labels): labels are -100 on the prompt (only the motion tokens and the end marker are
-        learnt, eq. 3). With max_positions, whole steps are cut from the end so the example fits the model."""
-        p = self.prompt_ids(text, pose_codes)
+        learnt, eq. 3). With max_positions, whole steps are cut from the end so the example fits the model.
+        drop_text: the content-free text instead of `text` (classifier-free guidance training)."""
+        p = self.uncond_prompt_ids(pose_codes) if drop_text else self.prompt_ids(text, pose_codes)
         if max_positions is not None:
             codes = codes[:max(1, (max_positions - len(p) - 1) // NUM_PARTS)]
         c = completion_ids(codes, self.vocab)

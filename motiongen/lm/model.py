@@ -1,4 +1,8 @@
-"""The text-to-motion LM (a plain GPT-2 from `transformers`) and a lean, constrained sampling loop.
+"""The text-to-motion LM (a GPT-2 from `transformers`) and a lean, constrained sampling loop.
+
+Two kinds of text conditioning (`model.text_encoder`): `words`, a plain `GPT2LMHeadModel` over a word-level text
+vocabulary trained on the corpus (the first-round checkpoints), and `minilm`, the same GPT-2 whose input
+embedding reads the text through the frozen pretrained MiniLM (motiongen.lm.textlm.MotionLMForCausalLM).
 
 Training uses the ordinary `GPT2LMHeadModel` forward. Generation does not use HF `generate` (its per-token
 overhead is several times the model's compute at this size): `MotionSampler` runs GPT-2's blocks directly
@@ -24,6 +28,7 @@ DEFAULT_MODEL = {
     "n_positions": 320,
     "dropout": 0.1,
     "init_from": None,  # a local HF causal-LM folder to start from instead of a fresh GPT-2
+    "text_encoder": "words",  # words | minilm (see motiongen.lm.vocab and motiongen.lm.textlm)
 }
 
 
@@ -31,20 +36,47 @@ def build_model(model_cfg: dict, tokenizer, vocab: MotionVocab):
     """A fresh GPT-2 sized by `model_cfg`, or the local checkpoint `init_from` with embeddings resized."""
     from transformers import AutoModelForCausalLM, GPT2Config, GPT2LMHeadModel
 
+    from motiongen.lm import textlm
+
     cfg = {**DEFAULT_MODEL, **model_cfg}
+    minilm = cfg["text_encoder"] == "minilm"
+    if cfg["text_encoder"] not in textlm.TEXT_ENCODERS:
+        from motiongen.errors import MotionGenError
+
+        raise MotionGenError(f"model.text_encoder must be one of {', '.join(textlm.TEXT_ENCODERS)}, "
+                             f"got {cfg['text_encoder']!r}")
+    if minilm != (vocab.text_offset is not None):
+        from motiongen.errors import MotionGenError
+
+        raise MotionGenError(f"model.text_encoder {cfg['text_encoder']!r} does not match the tokenizer's text tokens "
+                             f"({'minilm' if vocab.text_offset is not None else 'words'})")
     if cfg["init_from"]:
         model = AutoModelForCausalLM.from_pretrained(cfg["init_from"], dtype=torch.float32, use_safetensors=True)
-        if model.get_input_embeddings().num_embeddings != len(tokenizer):
-            model.resize_token_embeddings(len(tokenizer), mean_resizing=False)
+        if textlm.is_text_conditioned(model) != minilm:
+            from motiongen.errors import MotionGenError
+
+            raise MotionGenError(f"{cfg['init_from']}: its text conditioning differs from model.text_encoder "
+                                 f"{cfg['text_encoder']!r}")
+        n_emb = vocab.text_offset if minilm else len(tokenizer)
+        if model.get_input_embeddings().num_embeddings != n_emb:
+            model.resize_token_embeddings(n_emb, mean_resizing=False)
         model.config.pad_token_id, model.config.eos_token_id = vocab.pad_id, vocab.end_id
         return model
-    config = GPT2Config(
-        vocab_size=len(tokenizer), n_positions=cfg["n_positions"], n_embd=cfg["n_embd"], n_layer=cfg["n_layer"],
+    common = dict(
+        n_positions=cfg["n_positions"], n_embd=cfg["n_embd"], n_layer=cfg["n_layer"],
         n_head=cfg["n_head"], resid_pdrop=cfg["dropout"], embd_pdrop=cfg["dropout"], attn_pdrop=cfg["dropout"],
         bos_token_id=vocab.motion_id, eos_token_id=vocab.end_id, pad_token_id=vocab.pad_id,
         tie_word_embeddings=True,
     )
-    model = GPT2LMHeadModel(config)
+    if minilm:
+        # the output head covers markers and motion tokens only; text ids (>= text_offset) are read, not predicted
+        config = textlm.MotionLMConfig(vocab_size=vocab.text_offset, text_offset=vocab.text_offset,
+                                       text_vocab_size=len(tokenizer) - vocab.text_offset,
+                                       conditioning_sha256=textlm.minilm_sha256(), pose_token_id=vocab.pose_id,
+                                       **common)
+        model = textlm.MotionLMForCausalLM(config)
+    else:
+        model = GPT2LMHeadModel(GPT2Config(vocab_size=len(tokenizer), **common))
     model.generation_config.pad_token_id = vocab.pad_id
     model.generation_config.eos_token_id = vocab.end_id
     return model
@@ -67,12 +99,17 @@ class _FastGPT2:
     """GPT-2 inference with a preallocated KV cache, reading the weights of a GPT2LMHeadModel."""
 
     def __init__(self, model):
+        from motiongen.lm.textlm import MODEL_TYPE, TextConditionedEmbedding
+
         c = model.config
-        if c.model_type != "gpt2" or c.activation_function not in ("gelu_new", "gelu_pytorch_tanh") \
+        if c.model_type not in ("gpt2", MODEL_TYPE) or c.activation_function not in ("gelu_new", "gelu_pytorch_tanh") \
                 or not c.scale_attn_weights or c.scale_attn_by_inverse_layer_idx or c.add_cross_attention:
             raise ValueError("not a plain GPT-2")
         t = model.transformer
         self.wte, self.wpe, self.ln_f, self.blocks = t.wte.weight, t.wpe.weight, t.ln_f, list(t.h)
+        # a text-conditioned model embeds prompts through its module (text positions read the frozen encoder,
+        # cached per text); the tokens sampled afterwards are motion tokens, looked up in `wte` directly
+        self.embed_module = t.wte if isinstance(t.wte, TextConditionedEmbedding) else None
         self.head = model.lm_head.weight
         # plain tensors per layer: attribute lookups through nn.Module cost more than the tiny matmuls
         self.layers = [(b.ln_1.weight, b.ln_1.bias, b.attn.c_attn.weight, b.attn.c_attn.bias, b.attn.c_proj.weight,
@@ -91,7 +128,7 @@ class _FastGPT2:
         Returns the final-layer-norm hidden states (B, T, d)."""
         B, T = ids.shape
         d, H = self.d, self.H
-        x = self.wte[ids] + self.wpe[pos_ids]
+        x = (self.wte[ids] if self.embed_module is None else self.embed_module(ids)) + self.wpe[pos_ids]
         end = start + T
         for i, (ln1_w, ln1_b, attn_w, attn_b, aproj_w, aproj_b, ln2_w, ln2_b, fc_w, fc_b, mproj_w,
                 mproj_b) in enumerate(self.layers):

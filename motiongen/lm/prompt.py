@@ -168,56 +168,20 @@ def parse_completion(completion, vocab: MotionVocab | None = None, max_steps: in
 
 
 # ---------------------------------------------------------------------------------------- command splitting
-# Connector words always start a new step; a bare comma or ";" does too unless a fragment is only a modifier.
-_CONNECTOR_RE = re.compile(r"\s*(?:[,;]\s*|\.\s+|\s)(?:and then|then|after that)\b[\s,]*|\.\s+")
-_COMMA_RE = re.compile(r"\s*[;,]\s*")
-# A fragment made only of these words continues the previous step ("raise your arm, then down").
-_CONTINUATIONS = {"down", "back", "back down", "up", "again", "and down", "lower it", "lower it again",
-                  "down again", "back up"}
-_SIDE_WORDS = {"left", "right", "both"}
-_LONE_MODIFIERS = {"left", "right", "alternating", "standing", "slowly", "quickly"}
-
-
-def _is_modifier(fragment: str) -> bool:
-    """A comma fragment that qualifies the previous one instead of naming a new step: "left hand" (a side word
-    and at most one more word), "alternating", "punching with the left fist" / "lifting the right foot" (an
-    -ing word followed by with/the/a/one/both)."""
-    words = fragment.split()
-    if len(words) == 1:
-        return words[0] in _LONE_MODIFIERS
-    if words[0] in _SIDE_WORDS and len(words) <= 2:
-        return True
-    return words[0].endswith("ing") and words[1] in {"with", "the", "a", "one", "both", "their", "slowly", "quickly", "on", "in"}
-
-
 def split_command(command: str) -> list[str]:
-    """Split a multi-step command into steps at "then", "and then", "after that" (with or without a comma),
-    sentence ends, commas and ";". A comma fragment that only qualifies its neighbour stays with it: one that
-    qualifies the previous one joins it ("waving, left hand"; "boxes, punching with the left fist"), one that
-    starts with "with" joins the next ("with the left arm, point up"), and a fragment that only says how a
-    step ends joins its step ("arms up, then down"). See `_is_modifier` for what counts as a qualifier."""
-    text = normalize_text(command)
-    steps: list[str] = []
-    for k, chunk in enumerate(_CONNECTOR_RE.split(text)):
-        frags = [f.strip(" .") for f in _COMMA_RE.split(chunk.strip(" .,;")) if f.strip(" .")]
-        if steps and k > 0 and frags and frags[0] in _CONTINUATIONS:
-            steps[-1] = f"{steps[-1]}, then {frags.pop(0)}"
-        merged: list[str] = []
-        carry = ""
-        for f in frags:
-            if carry:
-                f, carry = f"{carry}, {f}", ""
-            elif f.startswith("with ") and f != frags[-1]:
-                carry = f
-                continue
-            if merged and _is_modifier(f):
-                merged[-1] = f"{merged[-1]}, {f}"
-            else:
-                merged.append(f)
-        if carry:
-            merged.append(carry)
-        steps.extend(merged)
-    return steps
+    """Split a multi-step command into steps, as people write sequences: at "then", "and then", "after that",
+    "afterwards", "finally", "lastly", "followed by" (with or without a comma), sentence ends and ";"; at commas
+    ("wave, squat, bow"); at "and" ("wave and squat", "wave, squat and bow", "wave, squat, and bow"). A leading
+    "first" is dropped. What stays one step: a fragment that only qualifies its neighbour ("waving, left hand";
+    "boxes, punching with the left fist"; "with the left arm, point up"), a piece that only says how a step ends
+    ("arms up, then down"; "squat and stand back up"; "raise your arm and lower it"), "X and Y" where the corpus
+    templates use that verb pair for one motion ("raise your hand and wave"), and simultaneous phrasings ("clap
+    while walking", "walk and wave at the same time"): the corpus has no simultaneous compositions, so such a step
+    is generated from its whole text. The full rule is in `motiongen.data.texts` (shared with the corpus, whose
+    composition texts are written only with connectors this function splits back into their parts)."""
+    from motiongen.data.texts import split_steps
+
+    return split_steps(command)
 
 
 __all__ = ["build_prompt", "check_text", "completion_string", "completion_ids", "parse_completion", "pose_string",

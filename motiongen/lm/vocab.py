@@ -1,8 +1,13 @@
 """The LM's vocabulary: text words + one token per (body part, VQ code) + a few markers.
 
 Tokens
-- text: a word-level `tokenizers` model trained on the corpus texts (lowercased; digits split one by one;
-  punctuation split off). A word that is not in the vocabulary becomes `<|unk|>`; `unknown_words` reports it.
+- text, one of two kinds (the model config's `text_encoder`):
+  - `words`: a word-level `tokenizers` model trained on the corpus texts (lowercased; digits split one by one;
+    punctuation split off). A word that is not in the vocabulary becomes `<|unk|>`; `unknown_words` reports it.
+    The checkpoints of the first round (lm-base, lm-pose-sft, lm-r0) use it.
+  - `minilm`: the WordPiece vocabulary of the frozen all-MiniLM-L6-v2 text encoder, its ids shifted to start at
+    `text_offset`, after the motion tokens (`minilm_tokenizer`; the model reads them, see motiongen.lm.textlm).
+    Any word is spelt in pieces; only characters outside MiniLM's vocabulary become its `[UNK]`.
 - motion: `<to_17>`, `<ll_137>`, ... one per (part, code), added as *ordinary* (non-special) tokens so
   `decode(..., skip_special_tokens=True)` keeps them. Their ids are contiguous, in PART order then code order:
   id = motion_offset + part * code_num + code.
@@ -58,6 +63,7 @@ class MotionVocab:
     motion_id: int  # start of motion
     end_id: int  # end of motion (= eos)
     vocab_size: int
+    text_offset: int | None = None  # first text id of a `minilm` tokenizer (None: word-level text tokens)
 
     @property
     def n_motion(self) -> int:
@@ -95,7 +101,13 @@ class MotionVocab:
             for c in (0, code_num - 1):
                 if t2i(motion_token(p, c)) != offset + p * code_num + c:
                     raise MotionGenError("tokenizer's motion token ids are not contiguous in part/code order")
-        return cls(code_num, offset, ids[PAD], ids[UNK], ids[POSE], ids[MOTION], ids[END_MOTION], size)
+        text_offset = t2i(WORDPIECE_PAD)
+        if text_offset in (None, ids[UNK]) or text_offset != offset + NUM_PARTS * code_num:
+            text_offset = None
+        return cls(code_num, offset, ids[PAD], ids[UNK], ids[POSE], ids[MOTION], ids[END_MOTION], size, text_offset)
+
+
+WORDPIECE_PAD = "[PAD]"  # piece 0 of the MiniLM vocabulary: the first id of a `minilm` tokenizer's text range
 
 
 def _pre_tokenizer():
@@ -147,6 +159,35 @@ def wrap_tokenizer(tk, code_num: int):
     return fast
 
 
+def minilm_tokenizer(code_num: int):
+    """Markers (ids 0..4), motion tokens (5 .. 5 + 5 code_num - 1), then the frozen MiniLM's WordPiece
+    vocabulary shifted to start right after them, with MiniLM's own normaliser and pre-tokeniser, so the text ids
+    minus `text_offset` are exactly what MiniLM's tokenizer gives (without [CLS]/[SEP]; tested). Wrapped as a
+    PreTrainedTokenizerFast like the word-level one."""
+    from tokenizers import Tokenizer, models
+
+    from motiongen.lm.textlm import minilm_path
+
+    src = Tokenizer.from_file(str(minilm_path() / "tokenizer.json"))
+    pieces = src.get_vocab(with_added_tokens=True)
+    if sorted(pieces.values()) != list(range(len(pieces))) or pieces.get(WORDPIECE_PAD) != 0:
+        raise MotionGenError("the MiniLM tokenizer's vocabulary is not a contiguous id range starting at [PAD]")
+    vocab = {m: i for i, m in enumerate(MARKERS)}
+    for p in range(NUM_PARTS):
+        for c in range(code_num):
+            vocab[motion_token(p, c)] = len(vocab)
+    offset = len(vocab)
+    vocab.update({piece: offset + i for piece, i in pieces.items()})
+    wp = src.model
+    tk = Tokenizer(models.WordPiece(vocab=vocab, unk_token=wp.unk_token, max_input_chars_per_word=wp.max_input_chars_per_word,
+                                    continuing_subword_prefix=wp.continuing_subword_prefix))
+    tk.normalizer, tk.pre_tokenizer, tk.decoder = src.normalizer, src.pre_tokenizer, src.decoder
+    tok = wrap_tokenizer(tk, code_num)
+    if MotionVocab.from_tokenizer(tok).text_offset != offset:
+        raise MotionGenError("minilm tokenizer: unexpected id layout")
+    return tok
+
+
 def extend_pretrained_tokenizer(tok, code_num: int):
     """A pretrained HF tokenizer (any local checkpoint) + our markers and motion tokens (ids appended at the
     end, contiguous). The caller resizes the model's embeddings to len(tok)."""
@@ -184,9 +225,13 @@ def text_words(tok, text: str) -> list[str]:
 
 
 def unknown_words(tok, text: str) -> list[str]:
-    """Words of `text` that the vocabulary does not hold (they would become <|unk|>), in order, unique."""
+    """Words of `text` that the vocabulary does not hold (they would become <|unk|>, or MiniLM's [UNK] for a
+    `minilm` tokenizer: characters outside its vocabulary), in order, unique."""
     unk_id = tok.convert_tokens_to_ids(UNK)
     words = text_words(tok, normalize_text(text))
+    if MotionVocab.from_tokenizer(tok).text_offset is not None:
+        wp_unk = tok.backend_tokenizer.model.unk_token
+        return list(dict.fromkeys(w for w in words if wp_unk in tok.tokenize(w)))
     if type(tok.backend_tokenizer.model).__name__ != "WordLevel":
         # sub-word tokenizers spell any word; a word is unknown only if it maps to the unk id
         return [w for i, w in enumerate(words) if unk_id in tok(w, add_special_tokens=False)["input_ids"]
@@ -197,3 +242,10 @@ def unknown_words(tok, text: str) -> list[str]:
         if vocab.get(w, unk_id) == unk_id and w not in out:
             out.append(w)
     return out
+
+
+def unseen_words(tok, text: str, seen) -> list[str]:
+    """Words of `text` (as the tokenizer's pre-tokeniser splits them) that are not in `seen` (e.g. the words of
+    the training texts, motiongen.json "train_words"), in order, unique; punctuation and digits are ignored."""
+    seen = set(seen)
+    return list(dict.fromkeys(w for w in text_words(tok, normalize_text(text)) if w.isalpha() and w not in seen))

@@ -1,0 +1,120 @@
+"""Held-out paraphrase test: does the LM follow commands written with words its training texts never use?
+
+    python -m eval.paraphrase_check --model checkpoints/lm-base [--split test] [--out result.json]
+
+Texts: `motiongen.data.texts.HELD_OUT`, one paraphrase template per category, kept out of every training text
+(no content word of it occurs in the training templates: tests/test_texts.py), e.g. "an individual ambles onward"
+for walk_forward, "signal goodbye with your right palm" for wave_right. Every single-category clip of the split
+gives one text: its category's paraphrase (a {side} slot, where the category does not fix the side, drawn with
+the seed). One motion per text from the stand pose (one step, no splitting), sampled with the checkpoint's
+defaults unless overridden.
+
+Judge: the 1-NN classifier of eval/lm_category_check.py (VQ-decoded single-category train motions); a motion
+matches if the judge gives the clip's category. Reported against the judge's own ceiling (its accuracy on the
+VQ-decoded real motions of the same clips) and, with the same seeds, against the clips' own corpus texts (the
+first one of each clip), so the paraphrase gap is visible. Prints one JSON object.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def paraphrase_texts(categories: list[str], seed: int) -> list[str]:
+    """The held-out paraphrase of each category, its side (where free) drawn from `seed`."""
+    from motiongen.data.texts import held_out_texts
+
+    rng = np.random.default_rng([seed, 31])
+    return [held_out_texts(c, rng) for c in categories]
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m eval.paraphrase_check", description=__doc__.split("\n")[0])
+    p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
+    p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
+    p.add_argument("--corpus", default="data/corpus")
+    p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
+    p.add_argument("--split", default="test")
+    p.add_argument("--max-clips", type=int, default=0, help="at most this many single-category clips (0 = all)")
+    p.add_argument("--split-clips", type=int, default=0, help="use only the first N clips of the split (0 = all)")
+    p.add_argument("--no-corpus-texts", action="store_true", help="skip the comparison with the clips' corpus texts")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--temperature", type=float, help="default: the checkpoint's (motiongen.json)")
+    p.add_argument("--top-k", type=int, help="default: the checkpoint's; 0 = none")
+    p.add_argument("--guidance", type=float, help="default: the checkpoint's; 1 = none")
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--out", help="also write the JSON here")
+    args = p.parse_args(argv)
+    if args.out:
+        from motiongen.io import check_output_path
+
+        check_output_path(args.out, what="result")
+
+    import torch
+    from tqdm.auto import tqdm
+
+    from eval.lm_category_check import _load
+    from motiongen.data.texts import HELD_OUT
+
+    torch.set_num_threads(args.threads)
+    t0 = time.time()
+    gen, _, split, judge = _load(args.model, args.vqvae, args.corpus, args.cache_dir, args.split)
+    n = args.split_clips or len(split)
+    clips = [i for i in range(min(n, len(split))) if "+" not in split.categories[i] and split.categories[i] in HELD_OUT]
+    if args.max_clips:
+        clips = clips[:args.max_clips]
+    labels = [split.categories[i] for i in clips]
+    texts = paraphrase_texts(labels, args.seed)
+    ceiling = judge.predict(gen.vq.decode_batch([split.tokens[i] for i in clips]))
+    ceiling_acc = float(np.mean([a == b for a, b in zip(ceiling, labels)]))
+    kw = dict(temperature=args.temperature, top_k=args.top_k, guidance=args.guidance)
+    used = gen.sampling_defaults()
+    used.update({k: v for k, v in kw.items() if v is not None})
+
+    def run(batch_texts, desc):
+        preds = []
+        for s in tqdm(range(0, len(batch_texts), args.batch_size), desc=desc, leave=False):
+            preds += judge.predict(gen.generate_batch(batch_texts[s:s + args.batch_size], seed=args.seed + s, **kw))
+        return np.array([a == b for a, b in zip(preds, labels)]), preds
+
+    t_gen = time.time()
+    hits, preds = run(texts, "paraphrases")
+    corpus_hits = None
+    if not args.no_corpus_texts:
+        corpus_hits, _ = run([split.texts[i][0] for i in clips], "corpus texts")
+    per_cat: dict[str, list[bool]] = {}
+    for h, lab in zip(hits, labels):
+        per_cat.setdefault(lab, []).append(bool(h))
+    confusions: dict[str, int] = {}
+    for a, b in zip(preds, labels):
+        if a != b:
+            confusions[f"{b}->{a}"] = confusions.get(f"{b}->{a}", 0) + 1
+    unknown = sorted({w for t in texts for w in gen.unknown_words(t)})
+    result = {
+        "model": str(args.model), "split": args.split, "clips": len(clips),
+        "paraphrase_category_match": float(hits.mean()) if len(hits) else 0.0,
+        "judge_ceiling_on_real_vq_motions": ceiling_acc,
+        "match_over_ceiling": float(hits.mean() / ceiling_acc) if ceiling_acc and len(hits) else 0.0,
+        "corpus_text_category_match": None if corpus_hits is None else float(corpus_hits.mean()),
+        "per_category": {k: round(float(np.mean(v)), 3) for k, v in sorted(per_cat.items())},
+        "top_confusions": dict(sorted(confusions.items(), key=lambda kv: -kv[1])[:10]),
+        "held_out_templates": HELD_OUT,
+        "words_the_model_cannot_read": unknown,
+        "sampling": {**used, "seed": args.seed},
+        "judge": "1-NN over VQ-decoded single-category train motions (eval/lm_category_check.py)",
+        "generation_s": round(time.time() - t_gen, 1), "total_s": round(time.time() - t0, 1),
+    }
+    from motiongen.io import print_json
+
+    print_json(result, args.out)
+    return result
+
+
+if __name__ == "__main__":
+    main()
