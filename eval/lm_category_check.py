@@ -55,8 +55,12 @@ class NearestNeighbour:
 
     def predict(self, motions) -> list[str]:
         q = (np.stack([descriptor(m) for m in motions]) - self.mean) / self.std
-        d = ((q[:, None, :] - self.x[None]) ** 2).sum(-1)
-        return [str(x) for x in self.labels[d.argmin(1)]]
+        # |q - x|^2 = |q|^2 - 2 q.x + |x|^2, in query chunks: the full (Q, N, D) difference of a whole test split
+        # needs tens of GB. The argmin is the same as over the explicit differences.
+        xx = (self.x ** 2).sum(1)
+        best = np.concatenate([((q[i:i + 256] ** 2).sum(1)[:, None] - 2 * q[i:i + 256] @ self.x.T + xx).argmin(1)
+                               for i in range(0, len(q), 256)]) if len(q) else np.zeros(0, np.int64)
+        return [str(x) for x in self.labels[best]]
 
 
 @functools.lru_cache(maxsize=1)
@@ -77,32 +81,42 @@ def _load(model, vqvae, corpus, cache_dir, split):
     return gen, train, data[split], judge
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m eval.lm_category_check", description=__doc__.split("\n")[0])
+def add_check_arguments(p) -> None:
+    """The options every generate-then-judge check shares (this script and eval.paraphrase_check)."""
     p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
     p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
     p.add_argument("--corpus", default="data/corpus")
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
     p.add_argument("--split", default="test")
-    p.add_argument("--texts-per-clip", type=int, default=0, help="0 = all texts of every clip")
-    p.add_argument("--max-clips", type=int, default=0, help="at most this many single-category clips (0 = all)")
-    p.add_argument("--split-clips", type=int, default=0,
-                   help="use only the first N clips of the split (0 = all; 640 = the test split before it grew)")
-    p.add_argument("--compositions", type=int, default=150, help="composition texts to check (0 = none)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--temperature", type=float, help="default: the checkpoint's (motiongen.json)")
     p.add_argument("--top-k", type=int, help="default: the checkpoint's; 0 = none")
     p.add_argument("--guidance", type=float, help="default: the checkpoint's; 1 = none")
-    p.add_argument("--plain", action="store_true", help="plain sampling: temperature 1, no top-k, no guidance")
-    p.add_argument("--greedy", action="store_true")
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", help="also write the JSON here")
+
+
+def parse_check_arguments(p, argv):
     args = p.parse_args(argv)
     if args.out:
         from motiongen.io import check_output_path
 
         check_output_path(args.out, what="result")  # fails now, not after the work
+    return args
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m eval.lm_category_check", description=__doc__.split("\n")[0])
+    add_check_arguments(p)
+    p.add_argument("--texts-per-clip", type=int, default=0, help="0 = all texts of every clip")
+    p.add_argument("--max-clips", type=int, default=0, help="at most this many single-category clips (0 = all)")
+    p.add_argument("--split-clips", type=int, default=0,
+                   help="use only the first N clips of the split (0 = all; 640 = the test split before it grew)")
+    p.add_argument("--compositions", type=int, default=150, help="composition texts to check (0 = none)")
+    p.add_argument("--plain", action="store_true", help="plain sampling: temperature 1, no top-k, no guidance")
+    p.add_argument("--greedy", action="store_true")
+    args = parse_check_arguments(p, argv)
 
     import torch
     from tqdm.auto import tqdm

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from eval.lm_category_check import add_check_arguments, parse_check_arguments
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -35,26 +37,11 @@ def paraphrase_texts(categories: list[str], seed: int) -> list[str]:
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.paraphrase_check", description=__doc__.split("\n")[0])
-    p.add_argument("--model", default=str(ROOT / "checkpoints" / "lm-base"))
-    p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
-    p.add_argument("--corpus", default="data/corpus")
-    p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
-    p.add_argument("--split", default="test")
+    add_check_arguments(p)
     p.add_argument("--max-clips", type=int, default=0, help="at most this many single-category clips (0 = all)")
     p.add_argument("--split-clips", type=int, default=0, help="use only the first N clips of the split (0 = all)")
     p.add_argument("--no-corpus-texts", action="store_true", help="skip the comparison with the clips' corpus texts")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--temperature", type=float, help="default: the checkpoint's (motiongen.json)")
-    p.add_argument("--top-k", type=int, help="default: the checkpoint's; 0 = none")
-    p.add_argument("--guidance", type=float, help="default: the checkpoint's; 1 = none")
-    p.add_argument("--batch-size", type=int, default=64)
-    p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--out", help="also write the JSON here")
-    args = p.parse_args(argv)
-    if args.out:
-        from motiongen.io import check_output_path
-
-        check_output_path(args.out, what="result")
+    args = parse_check_arguments(p, argv)
 
     import torch
     from tqdm.auto import tqdm
@@ -117,4 +104,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.paraphrase_check")
