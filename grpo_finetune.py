@@ -695,6 +695,17 @@ def main(argv=None) -> int:
     except MotionGenError as exc:
         print(f"grpo_finetune: error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        _close_process_group()
+
+
+def _close_process_group():
+    """Tear the gloo group down before the interpreter exits: a rank leaving with the group alive aborts in C++
+    ("terminate called without an active exception") when its worker threads are destroyed unjoined."""
+    import torch.distributed as dist
+
+    if dist.is_available() and dist.is_initialized():
+        dist.destroy_process_group()
 
 
 def _run(cfg: dict, out: Path, args) -> int:
@@ -724,6 +735,7 @@ def _run(cfg: dict, out: Path, args) -> int:
         else:
             trainer.train(resume_from_checkpoint=str(resume) if resume is not None else None)
         if not trainer.accelerator.is_main_process:
+            trainer.accelerator.wait_for_everyone()  # stay in the group until rank 0 has written the outputs
             return 0
         manifest = {
             "command": command, "config": cfg, "seed": trainer.args.seed, "git_commit": git_commit(),
@@ -734,6 +746,7 @@ def _run(cfg: dict, out: Path, args) -> int:
         }
         save_final(trainer, tok, model_dir, out / "final", manifest)
         print(f"final model written to {out / 'final'}")
+        trainer.accelerator.wait_for_everyone()
     rows = read_jsonl(out / "log.jsonl")
     surge = detect_surge(rows)
     keys = ["reward", "rewards/smooth/mean", "rewards/skeleton/mean", "rewards/consistency/mean", "rewards/sft/mean",

@@ -43,7 +43,8 @@ env:
     strength: [0.8, 1.2]
     push_interval_s: [3.0, 8.0]
     push_velocity: 0.5
-  sampling: {alpha: 1.0, eps: 0.1, eta: 0.99}
+  # clips by failure frequency (SMILE), and within a clip the start by falls per 1 s bin (BeyondMimic)
+  sampling: {alpha: 1.0, eps: 0.1, eta: 0.99, bin_s: 1.0, bin_eps: 0.1, bin_lambda: 0.8}
 ppo:
   num_steps_per_env: 24
   save_interval: 25        # ~every minute

@@ -131,6 +131,40 @@ def test_failure_frequency_sampling_moves_weights(env):
     env.rho[:] = 0
 
 
+def test_time_bin_sampling_starts_episodes_before_the_falls(tiny_cfg):
+    """A fall in bin b of clip 0 makes starts in bins b and b-1 more likely, and a start always lands in its bin;
+    a run saved before the bins existed resumes with their statistics at zero."""
+    import copy
+
+    from tracker.train import build_env
+
+    cfg = copy.deepcopy(tiny_cfg)
+    cfg["env"]["sampling"]["bin_s"] = 0.2
+    env = build_env(cfg, num_envs=8, randomize=False)
+    try:
+        c, nb = 0, int(env.bin_count[0])
+        assert env.bin_steps == 10 and nb >= 3 and env.rho_bin.shape == (env.bin_count.sum(),)
+        assert np.allclose(env.start_bin_weights(c), 1 / nb)
+        b = nb - 1
+        env._round_tries[c] = 2
+        env._round_bin_fail[env.bin_start[c] + b] = 1  # one of two episodes fell in the last bin
+        env.end_round()
+        w = env.start_bin_weights(c)
+        assert np.isclose(w.sum(), 1) and w.argmax() == b and w[b - 1] > w[0]
+        assert np.isclose(env.rho_bin[env.bin_start[c] + b], 0.5) and env.rho_bin[env.bin_start[1]:].max() == 0
+        starts = env._sample_starts(np.zeros(2000, dtype=np.int64))
+        hi = env.motions.length[c] - 10
+        assert starts.min() >= 0 and starts.max() < hi
+        share = np.mean(starts // env.bin_steps == min(b, (hi - 1) // env.bin_steps))
+        assert share > 1.5 / nb  # the fallen-in bin (or the last one a start may use) is preferred
+        arrays, meta = env.get_run_state()
+        env.rho_bin[:] = 1.0
+        env.set_run_state({k: v for k, v in arrays.items() if k not in ("rho_bin", "_round_bin_fail")}, meta)
+        assert env.rho_bin.max() == 0
+    finally:
+        env.close()
+
+
 def test_ik_round_trip(tiny_corpus):
     from motiongen.data.schema import load_corpus
     from tracker.motion_lib import clips_from_split

@@ -64,6 +64,12 @@ class SamplingConfig:
     alpha: float = option(1.0, "SMILE: failure-frequency exponent of the clip sampling")
     eps: float = option(0.1, "SMILE: floor of every clip's weight")
     eta: float = option(0.99, "SMILE: decay of the failure statistics")
+    # Within a clip, where an episode starts (BeyondMimic's adaptive sampling): clips are cut into bins of bin_s
+    # seconds; a bin's weight is its decayed fall rate plus bin_eps, and a fall also credits the bin before it
+    # (x bin_lambda), because what makes the robot fall starts before the fall. 0 = uniform random start.
+    bin_s: float = option(0.0, "time-bin length (s) of failure-based start sampling; 0 turns it off")
+    bin_eps: float = option(0.1, "floor of every time bin's weight")
+    bin_lambda: float = option(0.8, "share of a bin's falls credited to the bin before it")
 
 
 @dataclass
@@ -208,6 +214,13 @@ class TrackingEnv:
         self.rho = np.zeros(motions.num_clips)
         self._round_fail = np.zeros(motions.num_clips)
         self._round_tries = np.zeros(motions.num_clips)
+        # Failure-based start sampling over time bins within each clip (flat over all clips).
+        self.bin_steps = int(round(float(c["sampling"]["bin_s"]) / self.ctrl_dt))
+        nb = (np.maximum(motions.length - 1, 1) + max(self.bin_steps, 1) - 1) // max(self.bin_steps, 1)
+        self.bin_count = nb if self.bin_steps > 0 else np.ones(motions.num_clips, dtype=np.int64)
+        self.bin_start = np.concatenate([[0], np.cumsum(self.bin_count)[:-1]]).astype(np.int64)
+        self.rho_bin = np.zeros(int(self.bin_count.sum()))
+        self._round_bin_fail = np.zeros_like(self.rho_bin)
         self.fixed_clips: np.ndarray | None = None  # evaluation: env i plays clip fixed_clips[i] from frame 0
         self.auto_reset = True
         self.term_names = list(c["reward"]["weights"])
@@ -258,8 +271,33 @@ class TrackingEnv:
         tried = self._round_tries > 0
         delta = np.where(tried, self._round_fail / np.maximum(self._round_tries, 1), 0.0)
         self.rho = self.cfg["sampling"]["eta"] * self.rho + delta
+        # a bin's statistic: the share of its clip's episodes of this round that fell in it
+        per_clip_tries = np.repeat(np.maximum(self._round_tries, 1), self.bin_count)
+        self.rho_bin = self.cfg["sampling"]["eta"] * self.rho_bin + self._round_bin_fail / per_clip_tries
         self._round_fail[:] = 0
         self._round_tries[:] = 0
+        self._round_bin_fail[:] = 0
+
+    def start_bin_weights(self, clip: int) -> np.ndarray:
+        """Probabilities of the time bins of `clip` as episode starts (sum 1)."""
+        s = self.cfg["sampling"]
+        r = self.rho_bin[self.bin_start[clip]:self.bin_start[clip] + self.bin_count[clip]]
+        credited = r + s["bin_lambda"] * np.append(r[1:], 0.0)
+        w = credited + s["bin_eps"]
+        return w / w.sum()
+
+    def _sample_starts(self, clips: np.ndarray) -> np.ndarray:
+        """Start steps of new episodes on `clips`: uniform over the clip, or failure-weighted over its time bins."""
+        ml = self.motions
+        hi = np.maximum(ml.length[clips] - 10, 1)  # keep at least a few steps of reference ahead of the start
+        u = self.rng.random(len(clips))
+        if self.bin_steps <= 0:
+            return (u * hi).astype(np.int64)
+        starts = np.empty(len(clips), dtype=np.int64)
+        for j, c in enumerate(clips):
+            b = self.rng.choice(self.bin_count[c], p=self.start_bin_weights(c))
+            starts[j] = min(int((b + u[j]) * self.bin_steps), int(hi[j]) - 1)
+        return np.maximum(starts, 0)
 
     # ------------------------------------------------------------------------------------------------- reset
     def reset(self):
@@ -277,9 +315,7 @@ class TrackingEnv:
         else:
             self.clip[ids] = self.rng.choice(ml.num_clips, size=n, p=self.sampling_weights())
             if self.cfg["random_start"]:
-                # Keep at least a few steps of reference ahead of the start.
-                hi = np.maximum(ml.length[self.clip[ids]] - 10, 1)
-                self.t0[ids] = (self.rng.random(n) * hi).astype(np.int64)
+                self.t0[ids] = self._sample_starts(self.clip[ids])
             else:
                 self.t0[ids] = 0
         idx = ml.index(self.clip[ids], self.t0[ids])
@@ -323,7 +359,10 @@ class TrackingEnv:
     # Everything that decides how the run goes on from here (the physics state and the episode bookkeeping), so
     # that a training resumed from a checkpoint continues exactly as if it had never stopped.
     _RUN_STATE = ("state", "sensordata", "foot_force", "clip", "t0", "episode_length_buf", "action", "last_action",
-                  "q_target", "model_idx", "next_push", "rho", "_round_fail", "_round_tries")
+                  "q_target", "model_idx", "next_push", "rho", "_round_fail", "_round_tries", "rho_bin",
+                  "_round_bin_fail")
+    # Added after runs were saved without them: such a run resumes with these statistics at zero.
+    _RUN_STATE_ADDED = ("rho_bin", "_round_bin_fail")
 
     def get_run_state(self) -> tuple[dict, dict]:
         """-> (arrays for safetensors, JSON-able state: the random generator)."""
@@ -333,6 +372,9 @@ class TrackingEnv:
     def set_run_state(self, arrays: dict, meta: dict) -> None:
         for k in self._RUN_STATE:
             cur = getattr(self, k)
+            if k not in arrays and k in self._RUN_STATE_ADDED:
+                cur[...] = 0
+                continue
             if k not in arrays or arrays[k].shape != cur.shape:
                 raise MotionGenError(f"run state: {k} is missing or has shape "
                                      f"{getattr(arrays.get(k), 'shape', None)}, expected {cur.shape} "
@@ -415,6 +457,10 @@ class TrackingEnv:
         if len(ended):
             np.add.at(self._round_tries, self.clip[ended], 1)
             np.add.at(self._round_fail, self.clip[ended], terminated[ended].astype(np.float64))
+            if self.bin_steps > 0:
+                fail = ended[terminated[ended]]
+                b = np.minimum(step_now[fail] // self.bin_steps, self.bin_count[self.clip[fail]] - 1)
+                np.add.at(self._round_bin_fail, self.bin_start[self.clip[fail]] + b, 1.0)
             if self.auto_reset:
                 self._reset_envs(ended)
         return self.observations(), total, done, info
