@@ -9,7 +9,7 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("motiongen", "tokenizer_vqvae", "rewards", "tracker", "eval")
 BASE = {"motiongen", "motiongen.errors", "motiongen.io", "motiongen.skeleton", "motiongen.robot",
         "motiongen.profiles", "motiongen.geometry", "motiongen.training", "motiongen.data.schema"}
-APPS = {"motiongen.cli", "motiongen.generate", "motiongen.simulate", "grpo_finetune"}
+APPS = {"motiongen.cli", "motiongen.generate", "motiongen.simulate", "motiongen.references", "grpo_finetune"}
 
 
 def _modules() -> dict[str, Path]:

@@ -426,3 +426,34 @@ def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_c
     other = load_config(None, {**tiny_cfg, "iterations": 2, "ppo": {"actor": {"hidden_dims": [16, 16]}}})
     with pytest.raises(MotionGenError, match="ckpt_000000: checkpoint was trained with a different model config"):
         train(other, tmp_path / "run")
+
+
+def test_references_are_ik_retargeted_and_extend_a_saved_run(tiny_cfg, tiny_corpus, tmp_path):
+    """`motiongen references`: a corpus of the same schema whose joints come from mink IK of the keypoints (the
+    `ik` source keeps the keypoints, so only the joint columns differ); extra_corpora appends its clips to the
+    training library, and a run saved on the smaller library resumes on the larger one."""
+    from motiongen.cli import main
+    from motiongen.data.schema import load_corpus
+    from tracker.train import build_motions, train
+
+    out = tmp_path / "refs"
+    assert main(["references", "--corpus", str(tiny_corpus), "--out", str(out), "--sources", "ik",
+                 "--max-train", "2", "--max-val", "1", "--max-test", "1", "--workers", "1"]) == 0
+    src, refs = load_corpus(tiny_corpus), load_corpus(out)
+    assert [len(refs[s]) for s in ("train", "val", "test")] == [2, 1, 1]
+    row = refs["train"][0]
+    orig = src["train"][[r["id"] for r in src["train"]].index(row["id"].removesuffix("#ik"))]
+    assert row["id"].endswith("#ik") and row["category"] == orig["category"]
+    np.testing.assert_array_equal(np.asarray(row["keypoints"]), np.asarray(orig["keypoints"]))
+    jp, jp0 = np.asarray(row["joint_pos"]), np.asarray(orig["joint_pos"])
+    assert jp.shape == jp0.shape and not np.allclose(jp, jp0, atol=1e-3)  # IK fills the free joints its own way
+    assert json.loads((out / "MANIFEST.json").read_text())["summary"]["train"]["ik"]["mean_retarget_error_m"] < 0.01
+    assert main(["references", "--corpus", str(tiny_corpus), "--out", str(out)]) == 2  # never overwrites
+    assert main(["references", "--corpus", str(tiny_corpus), "--out", str(tmp_path / "x"), "--sources", "foo"]) == 2
+
+    base = build_motions(tiny_cfg)
+    grown = build_motions({**tiny_cfg, "extra_corpora": [str(out)]})
+    assert grown.num_clips == base.num_clips + 2 and grown.ids[:base.num_clips] == base.ids
+    train({**tiny_cfg, "iterations": 2}, tmp_path / "run")
+    train({**tiny_cfg, "iterations": 3, "extra_corpora": [str(out)]}, tmp_path / "run")  # resumes, 1 more iteration
+    assert [json.loads(line)["iteration"] for line in (tmp_path / "run" / "progress.jsonl").read_text().splitlines()][-1] == 2

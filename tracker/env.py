@@ -363,6 +363,7 @@ class TrackingEnv:
                   "_round_bin_fail")
     # Added after runs were saved without them: such a run resumes with these statistics at zero.
     _RUN_STATE_ADDED = ("rho_bin", "_round_bin_fail")
+    _PER_CLIP = ("rho", "_round_fail", "_round_tries", "rho_bin", "_round_bin_fail")  # indexed by clip (or its bins)
 
     def get_run_state(self) -> tuple[dict, dict]:
         """-> (arrays for safetensors, JSON-able state: the random generator)."""
@@ -374,6 +375,12 @@ class TrackingEnv:
             cur = getattr(self, k)
             if k not in arrays and k in self._RUN_STATE_ADDED:
                 cur[...] = 0
+                continue
+            if k in self._PER_CLIP and k in arrays and 0 < len(arrays[k]) < len(cur) and arrays[k].ndim == 1:
+                # the library grew by appended clips (e.g. extra_corpora added to a run): the saved statistics
+                # cover the clips it had, the new ones start at zero
+                cur[...] = 0
+                cur[:len(arrays[k])] = arrays[k]
                 continue
             if k not in arrays or arrays[k].shape != cur.shape:
                 raise MotionGenError(f"run state: {k} is missing or has shape "

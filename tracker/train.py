@@ -57,6 +57,8 @@ class TrackerConfig:
     seed: int = option(0, "environment, sampling and torch seed")
     corpus: str | None = option("data/corpus", "corpus folder (motiongen data build)")
     split: str = option("train", "corpus split the policy trains on")
+    extra_corpora: list = option([], "more corpus folders whose `split` clips are added to the training clips "
+                                     "(e.g. data/references from `motiongen references`: IK-retargeted references)")
     max_clips: int | None = option(None, "limit the clips (smoke runs)")
     run_dir: str = option("runs/tracker", "run folder: checkpoints/, progress.jsonl, TensorBoard logs")
     iterations: int = option(20000, "total PPO iterations")
@@ -109,6 +111,9 @@ def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = N
     dd = load_corpus(cfg["corpus"])
     clips = clips_from_split(dd[split or cfg["split"]], max_clips=max_clips if split else cfg.get("max_clips"),
                              seed=cfg["seed"])
+    if split is None:  # the training clips: the extra corpora come after the main one (their order is the run's)
+        for extra in cfg.get("extra_corpora") or []:
+            clips += clips_from_split(load_corpus(extra)[cfg["split"]], max_clips=cfg.get("max_clips"), seed=cfg["seed"])
     kin = G1Kinematics(build_sim_spec(cfg["env"]["sim_dt"]).compile())
     return MotionLibrary.from_clips(clips, 1.0 / cfg["env"]["ctrl_dt"], kin)
 

@@ -1,0 +1,530 @@
+#!/usr/bin/env python
+"""Deploy table (issue 15): commands executed one after another in physics, base against pose-aware SFT and R0.
+
+    python -m eval.deploy_table [--pairs 200] [--sequences 50] [--seed 0] [--out eval/results/deploy]
+    python -m eval.deploy_table --models base=checkpoints/lm-base r0=checkpoints/lm-r0 --pairs 20 --sequences 5
+
+Sequences: `--pairs` random pairs and `--sequences` random seven-command sequences of commands drawn from the
+test split's texts (single-category clips, texts that are one step; distinct clips within a sequence; seeded by
+`--seed`), the same sequences and the same per-sequence seeds for every model. Each sequence is run by
+`motiongen.simulate.simulate_command`, exactly as `motiongen generate "A then B" --simulate --seed S` runs it:
+the robot starts standing, each next command is generated with the robot's *simulated* pose in its pose slot,
+retargeted, tracked by the policy from the state the robot is in; a fall ends the sequence (it counts as fallen).
+Rows: each `--models` entry tracked by the policy (`--policy`), plus "replay": the R0 model's motions executed by
+PD replay of the reference joints, no policy (the same closed loop, so after the first command its motions are
+generated from the replay robot's poses).
+
+Measures per row, each with a 95% interval:
+- fall rate over whole pairs, and over whole seven-command sequences (Wilson score interval);
+- fall rate at transitions: falls within 1 s (motiongen.simulate.TRANSITION_WINDOW_S) after a command other than
+  the first starts, over the transitions reached, pairs and sequences pooled (Wilson);
+- transition error (mm): first-four-frame error of each new motion to the robot's simulated pose
+  (rewards.consistency_error_mm, as simulate reports it), mean over the transitions reached;
+- tracking error (m): each executed command's mean keypoint error to its reference (up to the fall, if any), mean
+  over the executed commands. Both means: percentile bootstrap over sequences (2000 resamples, seeded), since the
+  commands of one sequence are not independent.
+
+Writes `deploy.md`, `deploy.csv`, `deploy.json` (the command, seeds, checkpoints, git commit and every sequence's
+per-step record) and `deploy.png` (bars with the intervals) to `--out`. `--example-video PATH` renders one pair
+where the base row falls and R0 does not (PATH: base; PATH with `-r0` before the suffix: R0), after the tables
+are written. `--workers N` runs sequences in N processes (same records as one process: every sequence is seeded
+on its own).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from motiongen.errors import MotionGenError
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_MODELS = {"base": "checkpoints/lm-base", "pose-sft": "checkpoints/lm-pose-sft", "r0": "checkpoints/lm-r0"}
+SEQUENCE_LENGTH = 7
+Z95 = 1.959963984540054
+BOOTSTRAP_RESAMPLES = 2000
+REPLAY_ROW = "replay"
+
+# key, header, unit digits, whether the value is a rate (printed in %)
+MEASURES = [
+    ("fall_pairs", "fall rate, pairs", 1, True),
+    ("fall_sequences", f"fall rate, {SEQUENCE_LENGTH}-command sequences", 1, True),
+    ("fall_transitions", "fall rate at transitions (≤ 1 s)", 1, True),
+    ("transition_error_mm", "transition error (mm)", 1, False),
+    ("tracking_error_m", "tracking error (m)", 3, False),
+]
+
+
+# --------------------------------------------------------------------------------------------------
+# Intervals
+
+
+def wilson(k: int, n: int, z: float = Z95) -> dict | None:
+    """Rate k/n with its Wilson score interval: {"mean", "lo", "hi", "k", "n"}; None for n = 0."""
+    k, n = int(k), int(n)
+    if n < 0 or k < 0 or k > n:
+        raise MotionGenError(f"wilson: need 0 <= k <= n, got k={k}, n={n}")
+    if n == 0:
+        return None
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    lo = 0.0 if k == 0 else max(0.0, centre - half)  # exact at the ends (no 0.9999999999999999)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return {"mean": p, "lo": lo, "hi": hi, "k": k, "n": n}
+
+
+def bootstrap_mean(groups: list[list[float]], resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> dict | None:
+    """Mean of all values pooled over `groups` (one group per sequence), with a percentile-bootstrap 95% interval
+    that resamples whole groups. {"mean", "lo", "hi", "n" (values), "groups"}; lo/hi None when fewer than two
+    groups hold values (a figure computed once has no interval); None when there is no value at all."""
+    groups = [[float(v) for v in g] for g in groups if len(g)]
+    n = sum(len(g) for g in groups)
+    if n == 0:
+        return None
+    sums = np.array([sum(g) for g in groups])
+    counts = np.array([len(g) for g in groups], dtype=np.float64)
+    out = {"mean": float(sums.sum() / counts.sum()), "lo": None, "hi": None, "n": n, "groups": len(groups)}
+    if len(groups) >= 2:
+        idx = np.random.default_rng(seed).integers(len(groups), size=(resamples, len(groups)))
+        means = sums[idx].sum(1) / counts[idx].sum(1)
+        lo, hi = np.percentile(means, [2.5, 97.5])
+        out.update(lo=float(lo), hi=float(hi))
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Counting on per-sequence records (what simulate_command returns)
+
+
+def transition_counts(records: list[dict], window_s: float | None = None) -> tuple[int, int]:
+    """(falls at transitions, transitions reached): a transition is reached when a command other than the first
+    starts executing; it is a fall at the transition when the robot falls within `window_s` (default
+    motiongen.simulate.TRANSITION_WINDOW_S) after that command starts."""
+    if window_s is None:
+        from motiongen.simulate import TRANSITION_WINDOW_S
+
+        window_s = TRANSITION_WINDOW_S
+    falls = reached = 0
+    for rec in records:
+        for st in rec["steps"]:
+            if st["step"] == 0:
+                continue
+            reached += 1
+            t = st.get("fall_time_s")
+            falls += bool(st["fell"] and t is not None and t <= window_s)
+    return falls, reached
+
+
+def row_metrics(records: list[dict], seed: int = 0) -> dict:
+    """The table's measures for one row from its per-sequence records (each {"kind": "pair"|"sequence", "fell",
+    "steps": [simulate's step records]})."""
+    pairs = [r for r in records if r["kind"] == "pair"]
+    seqs = [r for r in records if r["kind"] == "sequence"]
+    tf, tn = transition_counts(records)
+    trans = [[s["transition_error_mm"] for s in r["steps"] if s["step"] > 0 and s["transition_error_mm"] is not None]
+             for r in records]
+    track = [[s["tracking_error_m"] for s in r["steps"] if s["tracking_error_m"] is not None] for r in records]
+    return {"fall_pairs": wilson(sum(r["fell"] for r in pairs), len(pairs)),
+            "fall_sequences": wilson(sum(r["fell"] for r in seqs), len(seqs)),
+            "fall_transitions": wilson(tf, tn),
+            "transition_error_mm": bootstrap_mean(trans, seed=seed),
+            "tracking_error_m": bootstrap_mean(track, seed=seed + 1)}
+
+
+# --------------------------------------------------------------------------------------------------
+# Sequences
+
+
+def draw_sequences(texts: list[list[str]], categories: list[str], pairs: int, sequences: int, seed: int,
+                   length: int = SEQUENCE_LENGTH) -> list[dict]:
+    """`pairs` two-command and `sequences` `length`-command sequences of test texts: distinct single-category
+    clips (where there are enough), one of each clip's one-step texts, joined with " then " into a command that
+    `split_command` splits back into exactly those texts. Each gets its own simulation seed. Deterministic in `seed`."""
+    from motiongen.lm.prompt import split_command
+
+    pool = []
+    for ts, cat in zip(texts, categories):
+        if "+" in str(cat):
+            continue
+        one = [t for t in ts if split_command(t) == [t]]
+        if one:
+            pool.append(one)
+    if len(pool) < 2:
+        raise MotionGenError(f"the test split has {len(pool)} single-command clips; at least 2 are needed")
+    rng = np.random.default_rng(seed)
+    out = []
+    for kind, count, n in (("pair", pairs, 2), ("sequence", sequences, length)):
+        for i in range(count):
+            for _ in range(100):
+                # distinct clips (a small corpus with fewer clips than commands repeats some)
+                clips = rng.choice(len(pool), size=n, replace=len(pool) < n)
+                cmds = [str(pool[c][rng.integers(len(pool[c]))]) for c in clips]
+                command = " then ".join(cmds)
+                if split_command(command) == cmds:
+                    break
+            else:  # pragma: no cover - the corpus texts are written to split back
+                raise MotionGenError(f"could not join {cmds} into a command that splits back into them")
+            out.append({"kind": kind, "index": i, "texts": cmds, "command": command,
+                        "seed": int(rng.integers(2**31 - 1))})
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Running (one process, or a pool of them: every sequence is independent and seeded)
+
+_GENERATORS: dict[str, object] = {}
+_THREADS = 1
+
+
+def _init_worker(threads: int) -> None:
+    global _THREADS
+    import torch
+
+    _THREADS = int(threads)
+    torch.set_num_threads(_THREADS)
+
+
+def _generator(path: str):
+    if path not in _GENERATORS:
+        from motiongen.generate import MotionGenerator
+
+        _GENERATORS[path] = MotionGenerator.from_pretrained(path, threads=_THREADS, sampler_threads=_THREADS)
+    return _GENERATORS[path]
+
+
+def run_sequence(task: dict) -> dict:
+    """One sequence of one row through simulate_command -> its record (the sequence, the outcome, the steps)."""
+    from motiongen.simulate import simulate_command
+
+    gen = _generator(task["model"])
+    t0 = time.time()
+    res, _ = simulate_command(gen, task["command"], policy_dir=task["policy"], replay=task["replay"],
+                              seed=task["seed"], threads=_THREADS, progress=False, **task["sampling"])
+    return {"wall_s": round(time.time() - t0, 2), "kind": task["kind"], "index": task["index"],
+            "texts": task["texts"], "command": task["command"], "seed": task["seed"], "fell": bool(res["fell"]),
+            "fell_at": res["fell_at"], "steps_executed": res["steps_executed"], "steps": res["steps"]}
+
+
+def run_rows(rows: list[dict], seqs: list[dict], policy: str, threads: int, workers: int,
+             progress: bool = True, sampling: dict | None = None) -> dict[str, list[dict]]:
+    """Every row ({"name", "model", "replay"}) over every sequence -> row name -> records in sequence order.
+    sampling: generation keywords for every command (default: each checkpoint's own)."""
+    from tqdm import tqdm
+
+    tasks = {r["name"]: [{**s, "model": r["model"], "replay": r["replay"], "policy": None if r["replay"] else policy,
+                          "sampling": dict(sampling or {})} for s in seqs] for r in rows}
+    out: dict[str, list[dict]] = {}
+    if workers <= 1:
+        _init_worker(threads)
+        for name, ts in tasks.items():
+            out[name] = [run_sequence(t) for t in tqdm(ts, desc=name, unit="seq", disable=not progress)]
+        return out
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from eval import deploy_table as this  # picklable by module name, also when run as __main__
+
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=this._init_worker,
+                             initargs=(threads,)) as ex:
+        for name, ts in tasks.items():
+            out[name] = list(tqdm(ex.map(this.run_sequence, ts), total=len(ts), desc=name, unit="seq",
+                                  disable=not progress))
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Outputs
+
+
+def _fmt(m: dict | None, digits: int, rate: bool) -> str:
+    if m is None:
+        return "-"
+    s = 100.0 if rate else 1.0
+    d = digits
+    txt = f"{m['mean'] * s:.{d}f}" + ("%" if rate else "")
+    # A figure computed once has no interval: "–" rather than an interval of zero width.
+    txt += f" [{m['lo'] * s:.{d}f}, {m['hi'] * s:.{d}f}]" if m.get("lo") is not None else " [–]"
+    if rate:
+        txt += f" ({m['k']}/{m['n']})"
+    return txt
+
+
+def markdown(rows: list[dict], notes: list[str]) -> str:
+    head = ["model", "checkpoint", "tracked by"] + [h for _, h, _, _ in MEASURES]
+    lines = ["# Deploy table: commands executed one after another in physics", "",
+             "| " + " | ".join(head) + " |", "|" + "|".join([":---"] * 3 + [":---:"] * len(MEASURES)) + "|"]
+    for r in rows:
+        cells = [r["name"], f"`{_shown(r['model'])}`", "PD replay" if r["replay"] else "policy"]
+        cells += [_fmt(r["metrics"][k], d, rate) for k, _, d, rate in MEASURES]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+
+
+def csv_text(rows: list[dict]) -> str:
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    cols = []
+    for k, _, _, rate in MEASURES:
+        cols += [f"{k}_mean", f"{k}_lo", f"{k}_hi", f"{k}_n"] + ([f"{k}_k"] if rate else [])
+    w.writerow(["name", "model", "mode"] + cols)
+    for r in rows:
+        vals = []
+        for k, _, _, rate in MEASURES:
+            m = r["metrics"][k] or {}
+            vals += [m.get("mean"), m.get("lo"), m.get("hi"), m.get("n")] + ([m.get("k")] if rate else [])
+        mode = "replay" if r["replay"] else "policy"
+        w.writerow([r["name"], _shown(r["model"]), mode] + ["" if v is None else v for v in vals])
+    return buf.getvalue()
+
+
+def bar_chart(path, rows: list[dict], title: str) -> Path:
+    from eval.tables import _figure, _save_png
+
+    fig = _figure(3.0 * len(MEASURES), 3.0)
+    names = [r["name"] for r in rows]
+    for j, (k, header, _, rate) in enumerate(MEASURES):
+        ax = fig.add_subplot(1, len(MEASURES), j + 1)
+        s = 100.0 if rate else 1.0
+        means, err = [], [[], []]
+        for r in rows:
+            m = r["metrics"][k]
+            mean = 0.0 if m is None else m["mean"] * s
+            means.append(mean)
+            has = m is not None and m.get("lo") is not None
+            err[0].append(mean - m["lo"] * s if has else 0.0)
+            err[1].append(m["hi"] * s - mean if has else 0.0)
+        ax.bar(range(len(rows)), means, yerr=err, capsize=3,
+               color=["0.6" if r["replay"] else f"C{i % 10}" for i, r in enumerate(rows)])
+        ax.set_xticks(range(len(rows)))
+        ax.set_xticklabels(names, rotation=30, ha="right", fontsize=7)
+        ax.set_title(header + (" (%)" if rate else "") + " ↓", fontsize=8)
+        ax.tick_params(axis="y", labelsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return _save_png(fig, path)
+
+
+def _example_pair(records: dict[str, list[dict]], base: str = "base", r0: str = "r0") -> int | None:
+    """Index (into the sequence list) of the first pair where `base` falls and `r0` does not."""
+    if base not in records or r0 not in records:
+        return None
+    for i, (b, r) in enumerate(zip(records[base], records[r0])):
+        if b["kind"] == "pair" and b["fell"] and not r["fell"]:
+            return i
+    return None
+
+
+def _r0_video_path(path) -> Path:
+    p = Path(path)
+    return p.with_name(f"{p.stem}-r0{p.suffix}")
+
+
+def render_example(path, seq: dict, rows: dict[str, dict], policy: str, threads: int,
+                   sampling: dict | None = None) -> dict:
+    """Re-run the pair for the base and R0 rows (same seed: the same run) and render both with the video code of
+    `motiongen track` (simulated G1 beside the reference stick figure, the current command as caption)."""
+    from motiongen.simulate import simulate_command
+    from motiongen.skeleton import FPS
+    from tracker.track import render_video
+
+    out = {"pair": seq["index"], "command": seq["command"], "seed": seq["seed"], "videos": {}}
+    for name, p in (("base", Path(path)), ("r0", _r0_video_path(path))):
+        res, extras = simulate_command(_generator(rows[name]["model"]), seq["command"], policy_dir=policy,
+                                       seed=seq["seed"], threads=threads, progress=False, **(sampling or {}))
+        render_video(p, {"keypoints": extras["keypoints"], "fps": float(FPS)}, extras, captions=extras["captions"],
+                     progress=False)
+        out["videos"][name] = {"path": str(p), "fell": res["fell"]}
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+
+
+def _shown(path) -> str:
+    """A path as the tables show it: relative to the repository when inside it (as on a clean checkout)."""
+    p = Path(path)
+    try:
+        return str(p.resolve().relative_to(REPO_ROOT.resolve()))
+    except ValueError:
+        return str(p)
+
+
+def parse_models(items: list[str] | None) -> dict[str, str]:
+    """`name=path` or a default name (base, pose-sft, r0) -> {name: path}; paths must be LM folders."""
+    if not items:
+        chosen = dict(DEFAULT_MODELS)
+    else:
+        chosen = {}
+        for it in items:
+            name, sep, path = it.partition("=")
+            name = name.strip()
+            if not sep:
+                if name not in DEFAULT_MODELS:
+                    raise MotionGenError(f"unknown model {name!r}: give name=path, or one of "
+                                         f"{', '.join(DEFAULT_MODELS)}")
+                path = DEFAULT_MODELS[name]
+            if not name or not path:
+                raise MotionGenError(f"--models {it!r}: expected name=path")
+            if name in chosen or name == REPLAY_ROW:
+                raise MotionGenError(f"--models: the name {name!r} is " +
+                                     ("taken by the replay row" if name == REPLAY_ROW else "given twice"))
+            chosen[name] = path
+    for name, path in chosen.items():
+        p = Path(path) if Path(path).is_absolute() else REPO_ROOT / path
+        if not (p / "motiongen.json").is_file():
+            raise MotionGenError(f"model {name!r}: no LM checkpoint at {path} (a folder with motiongen.json)")
+        chosen[name] = str(p)
+    return chosen
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m eval.deploy_table", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--pairs", type=int, default=200, help="random pairs of commands (default %(default)s)")
+    p.add_argument("--sequences", type=int, default=50,
+                   help=f"random {SEQUENCE_LENGTH}-command sequences (default %(default)s; 0: none)")
+    p.add_argument("--seed", type=int, default=0, help="draws the sequences and their seeds (default %(default)s)")
+    p.add_argument("--models", nargs="+", metavar="NAME[=PATH]",
+                   help="LM rows, name=path or a default name (default: " +
+                   " ".join(f"{k}={v}" for k, v in DEFAULT_MODELS.items()) + ")")
+    p.add_argument("--replay-of", metavar="NAME", help="the model whose motions the replay row executes with PD replay "
+                   "(default: r0 if given, else the last model)")
+    p.add_argument("--no-replay", action="store_true", help="leave the replay row out")
+    p.add_argument("--policy", default="checkpoints/tracker", help="tracker policy (default %(default)s)")
+    p.add_argument("--corpus", default="data/corpus", help="corpus whose test texts are drawn (default %(default)s)")
+    p.add_argument("--max-steps", type=int, help="at most this many 4-frame steps per command (default: the "
+                   "checkpoint's; for smoke runs)")
+    p.add_argument("--threads", type=int, default=1, help="torch and physics threads per process (default %(default)s)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes running sequences side by side (default %(default)s)")
+    p.add_argument("--out", default="eval/results/deploy", help="output folder (default %(default)s)")
+    p.add_argument("--example-video", metavar="PATH", help="render a pair where base falls and r0 does not: PATH "
+                   "(.mp4 or .gif) for base, PATH with -r0 before the suffix for r0")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from motiongen.io import check_output_path, git_commit, write_atomic_file
+
+    if args.pairs < 1:
+        raise MotionGenError(f"--pairs must be >= 1, got {args.pairs}")
+    if args.sequences < 0:
+        raise MotionGenError(f"--sequences must be >= 0, got {args.sequences}")
+    if args.threads < 1 or args.workers < 1:
+        raise MotionGenError("--threads and --workers must be >= 1")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise MotionGenError(f"--max-steps must be >= 1, got {args.max_steps}")
+    out = Path(args.out)
+    out = out if out.is_absolute() else REPO_ROOT / out
+    for suffix in (".md", ".csv", ".json", ".png"):  # fail now, not after hours of physics
+        check_output_path(out / f"deploy{suffix}", what="table")
+    models = parse_models(args.models)
+    rows = [{"name": n, "model": p, "replay": False} for n, p in models.items()]
+    if not args.no_replay:
+        of = args.replay_of or ("r0" if "r0" in models else list(models)[-1])
+        if of not in models:
+            raise MotionGenError(f"--replay-of {of!r}: not among the models ({', '.join(models)})")
+        rows.append({"name": REPLAY_ROW, "model": models[of], "replay": True, "replay_of": of})
+    policy = Path(args.policy) if Path(args.policy).is_absolute() else REPO_ROOT / args.policy
+    if not policy.exists():
+        raise MotionGenError(f"no tracker policy at {args.policy}")
+    if args.example_video:
+        from motiongen.render import check_animation_path
+
+        if "base" not in models or "r0" not in models:
+            raise MotionGenError("--example-video needs rows named base and r0")
+        check_animation_path(args.example_video)
+        check_animation_path(_r0_video_path(args.example_video))
+
+    import torch
+
+    from eval.data import load_split
+    from motiongen.data.schema import load_corpus
+
+    torch.set_num_threads(args.threads)
+    t0 = time.time()
+    corpus = Path(args.corpus) if Path(args.corpus).is_absolute() else REPO_ROOT / args.corpus
+    test = load_split(load_corpus(corpus)["test"], progress=not args.no_progress, what="test")
+    seqs = draw_sequences(test["texts"], test["category"], args.pairs, args.sequences, args.seed)
+    _init_worker(args.threads)
+    for r in rows:  # a checkpoint that does not load fails now, before any physics
+        _generator(r["model"])
+    sampling = {} if args.max_steps is None else {"max_steps": args.max_steps}
+    records = run_rows(rows, seqs, str(policy), args.threads, args.workers, progress=not args.no_progress,
+                       sampling=sampling)
+    wall = time.time() - t0
+    for r in rows:
+        r["metrics"] = row_metrics(records[r["name"]], seed=args.seed)
+    n_seq = sum(s["kind"] == "sequence" for s in seqs)
+    notes = [
+        f"{args.pairs} random pairs and {n_seq} random {SEQUENCE_LENGTH}-command sequences of test-split texts "
+        f"(seed {args.seed}), the same sequences and seeds for every row; the robot starts standing, each command is "
+        "generated from its simulated pose (motiongen.simulate.simulate_command); a fall ends the sequence.",
+        "Intervals (95%): Wilson score for the fall rates (k/n in brackets); percentile bootstrap over sequences "
+        f"({BOOTSTRAP_RESAMPLES} resamples) for the two means; \"[–]\" where only one sequence holds a value.",
+        "Fall rate at transitions: a fall within 1 s after a command other than the first starts, over the "
+        "transitions reached (pairs and sequences pooled). Transition error: first-four-frame error of the new "
+        "motion to the robot's pose (mm). Tracking error: mean keypoint error of each executed command to its "
+        "reference, up to the fall (m).",
+        f"Policy rows tracked by {args.policy}; the replay row executes {rows[-1].get('replay_of', '-')}'s motions by "
+        "PD replay of the reference joints (no policy), in the same closed loop." if not args.no_replay else
+        f"Policy rows tracked by {args.policy}.",
+        f"Wall time {wall / 60:.1f} min ({args.workers} process(es), {args.threads} thread(s) each).",
+    ]
+    command = "python -m eval.deploy_table " + " ".join(sys.argv[1:] if argv is None else argv)
+    meta = {"command": command.strip(), "git_commit": git_commit(), "seed": args.seed, "pairs": args.pairs,
+            "sequences": n_seq, "sequence_length": SEQUENCE_LENGTH, "checkpoints": {k: _shown(v) for k, v in models.items()}, "policy": _shown(policy),
+            "corpus": str(args.corpus), "sampling": sampling, "threads": args.threads, "workers": args.workers,
+            "wall_s": round(wall, 1),
+            "intervals": {"rates": "Wilson score, 95%",
+                          "means": f"percentile bootstrap over sequences, {BOOTSTRAP_RESAMPLES} resamples, 95%"},
+            "drawn": [{k: s[k] for k in ("kind", "index", "command", "texts", "seed")} for s in seqs]}
+    example = None
+    if args.example_video:
+        i = _example_pair(records)
+        example = None if i is None else seqs[i]
+        meta["example"] = None if example is None else {"pair": example["index"], "command": example["command"],
+                                                        "seed": example["seed"]}
+    title = "Deploy table: commands executed one after another in physics"
+    md = markdown(rows, notes)
+    payload = {"title": title, "measures": [{"key": k, "header": h, "rate": rate} for k, h, _, rate in MEASURES],
+               "rows": rows, "notes": notes, "meta": meta, "records": records}
+    paths = {"md": out / "deploy.md", "csv": out / "deploy.csv", "json": out / "deploy.json", "png": out / "deploy.png"}
+    write_atomic_file(paths["md"], md)
+    write_atomic_file(paths["csv"], csv_text(rows))
+    write_atomic_file(paths["json"], json.dumps(payload, indent=1) + "\n")
+    bar_chart(paths["png"], rows, f"{title} (95% intervals)")
+    print(md)
+    print(json.dumps({k: str(v) for k, v in paths.items()}))
+    rc = 0
+    if args.example_video:
+        if example is None:
+            print("deploy_table: no pair where base falls and r0 does not: no example video", file=sys.stderr)
+        else:
+            try:
+                ex = render_example(args.example_video, example, {r["name"]: r for r in rows}, str(policy),
+                                    args.threads, sampling)
+                print(json.dumps({"example": ex}))
+            except (MotionGenError, OSError, RuntimeError) as exc:  # the tables are kept
+                why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                print(f"deploy_table: error: example video not written: {why}", file=sys.stderr)
+                rc = 2
+    return rc
+
+
+if __name__ == "__main__":
+    from motiongen.errors import run_script
+
+    run_script(main, "python -m eval.deploy_table")

@@ -1,0 +1,220 @@
+"""Deploy table (`python -m eval.deploy_table`): intervals, transition-fall counting, sequences, bad input, and a
+small run on tiny models through the real closed loop (motiongen.simulate) and the shipped tracker policy."""
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from eval import deploy_table as dt
+from motiongen.errors import MotionGenError, run_script
+
+
+def test_wilson_interval_known_values():
+    m = dt.wilson(0, 10)
+    assert (m["mean"], m["lo"], m["k"], m["n"]) == (0.0, 0.0, 0, 10)
+    assert m["hi"] == pytest.approx(0.2775, abs=1e-4)
+    m = dt.wilson(5, 10)
+    assert m["mean"] == 0.5 and m["lo"] == pytest.approx(0.2366, abs=1e-4) and m["hi"] == pytest.approx(0.7634, abs=1e-4)
+    m = dt.wilson(10, 10)  # mirror image of 0/10
+    assert m["hi"] == 1.0 and m["lo"] == pytest.approx(1 - 0.2775, abs=1e-4)
+    m = dt.wilson(1, 1)
+    assert m["lo"] == pytest.approx(0.2065, abs=1e-4)
+    assert dt.wilson(0, 0) is None
+    with pytest.raises(MotionGenError):
+        dt.wilson(3, 2)
+
+
+def test_bootstrap_mean_over_sequences():
+    # pooled over the values (not a mean of per-sequence means), the interval from resampling whole sequences
+    m = dt.bootstrap_mean([[1.0, 3.0], [5.0], []])
+    assert m["mean"] == pytest.approx(3.0) and m["n"] == 3 and m["groups"] == 2
+    assert 1.0 <= m["lo"] <= m["mean"] <= m["hi"] <= 5.0
+    c = dt.bootstrap_mean([[2.0], [2.0, 2.0], [2.0]])
+    assert c["lo"] == c["hi"] == c["mean"] == 2.0
+    one = dt.bootstrap_mean([[4.0, 6.0]])  # computed once: no interval
+    assert one["mean"] == 5.0 and one["lo"] is None and one["hi"] is None
+    assert dt.bootstrap_mean([[], []]) is None
+    # many independent single values: about the normal interval mean ± 1.96 sd / sqrt(n)
+    x = np.random.default_rng(1).normal(size=400)
+    b = dt.bootstrap_mean([[v] for v in x])
+    half = 1.96 * x.std() / np.sqrt(len(x))
+    assert (b["hi"] - b["lo"]) / 2 == pytest.approx(half, rel=0.15)
+    assert dt.bootstrap_mean([[v] for v in x]) == b  # seeded
+
+
+def _step(k, fell=False, t=None, trans=None, track=0.05):
+    return {"step": k, "text": f"c{k}", "fell": fell, "fall_time_s": t, "transition_error_mm": trans,
+            "tracking_error_m": track}
+
+
+def _records():
+    return [
+        # a fall 0.5 s after the second command starts: at the transition
+        {"kind": "pair", "fell": True, "steps": [_step(0), _step(1, True, 0.5, 40.0)]},
+        # 1.5 s after: a fall, but not at the transition
+        {"kind": "pair", "fell": True, "steps": [_step(0), _step(1, True, 1.5, 60.0)]},
+        # a fall in the first command: no transition reached
+        {"kind": "pair", "fell": True, "steps": [_step(0, True, 0.4, None, 0.2)]},
+        {"kind": "pair", "fell": False, "steps": [_step(0), _step(1, trans=20.0)]},
+        # seven commands, falls 1.0 s into the fourth (counts: "within 1 s"): 3 transitions reached
+        {"kind": "sequence", "fell": True,
+         "steps": [_step(0), _step(1, trans=10.0), _step(2, trans=10.0), _step(3, True, 1.0, 30.0, 0.3)]},
+    ]
+
+
+def test_transition_falls_are_counted_on_hand_made_records():
+    recs = _records()
+    assert dt.transition_counts(recs[:1]) == (1, 1)
+    assert dt.transition_counts(recs[1:2]) == (0, 1)
+    assert dt.transition_counts(recs[2:3]) == (0, 0)
+    assert dt.transition_counts(recs) == (2, 6)
+    assert dt.transition_counts(recs, window_s=2.0) == (3, 6)
+    m = dt.row_metrics(recs)
+    assert (m["fall_pairs"]["k"], m["fall_pairs"]["n"]) == (3, 4)
+    assert (m["fall_sequences"]["k"], m["fall_sequences"]["n"]) == (1, 1)
+    assert (m["fall_transitions"]["k"], m["fall_transitions"]["n"]) == (2, 6)
+    assert m["transition_error_mm"]["mean"] == pytest.approx((40 + 60 + 20 + 10 + 10 + 30) / 6)
+    assert m["transition_error_mm"]["n"] == 6 and m["transition_error_mm"]["groups"] == 4
+    assert m["tracking_error_m"]["mean"] == pytest.approx((9 * 0.05 + 0.2 + 0.3) / 11)
+    assert dt.row_metrics(recs[:4])["fall_sequences"] is None  # no sequences: no figure, printed "-"
+    assert dt._fmt(dt.row_metrics(recs)["fall_sequences"], 1, True) == "100.0% [20.7, 100.0] (1/1)"
+    assert dt._fmt(dt.bootstrap_mean([[4.0]]), 1, False) == "4.0 [–]"
+    # the example pair: base falls, r0 does not
+    ok = {"kind": "pair", "fell": False, "steps": []}
+    assert dt._example_pair({"base": recs[:4], "r0": [recs[0], ok, ok, ok]}) == 1
+    assert dt._example_pair({"base": recs[3:4], "r0": [ok]}) is None
+
+
+def test_sequences_are_seeded_single_commands_that_split_back():
+    from motiongen.lm.prompt import split_command
+
+    texts = [["wave", "wave hello"], ["squat down"], ["walk forward", "wave then squat"], ["bow"], ["clap"],
+             ["jump"], ["kick"], ["punch"], ["turn left"]]
+    cats = ["wave_right", "squat", "walk_forward", "bow", "clap", "jump_in_place", "kick", "punch", "turn_left"]
+    cats[3] = "bow+clap"  # a composition clip is never drawn
+    a = dt.draw_sequences(texts, cats, 5, 2, seed=3)
+    assert a == dt.draw_sequences(texts, cats, 5, 2, seed=3)
+    assert a != dt.draw_sequences(texts, cats, 5, 2, seed=4)
+    assert [s["kind"] for s in a] == ["pair"] * 5 + ["sequence"] * 2
+    for s in a:
+        assert len(s["texts"]) == (2 if s["kind"] == "pair" else dt.SEQUENCE_LENGTH)
+        assert split_command(s["command"]) == s["texts"]
+        assert "bow" not in s["texts"] and "wave then squat" not in s["texts"]
+        assert len(set(s["texts"])) == len(s["texts"])  # 8 usable clips: distinct clips in a 7-command sequence
+    with pytest.raises(MotionGenError):
+        dt.draw_sequences([["wave"]], ["wave_right"], 1, 0, seed=0)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--pairs", "0"], "--pairs must be >= 1"),
+    (["--models", "nosuch"], "unknown model 'nosuch'"),
+    (["--models", "x=/no/such/folder"], "model 'x': no LM checkpoint at /no/such/folder"),
+    (["--models", "base", "base"], "given twice"),
+    (["--models", "base", "--replay-of", "r9"], "--replay-of 'r9'"),
+    (["--models", "base", "--policy", "/no/such/policy"], "no tracker policy"),
+    (["--models", "base", "--example-video", "v.avi"], "needs rows named base and r0"),
+])
+def test_bad_input_is_one_line_error(argv, message, capsys, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        run_script(lambda: dt.main(argv + ["--out", str(tmp_path / "o")]), "python -m eval.deploy_table")
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("python -m eval.deploy_table: error: ") and message in err
+
+
+def test_output_folder_is_checked_first(tmp_path):
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(MotionGenError, match="not a writable folder"):
+        dt.main(["--out", str(tmp_path / "file"), "--models", "base"])
+
+
+@pytest.fixture(scope="module")
+def tiny_lm(tiny_corpus, tmp_path_factory):
+    from lm_testing import train_tiny
+
+    return train_tiny(tmp_path_factory.mktemp("deploy"), tiny_corpus, lm_steps=10)[1]
+
+
+def test_tiny_run_writes_md_csv_json_png(tiny_corpus, tiny_lm, tmp_path, capsys):
+    lm = tiny_lm
+    out = tmp_path / "deploy"
+    argv = ["--models", f"base={lm}", f"r0={lm}", "--pairs", "2", "--sequences", "1", "--max-steps", "4",
+            "--corpus", str(tiny_corpus), "--out", str(out), "--seed", "7", "--no-progress",
+            "--example-video", str(tmp_path / "ex.gif")]
+    assert dt.main(argv) == 0
+    printed = capsys.readouterr()
+    assert "no pair where base falls and r0 does not" in printed.err  # the same model in both rows
+    names = ["base", "r0", "replay"]
+    # Markdown: one row per model plus replay, a column per measure
+    md = (out / "deploy.md").read_text()
+    table = [ln for ln in md.splitlines() if ln.startswith("| ")]
+    assert len(table) == 1 + len(names)
+    header = [c.strip() for c in table[0].strip("|").split("|")]
+    assert header == ["model", "checkpoint", "tracked by"] + [h for _, h, _, _ in dt.MEASURES]
+    assert [ln.split("|")[1].strip() for ln in table[1:]] == names
+    assert all(len(ln.strip("|").split("|")) == len(header) for ln in table)
+    assert "Wilson" in md and "bootstrap" in md
+    # CSV
+    rows = list(csv.DictReader((out / "deploy.csv").open()))
+    assert [r["name"] for r in rows] == names and [r["mode"] for r in rows] == ["policy", "policy", "replay"]
+    for r in rows:
+        assert r["fall_pairs_n"] == "2" and r["fall_sequences_n"] == "1"
+        assert 0 <= float(r["fall_pairs_mean"]) <= 1 and float(r["fall_pairs_lo"]) <= float(r["fall_pairs_hi"])
+    # JSON: the command, seeds, checkpoints, commit and per-sequence records
+    js = json.loads((out / "deploy.json").read_text())
+    meta = js["meta"]
+    assert meta["command"].startswith("python -m eval.deploy_table --models") and meta["seed"] == 7
+    assert meta["checkpoints"] == {"base": str(lm), "r0": str(lm)} and len(meta["git_commit"]) >= 7
+    assert meta["policy"] == "checkpoints/tracker"  # shown relative to the repository
+    assert [d["kind"] for d in meta["drawn"]] == ["pair", "pair", "sequence"] and meta["example"] is None
+    assert set(js["records"]) == set(names) and [r["name"] for r in js["rows"]] == names
+    for name in names:
+        recs = js["records"][name]
+        assert [r["seed"] for r in recs] == [d["seed"] for d in meta["drawn"]]
+        for rec, d in zip(recs, meta["drawn"]):
+            assert rec["texts"] == d["texts"] and 1 <= len(rec["steps"]) <= len(d["texts"])
+            assert rec["fell"] == any(s["fell"] for s in rec["steps"])
+            assert rec["fell"] or len(rec["steps"]) == len(d["texts"])  # only a fall ends a sequence early
+            assert [s["text"] for s in rec["steps"]] == d["texts"][:len(rec["steps"])]
+            for s in rec["steps"]:
+                assert (s["transition_error_mm"] is None) == (s["step"] == 0)
+        m = next(r for r in js["rows"] if r["name"] == name)["metrics"]
+        tf, tn = dt.transition_counts(recs)
+        assert m["fall_pairs"]["n"] == 2 and (m["fall_transitions"] or {"k": 0, "n": 0})["n"] == tn
+        assert tn == sum(len(r["steps"]) - 1 for r in recs)
+    # one model path in two rows, same seeds: the same runs (the closed loop is deterministic)
+    strip = [[{k: v for k, v in r.items() if k != "wall_s"} for r in js["records"][n]] for n in ("base", "r0")]
+    assert strip[0] == strip[1]
+    # the replay row executes r0's motions: its first command (from the stand, same seed) is r0's first motion
+    for rep, r0 in zip(js["records"]["replay"], js["records"]["r0"]):
+        assert rep["steps"][0]["frames"] == r0["steps"][0]["frames"]
+        assert rep["steps"][0]["retarget_error_m"] == pytest.approx(r0["steps"][0]["retarget_error_m"])
+    png = (out / "deploy.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    # the example video: the pair re-run for base and r0 (the same runs as in the table), rendered by track's code
+    drawn = meta["drawn"][1]
+    ex = dt.render_example(tmp_path / "ex.gif", drawn, {"base": {"model": str(lm)}, "r0": {"model": str(lm)}},
+                           str(dt.REPO_ROOT / meta["policy"]), 1, meta["sampling"])
+    assert ex["videos"]["base"]["fell"] == js["records"]["base"][1]["fell"]
+    for p in (tmp_path / "ex.gif", tmp_path / "ex-r0.gif"):
+        assert p.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+
+
+def _no_wall(recs):
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in recs]
+
+
+@pytest.mark.slow  # two spawned processes import torch, transformers and MuJoCo (~30 s on a busy 2-core machine)
+def test_worker_processes_give_the_records_of_one_process(tiny_corpus, tiny_lm):
+    from eval.data import load_split
+    from motiongen.data.schema import load_corpus
+
+    lm = tiny_lm
+    test = load_split(load_corpus(tiny_corpus)["test"], progress=False)
+    seqs = dt.draw_sequences(test["texts"], test["category"], 2, 0, seed=2)
+    rows = [{"name": "replay", "model": str(lm), "replay": True}]
+    policy = str(dt.REPO_ROOT / "checkpoints" / "tracker")
+    one = dt.run_rows(rows, seqs, policy, threads=1, workers=1, progress=False, sampling={"max_steps": 4})
+    two = dt.run_rows(rows, seqs, policy, threads=1, workers=2, progress=False, sampling={"max_steps": 4})
+    assert {k: _no_wall(v) for k, v in one.items()} == {k: _no_wall(v) for k, v in two.items()}
