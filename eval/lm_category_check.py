@@ -46,6 +46,19 @@ def descriptor(kp: np.ndarray) -> np.ndarray:
     return np.concatenate([stats, resampled.reshape(-1), np.repeat(root, 8)])  # root terms weighted x8
 
 
+def match_breakdown(hits, preds, labels) -> dict:
+    """A check's `per_category` match rates and `top_confusions` (the ten most frequent "true->judged": count)."""
+    per_cat: dict[str, list[bool]] = {}
+    for h, lab in zip(hits, labels):
+        per_cat.setdefault(lab, []).append(bool(h))
+    confusions: dict[str, int] = {}
+    for a, b in zip(preds, labels):
+        if a != b:
+            confusions[f"{b}->{a}"] = confusions.get(f"{b}->{a}", 0) + 1
+    return {"per_category": {k: round(float(np.mean(v)), 3) for k, v in sorted(per_cat.items())},
+            "top_confusions": dict(sorted(confusions.items(), key=lambda kv: -kv[1])[:10])}
+
+
 class NearestNeighbour:
     def __init__(self, motions, labels):
         x = np.stack([descriptor(m) for m in motions])
@@ -158,13 +171,6 @@ def main(argv=None):
         lengths += [len(m) for m in motions]
     gen_s = time.time() - t_gen
     hits = np.array([a == b for a, b in zip(preds, labels)])
-    per_cat: dict[str, list[bool]] = {}
-    for h, lab in zip(hits, labels):
-        per_cat.setdefault(lab, []).append(bool(h))
-    confusions: dict[str, int] = {}
-    for a, b in zip(preds, labels):
-        if a != b:
-            confusions[f"{b}->{a}"] = confusions.get(f"{b}->{a}", 0) + 1
 
     comp = {}
     if args.compositions:
@@ -191,8 +197,7 @@ def main(argv=None):
         "model": str(args.model), "split": args.split, "texts": len(texts), "clips": len(clips),
         "category_match": float(hits.mean()),
         "judge_ceiling_on_real_vq_motions": ceiling_acc,
-        "per_category": {k: round(float(np.mean(v)), 3) for k, v in sorted(per_cat.items())},
-        "top_confusions": dict(sorted(confusions.items(), key=lambda kv: -kv[1])[:10]),
+        **match_breakdown(hits, preds, labels),
         "mean_generated_frames": float(np.mean(lengths)),
         "compositions": comp,
         "sampling": {**used, "greedy": args.greedy, "seed": args.seed},

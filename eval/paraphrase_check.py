@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.lm_category_check import add_check_arguments, parse_check_arguments
+from eval.lm_category_check import add_check_arguments, match_breakdown, parse_check_arguments
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -75,13 +75,6 @@ def main(argv=None):
     corpus_hits = None
     if not args.no_corpus_texts:
         corpus_hits, _ = run([split.texts[i][0] for i in clips], "corpus texts")
-    per_cat: dict[str, list[bool]] = {}
-    for h, lab in zip(hits, labels):
-        per_cat.setdefault(lab, []).append(bool(h))
-    confusions: dict[str, int] = {}
-    for a, b in zip(preds, labels):
-        if a != b:
-            confusions[f"{b}->{a}"] = confusions.get(f"{b}->{a}", 0) + 1
     unknown = sorted({w for t in texts for w in gen.unknown_words(t)})
     result = {
         "model": str(args.model), "split": args.split, "clips": len(clips),
@@ -89,8 +82,7 @@ def main(argv=None):
         "judge_ceiling_on_real_vq_motions": ceiling_acc,
         "match_over_ceiling": float(hits.mean() / ceiling_acc) if ceiling_acc and len(hits) else 0.0,
         "corpus_text_category_match": None if corpus_hits is None else float(corpus_hits.mean()),
-        "per_category": {k: round(float(np.mean(v)), 3) for k, v in sorted(per_cat.items())},
-        "top_confusions": dict(sorted(confusions.items(), key=lambda kv: -kv[1])[:10]),
+        **match_breakdown(hits, preds, labels),
         "held_out_templates": HELD_OUT,
         "words_the_model_cannot_read": unknown,
         "sampling": {**used, "seed": args.seed},

@@ -1,5 +1,5 @@
 """Small shared I/O helpers: atomic folder and file writes (and their recovery after a kill), RNG states and log
-trimming for exact resumes, JSON results, and the git commit recorded in manifests."""
+trimming for exact resumes, JSON files and results, and the git commit recorded in manifests."""
 from __future__ import annotations
 
 import os
@@ -148,6 +148,18 @@ def write_atomic_file(path, text: str) -> Path:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def read_json(path, unreadable: str = "unreadable"):
+    """A JSON file -> its value; a file that is not valid JSON -> MotionGenError `<path>: <unreadable> (<why>)`
+    (the checkpoint loaders' config and meta files)."""
+    import json
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise MotionGenError(f"{path}: {unreadable} ({exc})") from None
 
 
 def print_json(result, out=None, indent: int = 2) -> str:

@@ -224,6 +224,15 @@ def config_to_dict(cfg) -> dict:
     return dataclasses.asdict(cfg)
 
 
+def dataclass_from_dict(cls, d: dict, what: str):
+    """`cls(**d)` for a config a checkpoint saved (its `to_dict()`): an unknown key is a MotionGenError
+    `<what>: unknown keys ...`, a missing one takes its default."""
+    unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
+    if unknown:
+        raise MotionGenError(f"{what}: unknown keys {', '.join(unknown)}")
+    return cls(**d)
+
+
 def build_config(schema, *layers, source: str = "config"):
     """`schema`'s defaults with each layer (a nested dict, e.g. parsed YAML or `parse_overrides` output) merged in
     order, every key checked -> a `schema` instance. A layer may be a (dict, source) pair, `source` naming it in

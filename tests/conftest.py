@@ -1,4 +1,6 @@
+import json
 import os
+import shutil
 
 import pytest
 
@@ -16,3 +18,23 @@ def tiny_corpus(tmp_path_factory):
     out = tmp_path_factory.mktemp("corpus") / "tiny"
     build_corpus(out, n_clips=90, seed=1, workers=1, progress=False)
     return out
+
+
+@pytest.fixture
+def rejects_config_edits(tmp_path):
+    """`check(load, ckpt, edits)`: copies the checkpoint folder `ckpt`, then for each (edit, match) in turn changes
+    the copy's parsed config.json in place with `edit` and expects `load(copy)` to raise a MotionGenError matching
+    `match` (the edits add up)."""
+    from motiongen.errors import MotionGenError
+
+    def check(load, ckpt, edits):
+        bad = tmp_path / "bad"
+        shutil.copytree(ckpt, bad)
+        raw = json.loads((bad / "config.json").read_text())
+        for edit, match in edits:
+            edit(raw)
+            (bad / "config.json").write_text(json.dumps(raw))
+            with pytest.raises(MotionGenError, match=match):
+                load(bad)
+
+    return check

@@ -1,7 +1,6 @@
 """Text-motion evaluator: features, encoder masking, contrastive loss, training, checkpoint round trip."""
 import json
 import math
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -209,24 +208,17 @@ def test_resume_with_another_model_config_is_an_error(trained):
         train(cfg, command="test", progress=False)
 
 
-def test_from_pretrained_errors(trained, tmp_path):
+def test_from_pretrained_errors(trained, tmp_path, rejects_config_edits):
     root, _, _ = trained
     with pytest.raises(MotionGenError, match="not found"):
         Evaluator.from_pretrained(tmp_path / "nope")
     (tmp_path / "empty").mkdir()
     with pytest.raises(MotionGenError, match="config.json missing"):
         Evaluator.from_pretrained(tmp_path / "empty")
-    bad = tmp_path / "bad"
-    shutil.copytree(root / "ckpt", bad)
-    raw = json.loads((bad / "config.json").read_text())
-    raw["config"]["motion_width"] = 48
-    (bad / "config.json").write_text(json.dumps(raw))
-    with pytest.raises(MotionGenError, match="do not match"):
-        Evaluator.from_pretrained(bad)
-    raw["model_type"] = "something-else"
-    (bad / "config.json").write_text(json.dumps(raw))
-    with pytest.raises(MotionGenError, match="model_type"):
-        Evaluator.from_pretrained(bad)
+    rejects_config_edits(Evaluator.from_pretrained, root / "ckpt", [
+        (lambda raw: raw["config"].update(motion_width=48), "do not match"),
+        (lambda raw: raw.update(model_type="something-else"), "model_type"),
+    ])
 
 
 def test_config_errors(tmp_path):

@@ -10,7 +10,7 @@ from motiongen.skeleton import KP
 
 @pytest.fixture(scope="module")
 def tiny(tiny_corpus, tmp_path_factory):
-    from motiongen.lm.testing import train_tiny
+    from lm_testing import train_tiny
 
     return train_tiny(tmp_path_factory.mktemp("gen"), tiny_corpus, lm_steps=20)
 
@@ -187,7 +187,7 @@ def test_select_sampling_picks_best_on_val_and_writes_it(tiny, tiny_corpus, tmp_
 # ---------------------------------------------------------------------------------------- pretrained text encoder
 @pytest.fixture(scope="module")
 def tiny_minilm(tiny, tiny_corpus, tmp_path_factory):
-    from motiongen.lm.testing import train_tiny
+    from lm_testing import train_tiny
 
     return train_tiny(tmp_path_factory.mktemp("gen_minilm"), tiny_corpus, lm_steps=8, text_encoder="minilm",
                       vq_dir=tiny[0], cond_drop=0.2)
@@ -236,3 +236,16 @@ def test_paraphrase_check_runs(tiny_minilm, tiny_corpus, tmp_path):
     assert 0.0 <= res["judge_ceiling_on_real_vq_motions"] <= 1.0 and res["corpus_text_category_match"] is not None
     assert json.loads(out.read_text())["held_out_templates"]["walk_forward"] == "an individual ambles onward"
     assert res["words_the_model_cannot_read"] == []
+
+
+def test_lm_category_check_runs(tiny, tiny_corpus, tmp_path):
+    from eval.lm_category_check import main as check
+
+    res = check(["--model", str(tiny[1]), "--corpus", str(tiny_corpus), "--cache-dir", str(tmp_path / "c"),
+                 "--split", "train", "--max-clips", "8", "--texts-per-clip", "1", "--compositions", "2",
+                 "--threads", "1"])
+    assert res["clips"] == 8 and 0.0 <= res["category_match"] <= 1.0
+    assert res["per_category"] and all(0.0 <= v <= 1.0 for v in res["per_category"].values())
+    hits = round(res["category_match"] * res["texts"])
+    assert sum(res["top_confusions"].values()) <= res["texts"] - hits
+    assert res["compositions"]["texts"] == 2

@@ -14,7 +14,7 @@ def test_grpo_runs_on_the_minilm_lm(tiny_corpus, tmp_path):
     from safetensors.torch import load_file
 
     from motiongen.generate import MotionGenerator
-    from motiongen.lm.testing import train_tiny
+    from lm_testing import train_tiny
 
     vq_dir, lm_dir = train_tiny(tmp_path / "models", tiny_corpus, lm_steps=8, text_encoder="minilm")
     out = tmp_path / "run"

@@ -21,7 +21,7 @@ NOT_COMPARED = {"time", "step_time", "train_runtime", "train_samples_per_second"
 
 @pytest.fixture(scope="module")
 def tiny_models(tiny_corpus, tmp_path_factory):
-    from motiongen.lm.testing import train_tiny
+    from lm_testing import train_tiny
 
     return train_tiny(tmp_path_factory.mktemp("resume_models"), tiny_corpus, lm_steps=20)
 

@@ -13,7 +13,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def tiny_models(tiny_corpus, tmp_path_factory):
-    from motiongen.lm.testing import train_tiny
+    from lm_testing import train_tiny
 
     root = tmp_path_factory.mktemp("grpo_models")
     vq_dir, lm_dir = train_tiny(root, tiny_corpus, lm_steps=20)

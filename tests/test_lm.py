@@ -226,10 +226,24 @@ def test_sampler_constraints_and_determinism(tok, vocab, tiny_model):
     assert [len(c) for c in forced] == [5, 5]
 
 
-def test_sampler_hf_fallback_agrees(tok, vocab, tiny_model):
-    fast = MotionSampler(tiny_model, vocab)
-    slow = MotionSampler(tiny_model, vocab)
+def fast_and_fallback(model, vocab):
+    """Two samplers of `model`: the fast path (own KV cache, drops finished rows) and the HF fallback."""
+    slow = MotionSampler(model, vocab)
     slow.fast = None
+    return MotionSampler(model, vocab), slow
+
+
+def check_same_samples(fast, slow, prompts, uncond):
+    """Both paths give the same samples for rows that finish at different steps, plain and with guidance."""
+    for kw in ({}, {"uncond_prompts": uncond, "guidance": 2.0, "top_k": 20}):
+        a = fast.sample(prompts, 12, temperature=1.5, seed=4, **kw)
+        b = slow.sample(prompts, 12, temperature=1.5, seed=4, **kw)
+        assert len({len(c) for c in a}) >= 3  # rows really finish at different steps: the fast path drops them
+        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_sampler_hf_fallback_agrees(tok, vocab, tiny_model):
+    fast, slow = fast_and_fallback(tiny_model, vocab)
     enc = PromptEncoder(tok, vocab)
     prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS[:3]]
     for x, y in zip(fast.sample(prompts, 6, greedy=True), slow.sample(prompts, 6, greedy=True)):
@@ -238,17 +252,10 @@ def test_sampler_hf_fallback_agrees(tok, vocab, tiny_model):
 
 def test_sampler_dropping_finished_rows_keeps_samples(tok, vocab, tiny_model):
     # the fast path drops finished rows from the batch; the fallback keeps them: same samples either way
-    fast = MotionSampler(tiny_model, vocab)
-    slow = MotionSampler(tiny_model, vocab)
-    slow.fast = None
     enc = PromptEncoder(tok, vocab)
     prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS[:4]] * 3
-    uncond = [enc.prompt_ids("", [0, 1, 2, 3, 4])] * len(prompts)
-    for kw in ({}, {"uncond_prompts": uncond, "guidance": 2.0, "top_k": 20}):
-        a = fast.sample(prompts, 12, temperature=1.5, seed=4, **kw)
-        b = slow.sample(prompts, 12, temperature=1.5, seed=4, **kw)
-        assert len({len(c) for c in a}) >= 3  # rows really finish at different steps
-        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    check_same_samples(*fast_and_fallback(tiny_model, vocab), prompts,
+                       [enc.prompt_ids("", [0, 1, 2, 3, 4])] * len(prompts))
 
 
 # ---------------------------------------------------------------------------------------- training
@@ -256,7 +263,7 @@ def test_train_lm_tiny_resumes_and_loads(tiny_corpus, tmp_path):
     from transformers import AutoModelForCausalLM, AutoTokenizer
 
     from motiongen.lm.checkpoint import load_lm
-    from motiongen.lm.testing import train_tiny
+    from lm_testing import train_tiny
     from motiongen.train_lm import load_config, train
 
     vq_dir, lm_dir = train_tiny(tmp_path, tiny_corpus, lm_steps=20)
@@ -308,7 +315,7 @@ def test_init_from_local_checkpoints(tiny_corpus, tmp_path):
     from transformers import GPT2Config, GPT2LMHeadModel, PreTrainedTokenizerFast
 
     from motiongen.lm.checkpoint import load_lm
-    from motiongen.lm.testing import train_tiny
+    from lm_testing import train_tiny
     from motiongen.train_lm import load_config, train
 
     # a stand-in "pretrained" LM with a BPE tokenizer that knows nothing of motion tokens
@@ -477,17 +484,11 @@ def test_minilm_fast_sampler_matches_hf_forward_and_generate(mtok, mvocab, mini_
 def test_minilm_sampler_guidance_dropping_and_cache(mtok, mvocab, mini_model):
     from motiongen.lm.textlm import text_encoder
 
-    fast = MotionSampler(mini_model, mvocab)
-    slow = MotionSampler(mini_model, mvocab)
-    slow.fast = None
+    fast, slow = fast_and_fallback(mini_model, mvocab)
     enc = PromptEncoder(mtok, mvocab)
     prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS[:4]] * 3
     uncond = [enc.uncond_prompt_ids([0, 1, 2, 3, 4])] * len(prompts)
-    for kw in ({}, {"uncond_prompts": uncond, "guidance": 2.0, "top_k": 20}):
-        a = fast.sample(prompts, 12, temperature=1.5, seed=4, **kw)
-        b = slow.sample(prompts, 12, temperature=1.5, seed=4, **kw)
-        assert len({len(c) for c in a}) >= 3  # rows finish at different steps: the fast path drops them
-        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    check_same_samples(fast, slow, prompts, uncond)
     g0 = fast.sample(prompts[:3], 6, greedy=True, uncond_prompts=uncond[:3], guidance=0.0)
     assert all(np.array_equal(x, y) for x, y in zip(g0, fast.sample(uncond[:3], 6, greedy=True)))
     # a text is encoded once: sampling it again does not run MiniLM
@@ -544,7 +545,7 @@ def test_train_minilm_base_then_any_frame_pose_sft(tiny_corpus, tmp_path):
     """The second round on a tiny model: a minilm base (with text dropout), then pose-aware SFT from it with
     start poses from anywhere in clips; both load and generate; MiniLM's weights are not in the checkpoints."""
     from motiongen.generate import MotionGenerator
-    from motiongen.lm.testing import train_tiny
+    from lm_testing import train_tiny
 
     vq_dir, base = train_tiny(tmp_path / "base", tiny_corpus, lm_steps=6, text_encoder="minilm", cond_drop=0.2)
     meta = json.loads((base / "motiongen.json").read_text())

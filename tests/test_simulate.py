@@ -106,7 +106,7 @@ def test_a_fall_ends_the_sequence_and_is_reported(monkeypatch):
 
 
 def test_two_command_simulate_cli_on_tiny_models(tiny_corpus, tmp_path_factory, tmp_path, capsys):
-    from motiongen.lm.testing import train_tiny
+    from lm_testing import train_tiny
 
     _, lm = train_tiny(tmp_path_factory.mktemp("sim"), tiny_corpus, lm_steps=10)
     out, js = tmp_path / "m.npz", tmp_path / "r.json"

@@ -207,20 +207,11 @@ def test_bad_inputs_rejected(vq, clips, tmp_path):
         MotionVQVAE.from_pretrained(tmp_path / "empty")
 
 
-def test_mismatched_checkpoint_rejected(trained, tmp_path):
-    import shutil
-
-    bad = tmp_path / "bad"
-    shutil.copytree(trained[0] / "last", bad)
-    meta = json.loads((bad / "config.json").read_text())
-    meta["config"]["code_dim"] += 1
-    (bad / "config.json").write_text(json.dumps(meta))
-    with pytest.raises(MotionGenError, match="do not match"):
-        MotionVQVAE.from_pretrained(bad)
-    meta["model_type"] = "something-else"
-    (bad / "config.json").write_text(json.dumps(meta))
-    with pytest.raises(MotionGenError, match="expected 'motiongen-vqvae'"):
-        MotionVQVAE.from_pretrained(bad)
+def test_mismatched_checkpoint_rejected(trained, rejects_config_edits):
+    rejects_config_edits(MotionVQVAE.from_pretrained, trained[0] / "last", [
+        (lambda meta: meta["config"].update(code_dim=meta["config"]["code_dim"] + 1), "do not match"),
+        (lambda meta: meta.update(model_type="something-else"), "expected 'motiongen-vqvae'"),
+    ])
 
 
 def test_cli_help():

@@ -14,7 +14,6 @@ canonicalised by its first frame, see `motiongen.geometry.canonicalize`).
 """
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -23,6 +22,7 @@ import torch
 
 from motiongen.errors import MotionGenError
 from motiongen.geometry import Placement, apply_placement, placement_of
+from motiongen.io import read_json
 from motiongen.skeleton import NUM_KEYPOINTS, NUM_PARTS, PART_NAMES, check_keypoints
 from tokenizer_vqvae.features import keypoints_to_features, features_to_keypoints
 from tokenizer_vqvae.model import DOWNSAMPLE, VQVAE, VQVAEConfig
@@ -65,10 +65,7 @@ class MotionVQVAE:
             raise MotionGenError(f"{path}: VQ-VAE checkpoint folder not found")
         if not cfg_path.is_file() or not w_path.is_file():
             raise MotionGenError(f"{path}: not a VQ-VAE checkpoint (needs {CONFIG_FILE} and {WEIGHTS_FILE})")
-        try:
-            meta = json.loads(cfg_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise MotionGenError(f"{cfg_path}: unreadable config ({exc})") from None
+        meta = read_json(cfg_path, "unreadable config")
         if meta.get("model_type") != MODEL_TYPE:
             raise MotionGenError(f"{path}: checkpoint is {meta.get('model_type')!r}, expected {MODEL_TYPE!r}")
         try:

@@ -9,7 +9,7 @@ reconstructed parts stay coordinated. The numpy-facing API (encode/decode/from_p
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import torch
 import torch.distributed as dist
@@ -17,6 +17,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from motiongen.skeleton import NUM_PARTS, SEGMENT_INDEX
+from motiongen.training import dataclass_from_dict
 from tokenizer_vqvae.features import FEATURE_DIM, PART_DIMS, PART_SLICES, features_to_keypoints
 
 DOWNSAMPLE = 4  # frames per token (two stride-2 stages)
@@ -36,11 +37,7 @@ class VQVAEConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "VQVAEConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"unknown VQ-VAE config keys: {', '.join(unknown)}")
-        return cls(**d)
+        return dataclass_from_dict(cls, d, "VQ-VAE config")
 
     def to_dict(self) -> dict:
         return asdict(self)

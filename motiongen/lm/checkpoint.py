@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 
 from motiongen.errors import MotionGenError
+from motiongen.io import read_json
 
 META_FILE = "motiongen.json"
 FORMAT = "motiongen-lm"
@@ -84,10 +85,7 @@ def read_meta(path) -> dict:
     f = path / META_FILE
     if not f.is_file():
         raise MotionGenError(f"{path}: not a motiongen LM checkpoint ({META_FILE} missing)")
-    try:
-        meta = json.loads(f.read_text())
-    except json.JSONDecodeError as exc:
-        raise MotionGenError(f"{f}: unreadable ({exc})") from None
+    meta = read_json(f)
     if meta.get("format") != FORMAT:
         raise MotionGenError(f"{path}: {META_FILE} is {meta.get('format')!r}, expected {FORMAT!r}")
     return meta

@@ -1,9 +1,10 @@
-"""Tiny VQ-VAE + LM trained in-process in a few seconds, for tests and smoke runs (not for real use)."""
+"""Tiny VQ-VAE + LM trained in-process in a few seconds, for the tests (`from lm_testing import train_tiny`; pytest puts
+tests/ on sys.path)."""
 from __future__ import annotations
 
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def train_tiny(root, corpus, lm_steps: int = 30, pose_conditioning: bool = False, text_encoder: str = "words",
