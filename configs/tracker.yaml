@@ -3,6 +3,9 @@
 seed: 0
 corpus: data/corpus
 split: train
+# IK-retargeted references (what deployment feeds the tracker), built by
+#   motiongen references --max-train 1200 --max-val 100 --max-test 100 --out data/references
+extra_corpora: [data/references]
 max_clips: null
 run_dir: runs/tracker
 iterations: 8000           # ~5 h on 2 cores (~2.3 s/iteration); resumable, stop with Ctrl-C or --max-minutes
