@@ -457,3 +457,93 @@ def test_references_are_ik_retargeted_and_extend_a_saved_run(tiny_cfg, tiny_corp
     train({**tiny_cfg, "iterations": 2}, tmp_path / "run")
     train({**tiny_cfg, "iterations": 3, "extra_corpora": [str(out)]}, tmp_path / "run")  # resumes, 1 more iteration
     assert [json.loads(line)["iteration"] for line in (tmp_path / "run" / "progress.jsonl").read_text().splitlines()][-1] == 2
+
+
+def _stepper_cfg(tiny_cfg, stepper, **env):
+    return {**tiny_cfg, "env": {**tiny_cfg["env"], "stepper": stepper, **env}}
+
+
+def test_batch_stepper_steps_like_rollout_through_resets_pushes_and_set_physics_state(tiny_cfg):
+    """stepper batch (a mujoco.batch.Batch holding the state rows) against mujoco.rollout on a short replay with
+    pushes, automatic resets, a reset of a subset, set_physics_state and a direct write of self.state. Tolerance:
+    none. The batch clears its solver warm start before every control step, as mujoco.rollout starts from a
+    state, so both run the same mj_step calls on the same inputs and agree bit for bit."""
+    from tracker.train import build_env
+
+    envs = [build_env(_stepper_cfg(tiny_cfg, s, randomization={"push_interval_s": [0.1, 0.3]}))
+            for s in ("rollout", "batch")]
+    try:
+        a, b = envs
+        assert b._batch is not None and np.shares_memory(b.state, b._batch.state)
+        np.testing.assert_array_equal(a.state, b.state)
+        zeros = np.zeros((a.num_envs, 29))
+        dones, pushes, push = 0, [], a._push
+        a._push = lambda: (pushes.append(int((a.episode_length_buf >= a.next_push).sum())), push())
+        for t in range(40):
+            if t == 15:  # a reset of a subset (new clips, start phases and pool models) ...
+                for e in envs:
+                    e._reset_envs(np.array([1, 3]))
+            if t == 25:  # ... an environment started where another one is, and a push written into the state
+                for e in envs:
+                    e.set_physics_state([2], e.state[0].copy(), actions=np.full(29, 0.1))
+                    e.state[5, 1 + e.model.nq:1 + e.model.nq + 2] += 0.3
+            ra, rb = a.step(zeros), b.step(zeros)
+            for x, y in zip((ra[0]["actor"], ra[0]["critic"], ra[1], ra[2]), (rb[0]["actor"], rb[0]["critic"], rb[1], rb[2])):
+                np.testing.assert_array_equal(x, y)
+            for k in ("state", "sensordata", "foot_force", "model_idx", "clip", "t0", "next_push"):
+                np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=f"{k} at step {t}")
+            dones += int(ra[2].sum())
+        assert dones > 0 and sum(pushes) > 0
+        # every simulation runs on its environment's pool model
+        assert all(m is b.pool[i] for m, i in zip(b._batch.models, b.model_idx))
+        # a saved run state loads into the batch (self.state is the batch's state)
+        arrays, meta = b.get_run_state()
+        after = b.step(zeros)
+        b.set_run_state(arrays, meta)
+        again = b.step(zeros)
+        np.testing.assert_array_equal(after[0]["critic"], again[0]["critic"])
+        np.testing.assert_array_equal(after[1], again[1])
+    finally:
+        for e in envs:
+            e.close()
+    with pytest.raises(MotionGenError, match="unknown stepper"):
+        build_env(_stepper_cfg(tiny_cfg, "loop"))
+
+
+def test_batch_stepper_diverged_simulation_counts_as_fall_and_restarts(tiny_cfg):
+    from tracker.train import build_env
+
+    env = build_env(_stepper_cfg(tiny_cfg, "batch"))
+    try:
+        v0 = 1 + env.model.nq
+        env.state[0, v0 + 6:] = 1e6
+        obs, rew, done, info = env.step(np.zeros((env.num_envs, 29)))
+        assert info["diverged"][0] and info["fell"][0] and done[0] and not info["diverged"][1:].any()
+        assert np.isfinite(rew).all() and np.isfinite(obs["critic"]).all()
+        t = env.state[:, 0].copy()
+        obs, rew, done, info = env.step(np.zeros((env.num_envs, 29)))  # the reset environment steps again
+        assert not info["diverged"].any() and np.allclose(env.state[:, 0], t + env.ctrl_dt)
+    finally:
+        env.close()
+
+
+def test_tiny_ppo_run_with_batch_stepper_resumes_bit_for_bit(tiny_cfg, tmp_path):
+    """A run stepped by the batch, stopped after 2 of 3 iterations and re-run, ends with the weights, optimiser
+    state and env state of an uninterrupted one; so does a run stopped under stepper rollout and resumed under
+    batch (the saved run state is the same either way)."""
+    from tracker.policy import list_checkpoints
+    from tracker.train import train
+
+    def final(run):
+        last = list_checkpoints(run)[-1]
+        return _final_weights(run), json.loads((last / "trainer_state.json").read_text())
+
+    batch, roll = _stepper_cfg(tiny_cfg, "batch"), _stepper_cfg(tiny_cfg, "rollout")
+    train({**batch, "iterations": 3}, tmp_path / "ref")
+    for name, first in (("stopped", batch), ("switched", roll)):
+        train({**first, "iterations": 2}, tmp_path / name)
+        train({**batch, "iterations": 3}, tmp_path / name)
+        ((n_ref, w_ref, o_ref), s_ref), ((n, w, o), s) = final(tmp_path / "ref"), final(tmp_path / name)
+        assert n == n_ref == "ckpt_000002" and w.keys() == w_ref.keys() and o.keys() == o_ref.keys()
+        assert all(torch.equal(w[k], w_ref[k]) for k in w) and all(torch.equal(o[k], o_ref[k]) for k in o), name
+        assert s["env"] == s_ref["env"] and s["vec_steps"] == s_ref["vec_steps"]

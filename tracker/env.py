@@ -1,9 +1,13 @@
 """Batched MuJoCo environment: the G1 tracking a reference motion (MuJoCo-Playground style: config, reset, step).
 
 - Physics: Playground's feet-only G1, `sim_dt` physics steps, `ctrl_dt` control (50 Hz) with the model's PD
-  position actuators. All N environments advance in one `mujoco.rollout` call, whose C thread pool releases the
-  GIL and steps chunks of environments on `threads` cores. Keypoints, foot forces and velocities come back as
-  sensor data (sensors added to the model via MjSpec), so no per-environment Python runs in the step.
+  position actuators. All N environments advance in one call on `threads` cores (the C thread pool releases the
+  GIL): `stepper: rollout` runs `mujoco.rollout` from the state rows and copies every substep's state out;
+  `stepper: batch` runs a `mujoco.batch.Batch` whose state rows `self.state` is a live view of, so nothing is
+  copied in or out. Both give the same physics bit for bit (the batch's solver warm start is cleared before every
+  control step, as `mujoco.rollout` starts each call from a state without one). Keypoints, foot forces and
+  velocities come back as sensor data (sensors added to the model via MjSpec), so no per-environment Python runs
+  in the step.
 - Actions: residuals around the reference, q_target = q_ref(t+1) + s * a, with s per joint (see `action_scales`).
 - Observations (dict of float32 arrays): "actor" (proprioception + goal for a few future frames) and "critic"
   (actor + privileged state: root linear velocity, foot contact forces, randomisation parameters, phase).
@@ -19,6 +23,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from mujoco import batch as mj_batch
 from mujoco import rollout as mj_rollout
 
 from motiongen.errors import MotionGenError
@@ -83,7 +88,11 @@ class ObsScalesConfig:
 @dataclass
 class EnvConfig:
     num_envs: int = option(256, "parallel environments")
-    threads: int = option(2, "mujoco.rollout thread pool")
+    threads: int = option(2, "physics thread pool (cores)")
+    stepper: str = option("rollout", "rollout: mujoco.rollout from the state rows every control step; batch: a "
+                                     "mujoco.batch.Batch that holds the state rows (no copies; same physics bit for bit)")
+    batch_persistent: bool = option(False, "stepper batch: one MjData per environment (persistent=True) instead of "
+                                           "one per thread; same results, ~0.3 MB more per environment")
     sim_dt: float = option(0.004, "physics step (0.005 diverges on some reference-state starts)")
     ctrl_dt: float = option(0.02, "control step (50 Hz)")
     action_scale: float = option(0.25, "q_target = q_ref + s * a (see action_scale_mode)")
@@ -192,12 +201,19 @@ class TrackingEnv:
         self.randomize = bool(c["randomization"]["enabled"] if randomize is None else randomize)
         self._build_model_pool()
         self.threads = int(c["threads"])
-        self._roll = mj_rollout.Rollout(nthread=self.threads if self.threads > 1 else 0)
+        self.stepper = str(c["stepper"])
+        N = self.num_envs
+        self._roll = self._batch = None
+        if self.stepper == "rollout":
+            self._roll = mj_rollout.Rollout(nthread=self.threads if self.threads > 1 else 0)
+            self.state = np.zeros((N, self.nstate))  # mjSTATE_FULLPHYSICS rows
+            self._state_out = np.zeros((N, self.n_substeps, self.nstate))
+        elif self.stepper == "batch":
+            self._init_batch(N)
+        else:
+            raise MotionGenError(f"unknown stepper {self.stepper!r} (rollout or batch)")
         self._datas = [mujoco.MjData(m) for _ in range(max(1, self.threads))]
         # Buffers
-        N = self.num_envs
-        self.state = np.zeros((N, self.nstate))
-        self._state_out = np.zeros((N, self.n_substeps, self.nstate))
         self._sens_out = np.zeros((N, self.n_substeps, m.nsensordata))
         self.sensordata = np.zeros((N, m.nsensordata))
         self._ctrl = np.zeros((N, self.n_substeps, m.nu))
@@ -259,6 +275,33 @@ class TrackingEnv:
             self.pool.append(mk)
             self.pool_params.append(np.concatenate([[f], ms, st]))
         self.pool_params = np.array(self.pool_params)
+
+    def _init_batch(self, n: int):
+        """stepper batch: a mujoco.batch.Batch of n simulations. Its state rows (mjSTATE_INTEGRATION) begin with
+        the mjSTATE_FULLPHYSICS components (time, qpos, qvel, act), so `self.state` is a live view of their first
+        `nstate` columns: resets, pushes, set_physics_state and set_run_state write the batch's state directly, and
+        a step leaves its result there. What else a row holds is cleared or set before every step (solver warm
+        start, controls; the applied forces stay zero), so the batch is a function of `self.state`, `model_idx`
+        and the targets alone, like mujoco.rollout from a state: a saved run state resumes bit for bit."""
+        m = self.model
+        b = mj_batch.Batch(m, n, nthread=max(1, self.threads), persistent=bool(self.cfg["batch_persistent"]))
+        self._batch = b
+        self.state = b.state[:, :self.nstate]
+        # the layout this relies on: time, qpos, qvel, act at the start of every row
+        base = b.state.__array_interface__["data"][0]
+        item = b.state.itemsize
+        for name, col in (("time", 0), ("qpos", 1), ("qvel", 1 + m.nq)) + ((("act", 1 + m.nq + m.nv),) if m.na else ()):
+            if b.bind(name).__array_interface__["data"][0] != base + col * item:
+                raise MotionGenError(f"mujoco.batch state rows: {name} is not at column {col} (MuJoCo "
+                                     f"{mujoco.__version__}); use stepper: rollout")
+        self._warmstart = b.bind("qacc_warmstart")
+        self._batch_model_idx = None  # the model_idx the batch's models were last set for
+
+    def _sync_batch_models(self):
+        """stepper batch: run simulation i on pool[model_idx[i]] (set again whenever model_idx changed)."""
+        if self._batch_model_idx is None or not np.array_equal(self._batch_model_idx, self.model_idx):
+            self._batch.set_models([self.pool[i] for i in self.model_idx])
+            self._batch_model_idx = self.model_idx.copy()
 
     # ---------------------------------------------------------------------------------------------- sampling
     def sampling_weights(self) -> np.ndarray:
@@ -423,13 +466,22 @@ class TrackingEnv:
         self.q_target[:] = np.clip(ml.joint_pos[nxt] + self.action_scale * a, self.kin.lower, self.kin.upper)
         if self.randomize:
             self._push()
-        models = [self.pool[i] for i in self.model_idx]  # skip_checks needs explicit lists
         t_before = self.state[:, 0].copy()
         self._ctrl[:] = self.q_target[:, None, :]
-        self._roll.rollout(models, self._datas, self.state,
-                           self._ctrl, nstep=self.n_substeps, state=self._state_out,
-                           sensordata=self._sens_out, skip_checks=True)
-        self.state[:] = self._state_out[:, -1]
+        if self._batch is not None:
+            b = self._batch
+            self._sync_batch_models()
+            # mujoco.rollout starts every call from a state, with no solver warm start: so does the batch, which
+            # makes the two steppers agree bit for bit and keeps the warm start out of the run state
+            self._warmstart[...] = 0
+            b.warning[...] = 0  # a simulation stops stepping when its warning counters rise within a call
+            b.rollout(self.n_substeps, self._ctrl, record=("sensordata",), out={"sensordata": self._sens_out})
+        else:
+            models = [self.pool[i] for i in self.model_idx]  # skip_checks needs explicit lists
+            self._roll.rollout(models, self._datas, self.state,
+                               self._ctrl, nstep=self.n_substeps, state=self._state_out,
+                               sensordata=self._sens_out, skip_checks=True)
+            self.state[:] = self._state_out[:, -1]
         self.sensordata[:] = self._sens_out[:, -1]
         self.foot_force[:] = self._foot_force(self._sens_out)
         self.episode_length_buf += 1
@@ -549,4 +601,6 @@ class TrackingEnv:
         return {"actor": np.nan_to_num(actor.astype(np.float32)), "critic": np.nan_to_num(critic.astype(np.float32))}
 
     def close(self):
-        self._roll.close()
+        if self._roll is not None:
+            self._roll.close()
+        # the batch stays: self.state is a view of its state rows and may still be read

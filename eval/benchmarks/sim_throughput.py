@@ -1,12 +1,16 @@
 """Tracker environment throughput: environment (control) steps per second with the policy in the loop.
 
 N environments of the training config (feet-only G1, 5 physics substeps per 50 Hz step, domain randomisation on,
-automatic resets), stepped by `mujoco.rollout` on --threads cores, actions from a [512,256,128] MLP actor batched
-over all environments (a trained checkpoint with --policy, else a freshly initialised one of the same size),
-observation building, rewards and terminations included. Also reports physics-only steps/s (zero actions, no
-policy). Prints JSON. Target: >= 6,400 env steps/s on the 2-core machine.
+automatic resets), stepped on --threads cores by --stepper (env.stepper: `rollout`, mujoco.rollout from the state
+rows, or `batch`, a mujoco.batch.Batch holding them; the same physics bit for bit), actions from the config's MLP
+actor batched over all environments (a trained checkpoint with --policy, else a freshly initialised one of the same
+size), observation building, rewards and terminations included. Also reports physics-only steps/s (zero actions,
+no policy). Prints JSON; several steppers (`--stepper rollout batch rollout batch`) run one after another in one
+process, each on its own environment built alike, and the JSON then lists one result per run under "runs".
+Target (issue 13): >= 10,000 env steps/s with the policy on the 2-core machine.
 
     python -m eval.benchmarks.sim_throughput [--num-envs 1024] [--threads 2] [--steps 100] [--policy DIR]
+                                             [--stepper rollout|batch ...] [--persistent]
 """
 from __future__ import annotations
 
@@ -27,22 +31,38 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--max-clips", type=int, default=200)
     p.add_argument("--policy", default=None)
+    p.add_argument("--stepper", nargs="+", choices=("rollout", "batch"), default=["rollout"],
+                   help="env.stepper; several run one after another (default %(default)s)")
+    p.add_argument("--persistent", action="store_true", help="stepper batch: env.batch_persistent (an MjData per env)")
     args = p.parse_args(argv)
 
     import torch
 
     torch.set_num_threads(1)  # the policy forward runs on the main thread while physics threads are idle
+    runs = [_run(args, stepper) for stepper in args.stepper]
+    print(json.dumps(runs[0] if len(runs) == 1 else {"benchmark": "tracker_sim_throughput", "runs": runs}, indent=1))
+    return 0
+
+
+TARGET = 10_000
+
+
+def _run(args, stepper: str) -> dict:
+    """One benchmark of env.stepper `stepper` -> its JSON record."""
+    import torch
     from tensordict import TensorDict
 
     from tracker.policy import TrackerPolicy, build_models
     from tracker.train import build_env, load_config
 
-    over = {"max_clips": args.max_clips, "env": {"num_envs": args.num_envs, "threads": args.threads}}
+    over = {"max_clips": args.max_clips, "env": {"num_envs": args.num_envs, "threads": args.threads,
+                                                 "stepper": stepper, "batch_persistent": args.persistent}}
     if args.corpus:
         over["corpus"] = args.corpus
     cfg = load_config(args.config, over)
     env = build_env(cfg, randomize=True)
     obs = env.reset()
+    torch.manual_seed(0)  # the same untrained actor for every run
     if args.policy:
         pol = TrackerPolicy.from_pretrained(args.policy)
         act = pol
@@ -83,15 +103,15 @@ def main(argv=None) -> int:
         "env_steps_per_s_no_policy": n / wall_phys,
         "physics_steps_per_s_with_policy": n * env.n_substeps / wall,
         "policy_share_of_time": t_pol / wall,
-        "target_env_steps_per_s": 6400,
-        "meets_target": n / wall >= 6400,
+        "target_env_steps_per_s": TARGET,
+        "meets_target": n / wall >= TARGET,
+        "stepper": stepper, "batch_persistent": bool(args.persistent and stepper == "batch"),
         "num_envs": env.num_envs, "threads": args.threads, "steps": args.steps, "substeps": env.n_substeps,
         "sim_dt": env.cfg["sim_dt"], "ctrl_dt": env.ctrl_dt, "policy": policy_desc,
         "cpu_count": os.cpu_count(), "load_average_1min_before": os.getloadavg()[0],
     }
     env.close()
-    print(json.dumps(out, indent=1))
-    return 0
+    return out
 
 
 if __name__ == "__main__":
