@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     from motiongen.data.schema import load_corpus
     from motiongen.robot import G1Kinematics
-    from tracker.env import build_sim_spec
+    from tracker.env import build_sim_spec, merge_config
     from tracker.evaluate import category_table, run_clips
     from tracker.motion_lib import MotionLibrary, clips_from_split
     from tracker.policy import TrackerPolicy
@@ -83,16 +83,18 @@ def main(argv=None) -> int:
     clips = clips_from_split(split, max_clips=args.max_clips, seed=args.seed)
     motions = MotionLibrary.from_clips(clips, 1.0 / env_cfg["ctrl_dt"], G1Kinematics(build_sim_spec(env_cfg["sim_dt"]).compile()))
     out = {"split": args.split, "clips": motions.num_clips, "policy": str(policy.path) if policy else None}
-    runs = {"replay": (None, False)}
+    stiff = merge_config(env_cfg, {"gains": "stiff"})
+    # replay under both gain sets: the policy's (the model's) and stiff servos that can hold the robot open-loop
+    runs = {"replay": (None, False, env_cfg), "replay_stiff_gains": (None, False, stiff)}
     if policy:
-        runs["policy"] = (policy, False)
+        runs["policy"] = (policy, False, env_cfg)
     if args.robustness:
-        runs["replay_randomized"] = (None, True)
+        runs["replay_randomized"] = (None, True, env_cfg)
         if policy:
-            runs["policy_randomized"] = (policy, True)
+            runs["policy_randomized"] = (policy, True, env_cfg)
     tables = {}
-    for name, (pol, rnd) in runs.items():
-        res = run_clips(env_cfg, motions, policy=pol, randomize=rnd, seed=args.seed, threads=args.threads, progress=True)
+    for name, (pol, rnd, cfg) in runs.items():
+        res = run_clips(cfg, motions, policy=pol, randomize=rnd, seed=args.seed, threads=args.threads, progress=True)
         tables[name] = category_table(res)
         out[name] = {"table": tables[name], "clips": [{k: v for k, v in r.items() if not k.startswith("sim_")} for r in res]}
     if policy:
@@ -103,7 +105,7 @@ def main(argv=None) -> int:
         out["ik_round_trip"] = ik_round_trip(split, args.ik_clips, seed=args.seed)
     print(format_table(tables), file=sys.stderr)
     summary = {k: (v["table"] if isinstance(v, dict) and "table" in v else v) for k, v in out.items()}
-    print(json.dumps({k: summary[k] for k in summary if k not in ("replay", "policy", "replay_randomized", "policy_randomized")}
+    print(json.dumps({k: summary[k] for k in summary if k not in runs}
                      | {k: {"non_jump": summary[k]["non_jump"], "jump": summary[k]["jump"], "all": summary[k]["all"]}
                         for k in runs}, indent=1))
     if args.out:

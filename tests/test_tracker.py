@@ -547,3 +547,22 @@ def test_tiny_ppo_run_with_batch_stepper_resumes_bit_for_bit(tiny_cfg, tmp_path)
         assert n == n_ref == "ckpt_000002" and w.keys() == w_ref.keys() and o.keys() == o_ref.keys()
         assert all(torch.equal(w[k], w_ref[k]) for k in w) and all(torch.equal(o[k], o_ref[k]) for k in o), name
         assert s["env"] == s_ref["env"] and s["vec_steps"] == s_ref["vec_steps"]
+
+
+def test_stiff_gain_set_sets_kp_kd_and_implicitfast():
+    import mujoco
+
+    from tracker.env import STIFF_GAINS, apply_gains, build_sim_spec
+
+    m = build_sim_spec(0.004).compile()
+    kp0 = m.actuator_gainprm[:, 0].copy()
+    apply_gains(m, "model")
+    assert np.array_equal(m.actuator_gainprm[:, 0], kp0)
+    apply_gains(m, "stiff")
+    names = [m.joint(int(j)).name for j in m.actuator_trnid[:, 0]]
+    for i, n in enumerate(names):
+        kp, kd = STIFF_GAINS["support" if any(k in n for k in ("hip", "knee", "ankle", "waist")) else "other"]
+        assert m.actuator_gainprm[i, 0] == kp and m.actuator_biasprm[i, 1] == -kp and m.actuator_biasprm[i, 2] == -kd
+    assert sum("knee" in n for n in names) == 2 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    with pytest.raises(MotionGenError, match="unknown gains"):
+        apply_gains(m, "soft")

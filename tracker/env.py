@@ -93,6 +93,9 @@ class EnvConfig:
                                      "mujoco.batch.Batch that holds the state rows (no copies; same physics bit for bit)")
     batch_persistent: bool = option(False, "stepper batch: one MjData per environment (persistent=True) instead of "
                                            "one per thread; same results, ~0.3 MB more per environment")
+    gains: str = option("model", "PD gains: model (the MJCF's: kp 75, ankle pitch 20, ankle roll 2; no kd) or stiff "
+                                 "(kp 300 / kd 5 on hips, knees, ankles and waist, 40 / 1 elsewhere, implicitfast; "
+                                 "the servo set of issue 13's pilots, within the MJCF torque limits)")
     sim_dt: float = option(0.004, "physics step (0.005 diverges on some reference-state starts)")
     ctrl_dt: float = option(0.02, "control step (50 Hz)")
     action_scale: float = option(0.25, "q_target = q_ref + s * a (see action_scale_mode)")
@@ -159,6 +162,24 @@ def build_sim_spec(sim_dt: float) -> mujoco.MjSpec:
     return spec
 
 
+# Stiffer servos (issue 13): the joints that hold the robot up (hips, knees, ankles, waist) and the rest.
+STIFF_GAINS = {"support": (300.0, 5.0), "other": (40.0, 1.0)}
+_SUPPORT_JOINTS = ("hip", "knee", "ankle", "waist")
+
+
+def apply_gains(m: mujoco.MjModel, gains: str) -> None:
+    """Set the position actuators' kp (gainprm[0] = -biasprm[1]) and kd (-biasprm[2]) of `m` in place."""
+    if gains == "model":
+        return
+    if gains != "stiff":
+        raise MotionGenError(f"unknown gains {gains!r} (model or stiff)")
+    for i in range(m.nu):
+        joint = m.joint(int(m.actuator_trnid[i, 0])).name
+        kp, kd = STIFF_GAINS["support" if any(k in joint for k in _SUPPORT_JOINTS) else "other"]
+        m.actuator_gainprm[i, 0], m.actuator_biasprm[i, 1], m.actuator_biasprm[i, 2] = kp, -kp, -kd
+    m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # damping in the actuators: Euler goes unstable
+
+
 from motiongen.robot import _quat_to_mat as quat_to_mat  # noqa: E402  (one implementation, in the robot module)
 
 
@@ -185,6 +206,7 @@ class TrackingEnv:
             raise MotionGenError(f"motion library at {motions.rate} Hz but control at {1 / self.ctrl_dt} Hz")
         self.model = build_sim_spec(c["sim_dt"]).compile()
         m = self.model
+        apply_gains(m, c["gains"])
         self.kin = G1Kinematics(m)
         self.qadr = self.kin.qpos_adr + 1  # +1: the state vector starts with time
         self.vadr = self.kin.dof_adr + 1 + m.nq
