@@ -15,8 +15,9 @@ Rewards (paper eq. 10): R = R_smooth (or R+) + R_skeleton + R_cons + w_SFT * R_S
 term (`rewards.trl_adapters`), weighted by TRL's `reward_weights` and combined into advantages as
 `rewards.functions.advantages` states (configs/grpo.yaml: normalize_then_sum). Completions are sampled within
 the motion grammar (`motiongen.lm.grammar`, constrained_sampling). Prompts come from the training split with the
-pose slot filled by real poses (a clip's own first frame, the last frame of another clip, or the stand pose),
-so the consistency reward has something to teach. Logs per step go to TensorBoard and `log.jsonl` in the output
+pose slot filled by real poses (a clip's own first frame, the last frame of another clip, or the stand pose;
+with `start_pose: any_frame` also a frame from anywhere in another clip, as the pose-aware SFT draws them), so
+the consistency reward has something to teach. Logs per step go to TensorBoard and `log.jsonl` in the output
 folder; checkpoints every `save_steps`; re-running the same command resumes from the last checkpoint.
 
 Kill-safe: a run killed at any moment (SIGKILL, OOM) and re-run with the same command ends with the same weights
@@ -59,6 +60,10 @@ def _pose_sources() -> dict:
     return {"first_frame": 0.4, "other_last_frame": 0.4, "stand": 0.2}
 
 
+START_POSES = ("first_last", "any_frame")
+ANY_FRAME_STREAM = 2029  # GRPO's own random stream for `motiongen.lm.start_poses.source_frame` (the SFT's is 1009)
+
+
 @dataclass
 class MotionArgs:
     """grpo_finetune.py's own config keys (the reward keys are `rewards.config.RewardConfig`'s, every other key
@@ -69,9 +74,14 @@ class MotionArgs:
     vqvae: str | None = field(default=None, metadata={
         "help": "VQ-VAE checkpoint decoding completions for the rewards (default: the model's motiongen.json vqvae_dir)"})
     n_prompts: int = field(default=2000, metadata={"help": "training-split clips turned into prompts"})
+    start_pose: str = field(default="first_last", metadata={
+        "help": "first_last: pose slots from first frames, last frames and the stand pose (pose_sources); any_frame: "
+                "also (pose_sources' any_frame fraction) a frame from anywhere in another clip, drawn as the "
+                "pose-aware SFT draws them (motiongen.lm.start_poses.source_frame, seeded by seed), with the SFT's "
+                "transition from it into the clip as the SFT reward's ground truth"})
     pose_sources: dict = field(default_factory=_pose_sources, metadata={
         "help": "fractions of prompts whose pose slot holds the clip's first_frame, the last frame of another clip "
-                "(other_last_frame: a robot mid-task) or the stand pose"})
+                "(other_last_frame: a robot mid-task) or the stand pose; with start_pose any_frame also any_frame"})
     constrained_sampling: bool = field(default=True, metadata={
         "help": "sample only well-formed motion (motiongen.lm.grammar); false: raw LM sampling"})
     lora: bool = field(default=False, metadata={"help": "train a LoRA (peft), merged into the weights when saved"})
@@ -84,8 +94,20 @@ class MotionArgs:
         "help": "torch CPU threads per process (1 beats 2 on a shared 2-core CPU)"})
 
     def __post_init__(self):
-        if not isinstance(self.pose_sources, dict) or set(self.pose_sources) != set(_pose_sources()):
-            raise MotionGenError(f"config: pose_sources needs the fractions {', '.join(_pose_sources())}, "
+        if self.start_pose not in START_POSES:
+            raise MotionGenError(f"config: start_pose must be one of {', '.join(START_POSES)}, got {self.start_pose!r}")
+        need = [*_pose_sources(), *(["any_frame"] if self.start_pose == "any_frame" else [])]
+        if not isinstance(self.pose_sources, dict) or set(self.pose_sources) != set(need):
+            extra = " (any_frame needs start_pose: any_frame)" if isinstance(self.pose_sources, dict) \
+                and "any_frame" in self.pose_sources and self.start_pose != "any_frame" else ""
+            raise MotionGenError(f"config: pose_sources needs the fractions {', '.join(need)}, "
+                                 f"got {self.pose_sources!r}{extra}")
+        try:
+            fractions = [float(v) for v in self.pose_sources.values()]
+        except (TypeError, ValueError):
+            fractions = [-1.0]
+        if min(fractions) < 0 or sum(fractions) <= 0:
+            raise MotionGenError(f"config: pose_sources must be fractions >= 0 with a positive sum, "
                                  f"got {self.pose_sources!r}")
 
 
@@ -183,8 +205,19 @@ def parse_config(cfg: dict):
     return margs, reward_cfg, args
 
 
-def build_prompts(margs: MotionArgs, vq, split, rng: np.random.Generator):
-    """Rows (prompt, gt_index, pose) and the canonical ground-truth motions they point to."""
+POSE_SOURCES = ("first_frame", "other_last_frame", "stand", "any_frame")  # the order of the draws
+
+
+def build_prompts(margs: MotionArgs, vq, split, rng: np.random.Generator, seed: int = 0):
+    """Rows (prompt, gt_index, clip, pose, pose_source, source_clip, source_frame) and the canonical ground-truth
+    motions they point to. `clip` is the prompt's clip (its text, its motion), `source_clip`/`source_frame` the
+    corpus frame the pose slot holds (indices in `split`; -1, -1 for the stand pose), canonicalised on its own
+    (pelvis at the origin, heading +x).
+
+    With `start_pose: any_frame`, an any_frame prompt's frame is `motiongen.lm.start_poses.source_frame(lengths,
+    clip, 0, seed, ANY_FRAME_STREAM)`: anywhere in another clip, deterministic in (seed, clip) alone. Its ground
+    truth, for the SFT reward, is what the pose-aware SFT trains on for such a start: the transition from that
+    frame into the clip followed by the clip (`started_clip`), canonicalised at its first frame."""
     from motiongen.geometry import canonicalize
     from motiongen.lm.prompt import build_prompt
     from motiongen.robot import stand_keypoints
@@ -194,25 +227,46 @@ def build_prompts(margs: MotionArgs, vq, split, rng: np.random.Generator):
     gts, rows = [], []
     stand = canonicalize(stand_keypoints()[None])[0][0]
     fr = margs.pose_sources
-    probs = np.array([fr["first_frame"], fr["other_last_frame"], fr["stand"]], dtype=np.float64)
+    any_frame = margs.start_pose == "any_frame"
+    names = POSE_SOURCES if any_frame else POSE_SOURCES[:3]
+    probs = np.array([fr[k] for k in names], dtype=np.float64)
     probs /= probs.sum()
     all_kp = split["keypoints"]
+    if any_frame:
+        from motiongen.lm.start_poses import source_frame, started_clip
+        from motiongen.robot import g1_kinematics
+
+        kin, lengths = g1_kinematics(), [len(k) for k in all_kp]
+        robot = split.select_columns(["joint_pos", "root_pos", "root_quat"])
+
+    def state(clip, k):  # (q, root_pos, root_quat) of frame k of a clip
+        row = robot[clip]
+        return tuple(np.asarray(row[c][k], dtype=np.float64) for c in ("joint_pos", "root_pos", "root_quat"))
+
     for j, i in enumerate(picked):
-        kp, _ = canonicalize(np.asarray(all_kp[int(i)], dtype=np.float32))
-        gts.append(kp)
-        texts = list(split[int(i)]["texts"])
+        i = int(i)
+        raw = np.asarray(all_kp[i], dtype=np.float32)
+        texts = list(split[i]["texts"])
         text = texts[int(rng.integers(len(texts)))]
-        src = rng.choice(3, p=probs)
+        src = int(rng.choice(len(names), p=probs))
+        kp, _ = canonicalize(raw)
         if src == 0:
-            pose = kp[0]
-        elif src == 1:
-            other = np.asarray(all_kp[int(rng.integers(len(split)))], dtype=np.float32)
-            pose = canonicalize(other[-1:])[0][0]
+            source, pose = (i, 0), kp[0]
+        elif src == 2:
+            source, pose = (-1, -1), stand
         else:
-            pose = stand
+            if src == 1:
+                other = int(rng.integers(len(split)))
+                source = (other, len(all_kp[other]) - 1)
+            else:  # any_frame: the target is the SFT's transition from that frame into the clip, then the clip
+                source = source_frame(lengths, i, 0, seed, ANY_FRAME_STREAM)
+                seq, _ = started_clip(kin, state(*source), state(i, 0), raw)
+                kp, _ = canonicalize(seq)
+            pose = canonicalize(np.asarray(all_kp[source[0]][source[1]], dtype=np.float32)[None])[0][0]
+        gts.append(kp)
         tokens = vq.pose_tokens(pose)[0]
-        rows.append({"prompt": build_prompt(text, tokens), "gt_index": j, "pose": pose.reshape(-1).tolist(),
-                     "pose_source": ["first_frame", "other_last_frame", "stand"][src]})
+        rows.append({"prompt": build_prompt(text, tokens), "gt_index": j, "clip": i, "pose": pose.reshape(-1).tolist(),
+                     "pose_source": names[src], "source_clip": int(source[0]), "source_frame": int(source[1])})
     return rows, gts
 
 
@@ -608,7 +662,7 @@ def build_trainer(cfg: dict, output_dir: Path):
     vq = MotionVQVAE.from_pretrained(vq_dir)
     dd = load_corpus(margs.corpus)
     rng = np.random.default_rng(args.seed)
-    rows, gts = build_prompts(margs, vq, dd["train"], rng)
+    rows, gts = build_prompts(margs, vq, dd["train"], rng, seed=args.seed)
     dataset = Dataset.from_list(rows)
 
     model = AutoModelForCausalLM.from_pretrained(str(model_dir), dtype=torch.float32)

@@ -1,10 +1,11 @@
-"""Start poses from anywhere in clips, for pose-aware SFT (`train.start_pose: any_frame`).
+"""Start poses from anywhere in clips, for pose-aware SFT (`train.start_pose: any_frame`) and GRPO's prompts
+(grpo_finetune.py, `start_pose: any_frame`).
 
 A training pair's pose slot must hold the pose its target motion starts from, or the model learns to ignore the
 slot. The corpus clips start at rest-like poses (a quarter of single clips a little into their motion), so a
 pair whose pose slot holds a frame from the middle of another clip -- mid-squat, mid-lunge, mid-step, mid-jump
 -- needs a target that starts there. `transition_set` makes one per (clip, variant): the source pose is any
-frame of another clip of the same split, the target is
+frame of another clip of the same split (`source_frame`), the target is (`started_clip`)
 
     a short transition from that pose into the clip's first frame  +  the clip itself
 
@@ -85,6 +86,30 @@ def blend(kin, src, dst, n: int | None = None):
     return kin.keypoints(q, p, rq), n
 
 
+def started_clip(kin, src, dst, keypoints):
+    """A clip started from another pose: the `blend` transition from the frame `src` into the clip's first frame
+    `dst` (each (q, root_pos, root_quat)), followed by the clip's `keypoints` (T, 15, 3). Returns (keypoints
+    (n + T, 15, 3), n), in the clip's own world frame; frame 0 is the source pose at the clip's start."""
+    tr, n = blend(kin, src, dst)
+    return np.concatenate([tr, keypoints], 0), n
+
+
+SFT_STREAM = 1009  # the random stream of the pose-aware SFT's draws (`transition_set`)
+
+
+def source_frame(lengths, i: int, variant: int = 0, seed: int = 0, stream: int = SFT_STREAM) -> tuple[int, int]:
+    """Where clip `i`'s any-frame start pose number `variant` comes from: (j, f), frame f of clip j, with j another
+    clip of the split (uniform; i itself only in a one-clip split) and f uniform over its `lengths[j]` frames.
+    Deterministic in (seed, stream, i, variant) alone, so a draw does not depend on the order clips are visited.
+    The pose-aware SFT draws with `stream` SFT_STREAM; GRPO's prompts (grpo_finetune.py, `start_pose: any_frame`)
+    draw the same way from a stream of their own."""
+    n = len(lengths)
+    rng = np.random.default_rng([seed, stream, i, variant])
+    j = int(rng.integers(n - 1)) if n > 1 else 0
+    j += j >= i and n > 1  # another clip
+    return j, int(rng.integers(int(lengths[j])))
+
+
 def _key(corpus, vqvae_dir, split: str, n_clips: int, variants: int, seed: int) -> str:
     from motiongen.lm.data import cache_key
 
@@ -113,18 +138,16 @@ def transition_set(corpus, vqvae_dir, cache_dir, split: str = "train", n_clips: 
         qs = [np.asarray(q, np.float64) for q in ds["joint_pos"]]
         ps = [np.asarray(p, np.float64) for p in ds["root_pos"]]
         rs = [np.asarray(r, np.float64) for r in ds["root_quat"]]
+        lengths = [len(q) for q in qs]
         kin = g1_kinematics()
         vq = MotionVQVAE.from_pretrained(vqvae_dir)
         seqs, poses, source, steps = [], [], [], []
         for i in tqdm(range(n), desc=f"any-frame starts ({split})", disable=not progress, leave=False):
             for v in range(variants):
-                rng = np.random.default_rng([seed, 1009, i, v])
-                j = int(rng.integers(n - 1)) if n > 1 else 0
-                j += j >= i and n > 1  # another clip
-                f = int(rng.integers(len(qs[j])))
-                tr, m = blend(kin, (qs[j][f], ps[j][f], rs[j][f]), (qs[i][0], ps[i][0], rs[i][0]))
-                seqs.append(np.concatenate([tr, kps[i]], 0))
-                poses.append(np.repeat(tr[:1], FRAMES_PER_STEP, 0))
+                j, f = source_frame(lengths, i, v, seed)
+                seq, m = started_clip(kin, (qs[j][f], ps[j][f], rs[j][f]), (qs[i][0], ps[i][0], rs[i][0]), kps[i])
+                seqs.append(seq)
+                poses.append(np.repeat(seq[:1], FRAMES_PER_STEP, 0))
                 source.append((j, f))
                 steps.append(m // FRAMES_PER_STEP)
         toks: list[np.ndarray] = []
