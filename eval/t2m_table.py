@@ -2,6 +2,7 @@
 
     python -m eval.t2m_table --models checkpoints/lm-base checkpoints/lm-r0 [--repeats 20]
     python -m eval.t2m_table --out eval/results/real      # the Real row alone (the evaluator's quality)
+    python -m eval.t2m_table --models checkpoints/lm-r0 --executed [--executed-max-clips 64] [--workers 2]
 
 Protocol (Guo et al. 2022 / T2M-GPT, on this corpus's test split; every number is mean ± 95% CI over
 `repeats` repetitions, 1.96 * std / sqrt(n)):
@@ -18,6 +19,16 @@ Protocol (Guo et al. 2022 / T2M-GPT, on this corpus's test split; every number i
 - with --with-start-pose, each text is conditioned on its clip's first frame (canonicalised) and the
   keyframe-consistency error (rewards.consistency_error_mm, first four frames, mm) is added.
 
+Physical block (--executed, issue 15): each model also gets a "<name> (executed)" row. The motions its kinematic
+row generated in the first --executed-repeats repetitions, for --executed-max-clips test clips (a seeded choice, the
+same for every model; default all), are retargeted by mink IK (--workers processes), tracked from their first frame
+by the policy --policy in MuJoCo (one batched tracker.evaluate.run_clips per repetition) and the robot's simulated
+keypoints at the 20 fps frame times are scored by the same functions (eval/executed.py says what counts as
+executed). After a fall only the frames before it are scored (nothing is filled in) and the fall rate stands beside
+the scores; the rows add "Fall rate" and "Track. err (m)" (mean keypoint distance executed vs generated) columns.
+The JSON row also holds the same motions scored kinematically on the same clips ("kinematic_same_clips") and one
+record per executed motion ("clips").
+
 `evaluate_generator(generator, evaluator, test, reference_emb, ...)` is the reusable core (ablation.py
 and the tests call it); a generator is any object with `generate_batch(texts, start_poses=None, seed=...,
 **sampling) -> list of (T, 15, 3)`.
@@ -25,6 +36,7 @@ and the tests call it); a generator is any object with `generate_batch(texts, st
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -51,6 +63,9 @@ TABLE1_COLUMNS = [
     Column("smooth", "Smooth", "lower", digits=4),
 ]
 CONSISTENCY_COLUMN = Column("consistency_mm", "Consist. (mm)", "lower", digits=1)
+EXECUTED_COLUMNS = [Column("fall_rate", "Fall rate", "lower"), Column("tracking_error_m", "Track. err (m)", "lower")]
+EXECUTED_SUFFIX = " (executed)"
+MIN_EXECUTED_FRAMES = 4  # one 4-frame token step, the shortest motion the LM generates
 
 
 def _stat(values) -> dict:
@@ -60,8 +75,9 @@ def _stat(values) -> dict:
 
 
 def _rp_stats(rows) -> dict:
+    """R-Precision top-k over the repetitions (no interval from a single one, as `_stat`)."""
     m, c = mean_ci(np.asarray(rows, dtype=np.float64))
-    return {f"top{k + 1}": {"mean": float(m[k]), "ci": float(c[k])} for k in range(len(m))}
+    return {f"top{k + 1}": {"mean": float(m[k]), "ci": float(c[k]) if len(rows) > 1 else None} for k in range(len(m))}
 
 
 def _text_emb(evaluator, texts: list[str], text_table: dict | None) -> np.ndarray:
@@ -74,6 +90,21 @@ def _motion_scores(motions) -> tuple[float, float]:
     from rewards import skeleton_batch, smoothness_batch
 
     return float(np.mean(skeleton_batch(motions))), float(np.mean(smoothness_batch(motions)))
+
+
+def _score(evaluator, texts: list[str], motions, reference_emb: np.ndarray, rng, diversity_seed: int,
+           batch_size: int) -> dict:
+    """One repetition's scores of motions paired with their texts: R-Precision top-1..3 ("rp") and MMDist over
+    batches of `batch_size` after a shuffle drawn from `rng` (None for both when there are fewer pairs than one
+    batch), FID against `reference_emb`, Diversity, Skeleton, Smooth."""
+    n = len(motions)
+    m_emb = evaluator.embed_motions(motions)
+    t_emb = evaluator.embed_texts(texts)
+    order = rng.permutation(n)
+    p, d = matching_stats(t_emb[order], m_emb[order], batch_size=batch_size) if n >= batch_size else (None, None)
+    skel, smooth = _motion_scores(motions)
+    return {"rp": p, "mm_dist": d, "fid": fid(m_emb, reference_emb), "diversity": diversity(m_emb, seed=diversity_seed),
+            "skeleton": skel, "smooth": smooth}
 
 
 def load_eval_data(corpus, evaluator, max_clips: int | None = None, progress: bool = True) -> dict:
@@ -151,15 +182,19 @@ def _generate(generator, texts, seed: int, batch_size: int, gen_kwargs: dict, st
 def evaluate_generator(generator, evaluator, test: dict, reference_emb: np.ndarray, repeats: int = 20,
                        seed: int = 0, mm_texts: int = 100, mm_samples: int = 30, mm_repeats: int | None = None,
                        gen_batch_size: int = 64, gen_kwargs: dict | None = None, with_start_pose: bool = False,
-                       progress: bool = True, name: str = "model", batch_size: int = 32) -> dict:
+                       progress: bool = True, name: str = "model", batch_size: int = 32, keep_motions: int = 0) -> dict:
     """Score one generator on the test split (see the module notes). `test` is a `load_split` dict,
     `reference_emb` the evaluator embeddings of the real train motions. Returns
-    {"metrics": {key: {"mean", "ci"}}, "raw": per-repetition values, "counts": ..., "timing_s": ...}."""
+    {"metrics": {key: {"mean", "ci"}}, "raw": per-repetition values, "counts": ..., "timing_s": ...}, and with
+    `keep_motions` = R also "motions": the first R repetitions' [{"texts", "motions"}] (one per test clip, in
+    order), e.g. for `evaluate_executed`."""
     from tqdm import tqdm
 
     gen_kwargs = dict(gen_kwargs or {})
     mm_repeats = repeats if mm_repeats is None else min(int(mm_repeats), repeats)
     n = len(test["texts"])
+    if n < batch_size:  # fails before any generation
+        raise MotionGenError(f"R-Precision needs at least batch_size={batch_size} test clips, got {n}")
     mm_n = min(int(mm_texts), n) if mm_samples and mm_samples >= 2 else 0
     total = repeats * n + (mm_repeats * mm_n * mm_samples if mm_n else 0)
     bar = tqdm(total=total, desc=f"generate {name}", unit="motion", disable=not progress)
@@ -167,6 +202,7 @@ def evaluate_generator(generator, evaluator, test: dict, reference_emb: np.ndarr
     gen_s = 0.0
     raw = {k: [] for k in ("rp", "fid", "mm_dist", "diversity", "skeleton", "smooth", "consistency_mm",
                            "mmodality")}
+    kept: list[dict] = []
     # Start poses in their own canonical frame (pelvis at the origin facing +x): the generator returns motions
     # in the start pose's canonical frame, so the consistency error compares like with like.
     start = [canonicalize(k[:1])[0][0] for k in test["keypoints"]] if with_start_pose else None
@@ -177,17 +213,11 @@ def evaluate_generator(generator, evaluator, test: dict, reference_emb: np.ndarr
         motions = _generate(generator, chosen, seed * 1_000_003 + r * 10_007, gen_batch_size, gen_kwargs,
                             start, bar)
         gen_s += time.time() - tg
-        m_emb = evaluator.embed_motions(motions)
-        t_emb = evaluator.embed_texts(chosen)
-        order = rng.permutation(n)
-        p, d = matching_stats(t_emb[order], m_emb[order], batch_size=batch_size)
-        raw["rp"].append(p)
-        raw["mm_dist"].append(d)
-        raw["fid"].append(fid(m_emb, reference_emb))
-        raw["diversity"].append(diversity(m_emb, seed=seed + r))
-        skel, smooth = _motion_scores(motions)
-        raw["skeleton"].append(skel)
-        raw["smooth"].append(smooth)
+        if r < keep_motions:
+            kept.append({"texts": chosen, "motions": motions})
+        sc = _score(evaluator, chosen, motions, reference_emb, rng, seed + r, batch_size)
+        for k in ("rp", "mm_dist", "fid", "diversity", "skeleton", "smooth"):
+            raw[k].append(sc[k])
         if with_start_pose:
             from rewards import consistency_error_mm_batch
 
@@ -207,11 +237,83 @@ def evaluate_generator(generator, evaluator, test: dict, reference_emb: np.ndarr
     metrics = {**_rp_stats(raw["rp"])}
     for k in ("fid", "mm_dist", "diversity", "skeleton", "smooth", "consistency_mm", "mmodality"):
         metrics[k] = _stat(raw[k]) if raw[k] else None
-    return {"metrics": metrics, "raw": raw,
-            "counts": {"repeats": repeats, "batch_size": batch_size, "mm_repeats": mm_repeats if mm_n else 0, "n_test": n,
-                       "mm_texts": mm_n, "mm_samples": mm_samples if mm_n else 0,
-                       "generations": total, "gen_batch_size": gen_batch_size, "gen_kwargs": gen_kwargs},
-            "timing_s": {"generation": round(gen_s, 1), "total": round(time.time() - t0, 1)}}
+    out = {"metrics": metrics, "raw": raw,
+           "counts": {"repeats": repeats, "batch_size": batch_size, "mm_repeats": mm_repeats if mm_n else 0, "n_test": n,
+                      "mm_texts": mm_n, "mm_samples": mm_samples if mm_n else 0,
+                      "generations": total, "gen_batch_size": gen_batch_size, "gen_kwargs": gen_kwargs},
+           "timing_s": {"generation": round(gen_s, 1), "total": round(time.time() - t0, 1)}}
+    if keep_motions:
+        out["motions"] = kept
+    return out
+
+
+QUALITY_KEYS = ("rp", "mm_dist", "fid", "diversity", "skeleton", "smooth")
+
+
+def _metrics_from_raw(raw: dict) -> dict:
+    """Per-repetition lists (None: not computed in that repetition) -> {key: {"mean", "ci"} or None}."""
+    rp = [p for p in raw.get("rp", []) if p is not None]
+    metrics = _rp_stats(rp) if rp else {f"top{k + 1}": None for k in range(3)}
+    for k, v in raw.items():
+        if k != "rp":
+            vals = [x for x in v if x is not None]
+            metrics[k] = _stat(vals) if vals else None
+    return metrics
+
+
+def evaluate_executed(kept: list[dict], evaluator, reference_emb: np.ndarray, policy, clips=None,
+                      categories: list[str] | None = None, seed: int = 0, batch_size: int = 32, pool=None,
+                      threads: int = 1, progress: bool = True, name: str = "model") -> dict:
+    """The physical block for one generator: `kept` is `evaluate_generator(..., keep_motions=R)["motions"]`; in each
+    of those R repetitions the motions of the test clips `clips` (indices; default all) are retargeted and tracked
+    by `policy` (eval.executed.execute_motions: IK in `pool`, one batched run_clips), and the robot's simulated
+    keypoints are scored like generated ones (`_score`, the same evaluator, reference and shuffles on both sides),
+    plus fall rate and tracking error. A fallen motion is scored up to its fall only; one with fewer than
+    MIN_EXECUTED_FRAMES executed frames is left out of the quality scores (counted in "unscored"). Returns
+    {"metrics", "kinematic" (the same motions, same clips, scored as generated), "raw", "counts", "timing_s",
+    "clips" (one record per executed motion)}."""
+    from eval.executed import execute_motions
+
+    raw = {k: [] for k in (*QUALITY_KEYS, "fall_rate", "tracking_error_m")}
+    kin = {k: [] for k in QUALITY_KEYS}
+    records, t_rt, t_ph, unscored = [], 0.0, 0.0, 0
+    t0 = time.time()
+    for r, rep in enumerate(kept):
+        idx = list(range(len(rep["motions"]))) if clips is None else [int(i) for i in clips]
+        texts = [rep["texts"][i] for i in idx]
+        motions = [rep["motions"][i] for i in idx]
+        cats = None if categories is None else [categories[i] for i in idx]
+        recs, timing = execute_motions(motions, policy, categories=cats, pool=pool, threads=threads,
+                                       progress=progress, name=f"{name} rep {r}")
+        t_rt += timing["retarget"]
+        t_ph += timing["physics"]
+        ok = [i for i, x in enumerate(recs) if x["executed_frames"] >= MIN_EXECUTED_FRAMES]
+        unscored += len(recs) - len(ok)
+        # The same shuffle and Diversity pairs on both sides, so executed and kinematic differ only by physics.
+        if len(ok) >= 2:
+            sc = _score(evaluator, [texts[i] for i in ok], [recs[i]["executed"] for i in ok], reference_emb,
+                        np.random.default_rng([seed, r, 1]), seed + r, batch_size)
+            for k in QUALITY_KEYS:
+                raw[k].append(sc[k])
+        sk = _score(evaluator, texts, motions, reference_emb, np.random.default_rng([seed, r, 1]), seed + r, batch_size)
+        for k in QUALITY_KEYS:
+            kin[k].append(sk[k])
+        raw["fall_rate"].append(float(np.mean([x["fell"] for x in recs])))
+        errs = [x["tracking_error_m"] for x in recs if x["tracking_error_m"] is not None]
+        raw["tracking_error_m"].append(float(np.mean(errs)) if errs else None)
+        for i, c, x in zip(range(len(idx)), idx, recs):
+            records.append({"repetition": r, "clip": c, "text": texts[i], "scored": i in ok,
+                            **{k: v for k, v in x.items() if k != "executed"}})
+    n = len(records)
+    falls = sum(x["fell"] for x in records)
+    from eval.deploy_table import wilson
+
+    return {"metrics": _metrics_from_raw(raw), "kinematic": _metrics_from_raw(kin), "raw": raw,
+            "counts": {"repeats": len(kept), "clips": n // max(len(kept), 1), "executed": n, "falls": int(falls),
+                       "unscored": unscored, "batch_size": batch_size, "min_executed_frames": MIN_EXECUTED_FRAMES,
+                       "fall_rate_wilson": wilson(falls, n) if n else None},
+            "timing_s": {"retarget": round(t_rt, 1), "physics": round(t_ph, 1), "total": round(time.time() - t0, 1)},
+            "clips": records}
 
 
 def load_generator(path):
@@ -223,12 +325,51 @@ def load_generator(path):
 
 
 def table1(rows: list[dict], out_stem, repeats_note: str, notes: list[str], meta: dict,
-           with_consistency: bool = False) -> dict:
-    cols = TABLE1_COLUMNS + ([CONSISTENCY_COLUMN] if with_consistency else [])
+           with_consistency: bool = False, executed: bool = False) -> dict:
+    cols = TABLE1_COLUMNS + ([CONSISTENCY_COLUMN] if with_consistency else []) + (EXECUTED_COLUMNS if executed else [])
     paths = write_table(out_stem, rows, cols, "Table 1: text-to-motion on the G1 corpus test split",
                         [repeats_note, *notes], meta)
     paths["png"] = bar_plot(Path(out_stem).with_suffix(".png"), rows, cols, "Table 1 (mean ± 95% CI)")
     return paths
+
+
+def _brief(metrics: dict) -> str:
+    return json.dumps({k: v and round(v["mean"], 4) for k, v in metrics.items()})
+
+
+def _executed_notes(executed: dict, args, n_test: int, n_exec: int) -> list[str]:
+    def fmt(m, key, d=3):
+        v = m.get(key)
+        return "-" if v is None else f"{v['mean']:.{d}f}"
+
+    first = next(iter(executed.values()))["counts"]
+    subset = "all" if n_exec == n_test else f"a seeded choice of {n_exec} of the {n_test}"
+    notes = [
+        f"Executed rows (physical block): the generated motions of {subset} test clips (the same clips for every "
+        f"model) in the first {first['repeats']} repetition(s) -- the very motions the kinematic row scored -- "
+        f"retargeted to G1 joints by mink IK (tracker.retarget) and tracked from their first frame by the policy "
+        f"{args.policy} in MuJoCo (tracker.evaluate.run_clips, all motions of a repetition in one batch); the robot's "
+        "simulated keypoints, interpolated to the 20 fps frame times, are scored with the same evaluator, FID "
+        "reference and functions as the kinematic rows." + (" A single repetition: no interval ('–')."
+                                                            if first["repeats"] == 1 else ""),
+        "After a fall: only what was executed is scored -- the frames up to the fall (the step on which the fall is "
+        "detected dropped), nothing after it and nothing filled in -- and the fall rate stands beside it; a motion "
+        f"with fewer than {MIN_EXECUTED_FRAMES} executed frames is left out of the quality columns (unscored: "
+        + ", ".join(f"{k} {v['counts']['unscored']}/{v['counts']['executed']}" for k, v in executed.items()) + ").",
+        "Fall rate: share of the executed motions that fell (mean over repetitions; Wilson 95% interval over all "
+        "executed motions in the JSON). Track. err: mean keypoint distance (m) of the executed frames to the same "
+        "frames of the generated motion (retargeting error included), averaged over the motions.",
+        "The same motions scored kinematically on the same clips and shuffles (what physics changes): "
+        + "; ".join(f"{k}: top-1 {fmt(v['kinematic'], 'top1')}, FID {fmt(v['kinematic'], 'fid')}, MMDist "
+                    f"{fmt(v['kinematic'], 'mm_dist')}, Smooth {fmt(v['kinematic'], 'smooth', 4)}"
+                    for k, v in executed.items()) + "."
+        + (f" FID over {n_exec} motions is not comparable with the {n_test}-clip rows above (sample-size bias): "
+           "compare these." if n_exec != n_test else ""),
+        "Physics time: " + ", ".join(f"{k}: retarget {v['timing_s']['retarget']:.0f}s, tracking "
+                                     f"{v['timing_s']['physics']:.0f}s" for k, v in executed.items())
+        + f" ({args.workers} IK process(es)).",
+    ]
+    return notes
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -251,8 +392,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--top-p", type=float, default=None)
     p.add_argument("--with-start-pose", action="store_true",
                    help="condition on each clip's first frame and add the consistency error (mm) column")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="at most this many 4-frame steps per generated motion (default: the checkpoint's; smoke runs)")
+    p.add_argument("--batch-size", type=int, default=32,
+                   help="R-Precision / MMDist batch (default %(default)s, as the field; smaller only for smoke runs)")
+    g = p.add_argument_group("executed rows (the physical block)")
+    g.add_argument("--executed", action="store_true",
+                   help="add a '<model> (executed)' row per model: its generated motions retargeted (mink IK), "
+                        "tracked by --policy in MuJoCo, and the simulated keypoints scored, with fall rate and "
+                        "tracking error columns")
+    g.add_argument("--policy", default="checkpoints/tracker", help="tracker checkpoint or run folder (default %(default)s)")
+    g.add_argument("--executed-max-clips", type=int, default=None,
+                   help="execute the motions of N test clips (a seeded choice, the same for every model; default: all)")
+    g.add_argument("--executed-repeats", type=int, default=1,
+                   help="repetitions executed, the first N of --repeats (default %(default)s: no interval, printed '–')")
+    g.add_argument("--workers", type=int, default=2, help="retargeting processes (default %(default)s; 1: in this one)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (and physics threads with --executed)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -263,6 +419,8 @@ def gen_kwargs_from(args) -> dict:
         kw["top_k"] = args.top_k
     if args.top_p is not None:
         kw["top_p"] = args.top_p
+    if getattr(args, "max_steps", None) is not None:
+        kw["max_steps"] = args.max_steps
     return kw
 
 
@@ -279,29 +437,75 @@ def main(argv=None) -> int:
         raise MotionGenError(f"--names has {len(args.names)} entries for {len(args.models)} models")
     if args.repeats < 1:
         raise MotionGenError("--repeats must be >= 1")
+    if args.batch_size < 3:
+        raise MotionGenError(f"--batch-size must be >= 3 (R-Precision top-3), got {args.batch_size}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise MotionGenError(f"--max-steps must be >= 1, got {args.max_steps}")
+    policy = None
+    if args.executed:
+        if not args.models:
+            raise MotionGenError("--executed needs --models (the Real row is not executed)")
+        if not 1 <= args.executed_repeats <= args.repeats:
+            raise MotionGenError(f"--executed-repeats must be in 1..--repeats={args.repeats} (the executed motions are "
+                                 f"those of the first repetitions), got {args.executed_repeats}")
+        if args.executed_max_clips is not None and args.executed_max_clips < args.batch_size:
+            raise MotionGenError(f"--executed-max-clips must be >= --batch-size={args.batch_size} (R-Precision "
+                                 f"batches), got {args.executed_max_clips}")
+        if args.workers < 1:
+            raise MotionGenError(f"--workers must be >= 1, got {args.workers}")
+        from tracker.policy import TrackerPolicy
+
+        policy = TrackerPolicy.from_pretrained(args.policy)  # a missing or bad policy fails now
     torch.set_num_threads(args.threads)
     t0 = time.time()
     ev = Evaluator.from_pretrained(args.evaluator)
     data = load_eval_data(args.corpus, ev, args.max_clips, not args.no_progress)
     real = real_reference(ev, data["test"], repeats=args.repeats, seed=args.seed,
-                          reference_emb=data["reference_emb"])
+                          reference_emb=data["reference_emb"], batch_size=args.batch_size)
     rows = [{"name": "Real", "metrics": {**_flat_to_metrics(real), "mmodality": None}, "wall_s": real["wall_s"]}]
     names = args.names or [Path(m).name for m in args.models]
-    results, sampling_used = {}, {}
-    for name, path in zip(names, args.models):
-        gen = load_generator(path)
-        res = evaluate_generator(gen, ev, data["test"], data["reference_emb"], repeats=args.repeats,
-                                 seed=args.seed, mm_texts=args.mm_texts, mm_samples=args.mm_samples,
-                                 mm_repeats=args.mm_repeats, gen_batch_size=args.gen_batch_size,
-                                 gen_kwargs=gen_kwargs_from(args), with_start_pose=args.with_start_pose,
-                                 progress=not args.no_progress, name=name)
-        results[name] = res
-        if hasattr(gen, "sampling_defaults"):  # what was actually used: the checkpoint's defaults + flags
-            sampling_used[name] = {**gen.sampling_defaults(), **gen_kwargs_from(args)}
-        rows.append({"name": name, "model": str(path), "metrics": res["metrics"], "counts": res["counts"],
-                     "timing_s": res["timing_s"]})
-        print(f"t2m_table: {name}: {json.dumps({k: v and round(v['mean'], 4) for k, v in res['metrics'].items()})} "
-              f"({res['timing_s']['total']:.0f}s)", file=sys.stderr)
+    results, sampling_used, executed = {}, {}, {}
+    n_test = len(data["test"]["texts"])
+    exec_clips = None
+    if args.executed:
+        from motiongen.references import select_rows
+
+        exec_clips = select_rows(n_test, args.executed_max_clips, args.seed)
+    with contextlib.ExitStack() as stack:
+        pool = None
+        if args.executed and args.workers > 1:
+            from eval.executed import retarget_pool
+
+            pool = stack.enter_context(retarget_pool(args.workers))
+        for name, path in zip(names, args.models):
+            gen = load_generator(path)
+            res = evaluate_generator(gen, ev, data["test"], data["reference_emb"], repeats=args.repeats,
+                                     seed=args.seed, mm_texts=args.mm_texts, mm_samples=args.mm_samples,
+                                     mm_repeats=args.mm_repeats, gen_batch_size=args.gen_batch_size,
+                                     gen_kwargs=gen_kwargs_from(args), with_start_pose=args.with_start_pose,
+                                     progress=not args.no_progress, name=name, batch_size=args.batch_size,
+                                     keep_motions=args.executed_repeats if args.executed else 0)
+            kept = res.pop("motions", None)
+            results[name] = res
+            if hasattr(gen, "sampling_defaults"):  # what was actually used: the checkpoint's defaults + flags
+                sampling_used[name] = {**gen.sampling_defaults(), **gen_kwargs_from(args)}
+            rows.append({"name": name, "model": str(path), "mode": "kinematic", "metrics": res["metrics"],
+                         "counts": res["counts"], "timing_s": res["timing_s"]})
+            print(f"t2m_table: {name}: {_brief(res['metrics'])} ({res['timing_s']['total']:.0f}s)", file=sys.stderr)
+            if kept is not None:
+                ex = evaluate_executed(kept, ev, data["reference_emb"], policy, clips=exec_clips,
+                                       categories=data["test"]["category"], seed=args.seed,
+                                       batch_size=args.batch_size, pool=pool, threads=args.threads,
+                                       progress=not args.no_progress, name=name)
+                executed[name] = ex
+                print(f"t2m_table: {name}{EXECUTED_SUFFIX}: {_brief(ex['metrics'])} ({ex['timing_s']['total']:.0f}s)",
+                      file=sys.stderr)
+    for name, path in zip(names, args.models):  # the physical block, after the kinematic rows
+        if name in executed:
+            ex = executed[name]
+            rows.append({"name": name + EXECUTED_SUFFIX, "model": str(path), "mode": "executed",
+                         "metrics": ex["metrics"], "kinematic_same_clips": ex["kinematic"], "counts": ex["counts"],
+                         "timing_s": ex["timing_s"], "clips": ex["clips"]})
     wall = time.time() - t0
     per_model = ", ".join(f"{k}: {v['timing_s']['total']:.0f}s" for k, v in results.items())
     counts = next(iter(results.values()))["counts"] if results else {}
@@ -310,7 +514,7 @@ def main(argv=None) -> int:
                     (f"; MultiModality: {counts['mm_texts']} texts × {counts['mm_samples']} generations in "
                      f"{counts['mm_repeats']} repetition(s)." if counts.get("mm_texts") else "."))
     notes = [
-        "R-Precision and MMDist over shuffled batches of 32 (one text per clip, seeded); FID against the "
+        f"R-Precision and MMDist over shuffled batches of {args.batch_size} (one text per clip, seeded); FID against the "
         f"evaluator embeddings of the {len(data['reference_emb'])} real train motions (Real row: real test vs real "
         "train, a single number); Diversity over 300 pairs.",
         "Skeleton: rewards.skeleton (G1 bone-length band, 1 = always inside); Smooth: rewards.smoothness "
@@ -321,10 +525,15 @@ def main(argv=None) -> int:
         f"Wall time: {wall / 60:.1f} min for the whole table on this machine "
         f"({per_model or 'no models'}).",
     ]
+    if executed:
+        notes += _executed_notes(executed, args, n_test, len(exec_clips))
     meta = {"command": "python -m eval.t2m_table " + " ".join(sys.argv[1:] if argv is None else argv),
             "wall_s": round(wall, 1), "evaluator": args.evaluator, "corpus": args.corpus}
+    if executed:
+        meta["executed"] = {"policy": str(policy.path), "repeats": args.executed_repeats, "workers": args.workers,
+                            "clips": [int(i) for i in exec_clips], "min_executed_frames": MIN_EXECUTED_FRAMES}
     paths = table1(rows, REPO_ROOT / args.out if not Path(args.out).is_absolute() else args.out,
-                   repeats_note, notes, meta, args.with_start_pose)
+                   repeats_note, notes, meta, args.with_start_pose, executed=bool(executed))
     print_written(paths)
     return 0
 
