@@ -113,6 +113,10 @@ def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = N
                              seed=cfg["seed"])
     if split is None:  # the training clips: the extra corpora come after the main one (their order is the run's)
         for extra in cfg.get("extra_corpora") or []:
+            if not Path(extra).exists():
+                raise MotionGenError(f"extra corpus {extra} not found: build the IK-retargeted references with "
+                                     f"`motiongen references --out {extra}` (see configs/tracker.yaml), or set "
+                                     "extra_corpora=[]")
             clips += clips_from_split(load_corpus(extra)[cfg["split"]], max_clips=cfg.get("max_clips"), seed=cfg["seed"])
     kin = G1Kinematics(build_sim_spec(cfg["env"]["sim_dt"]).compile())
     return MotionLibrary.from_clips(clips, 1.0 / cfg["env"]["ctrl_dt"], kin)
