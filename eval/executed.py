@@ -59,9 +59,9 @@ def retarget_pool(workers: int):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    from motiongen.references import _init_worker
+    from motiongen.references import init_retarget_worker
 
-    return ProcessPoolExecutor(int(workers), mp_context=mp.get_context("spawn"), initializer=_init_worker)
+    return ProcessPoolExecutor(int(workers), mp_context=mp.get_context("spawn"), initializer=init_retarget_worker)
 
 
 def retarget_motions(motions: list[np.ndarray], fps: float = FPS, pool=None, progress: bool = False,
@@ -72,15 +72,15 @@ def retarget_motions(motions: list[np.ndarray], fps: float = FPS, pool=None, pro
 
     jobs = [(np.asarray(m, dtype=np.float32), float(fps)) for m in motions]
     if pool is not None:
-        from motiongen.references import _retarget_one
+        from motiongen.references import retarget_job
 
-        it = pool.map(_retarget_one, jobs)  # one motion per task: their lengths differ, so this balances
+        it = pool.map(retarget_job, jobs)  # one motion per task: their lengths differ, so this balances
     else:
         from tracker.retarget import Retargeter
 
         rt = Retargeter()
 
-        def one(job):  # what references._retarget_one returns, so that one process and a pool give the same
+        def one(job):  # what references.retarget_job returns, so that one process and a pool give the same
             r = rt(job[0], fps=job[1])
             return (r.joint_pos.astype(np.float32), r.root_pos.astype(np.float32), r.root_quat.astype(np.float32),
                     float(r.mean_error))

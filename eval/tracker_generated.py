@@ -11,6 +11,7 @@ here is tuned: the generated keypoints are what `motiongen generate` returns for
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -46,6 +47,7 @@ def main(argv=None) -> int:
     p.add_argument("--vqvae", default=None, help="VQ-VAE folder (default: the one `motiongen generate` uses)")
     p.add_argument("--policy", default="checkpoints/tracker", help="tracker checkpoint or run folder")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--workers", type=int, default=2, help="IK processes (default %(default)s; 1: in this process)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="eval/results/tracker_generated.json")
     args = p.parse_args(argv)
@@ -62,7 +64,7 @@ def main(argv=None) -> int:
     from tracker.evaluate import category_table, run_clips
     from tracker.motion_lib import Clip, MotionLibrary
     from tracker.policy import TrackerPolicy
-    from tracker.retarget import Retargeter
+    from eval.executed import retarget_motions, retarget_pool
 
     if args.n < 1:
         raise MotionGenError(f"--n must be at least 1, got {args.n}")
@@ -71,15 +73,16 @@ def main(argv=None) -> int:
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae)
     texts = pick_texts(load_corpus(args.corpus)[args.split], args.n, args.seed)
     t_start = time.time()
-    rt = Retargeter()
+    kps = [gen.generate(text, seed=args.seed + i).keypoints for i, (text, _) in enumerate(tqdm(texts, desc="generate", unit="motion"))]
+    with retarget_pool(args.workers) or contextlib.nullcontext() as pool:
+        rts = retarget_motions(kps, float(FPS), pool=pool, progress=True)
     clips, gen_records = [], []
-    for i, (text, cat) in enumerate(tqdm(texts, desc="generate + retarget", unit="motion")):
-        kp = gen.generate(text, seed=args.seed + i).keypoints
-        r = rt(kp, fps=float(FPS))
-        clips.append(Clip(joint_pos=r.joint_pos, root_pos=r.root_pos, root_quat=r.root_quat, keypoints=kp,
-                          fps=float(FPS), id=f"gen{i:03d}", category=cat))
+    for i, ((text, cat), kp, (jp, rp, rq, err)) in enumerate(zip(texts, kps, rts)):
+        clips.append(Clip(joint_pos=np.asarray(jp, np.float64), root_pos=np.asarray(rp, np.float64),
+                          root_quat=np.asarray(rq, np.float64), keypoints=kp, fps=float(FPS), id=f"gen{i:03d}",
+                          category=cat))
         gen_records.append({"text": text, "category": cat, "seed": args.seed + i, "frames": int(len(kp)),
-                            "retarget_error_m": r.mean_error})
+                            "retarget_error_m": err})
     env_cfg = policy.config["env"]
     motions = MotionLibrary.from_clips(clips, 1.0 / env_cfg["ctrl_dt"], G1Kinematics(build_sim_spec(env_cfg["sim_dt"]).compile()))
     runs = {"policy": run_clips(env_cfg, motions, policy=policy, threads=args.threads, progress=True),

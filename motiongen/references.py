@@ -29,7 +29,7 @@ DEFAULT_VQVAE_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "vqvae
 _RT = None
 
 
-def _init_worker():
+def init_retarget_worker():
     import torch
 
     torch.set_num_threads(1)
@@ -39,7 +39,7 @@ def _init_worker():
     _RT = Retargeter()
 
 
-def _retarget_one(job):
+def retarget_job(job):
     kp, fps = job
     r = _RT(kp, fps=fps)
     return (r.joint_pos.astype(np.float32), r.root_pos.astype(np.float32), r.root_quat.astype(np.float32),
@@ -75,7 +75,7 @@ def build_references(corpus, out, vqvae=None, sources=SOURCES, max_clips: dict |
     max_clips = max_clips or {}
     splits, summary = {}, {}
     ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no forked MuJoCo / torch thread state
-    with ctx.Pool(workers, initializer=_init_worker) as pool:
+    with ctx.Pool(workers, initializer=init_retarget_worker) as pool:
         for name in SPLITS:
             split = dd[name]
             rows = select_rows(len(split), max_clips.get(name), seed)
@@ -90,7 +90,7 @@ def build_references(corpus, out, vqvae=None, sources=SOURCES, max_clips: dict |
                     jobs.append((k, float(row["fps"])))
                     meta.append((row, src, k))
             errs = {s: [] for s in sources}
-            it = pool.imap(_retarget_one, jobs, chunksize=4)
+            it = pool.imap(retarget_job, jobs, chunksize=4)
             for (row, src, k), (jp, rp, rq, err) in tqdm(zip(meta, it), total=len(jobs), disable=not progress,
                                                          desc=f"retarget {name}", unit="clip"):
                 cols["id"].append(f"{row['id']}#{src}")

@@ -32,11 +32,10 @@ class RetargetResult:
 
 class Retargeter:
     def __init__(self, posture_cost: float = 1e-3, pelvis_cost: float = 2.0, iters: int = 20, first_iters: int = 300,
-                 tol: float = 2e-4, solver: str = "daqp", damping: float = 1e-4, velocity_limits: bool = True,
-                 stall_tol: float = 1e-7):
+                 tol: float = 2e-4, solver: str = "daqp", damping: float = 1e-4, velocity_limits: bool = True):
         self.model = load_g1_model(sim=False)
         self.kin: G1Kinematics = g1_kinematics()
-        self.iters, self.first_iters, self.tol, self.stall_tol = iters, first_iters, tol, stall_tol
+        self.iters, self.first_iters, self.tol = iters, first_iters, tol
         self.solver, self.damping = solver, damping
         self.config = mink.Configuration(self.model)
         self.tasks = [mink.FrameTask(SITE_PREFIX + n, "site", position_cost=pelvis_cost if n == "pelvis" else 1.0,
@@ -69,7 +68,7 @@ class Retargeter:
             v = mink.solve_ik(self.config, tasks, dt, self.solver, damping=self.damping, limits=limits)
             self.config.integrate_inplace(v, dt)
             new = self._errors(kp_frame)
-            if new.max() < self.tol or abs(err.mean() - new.mean()) < self.stall_tol:
+            if new.max() < self.tol or abs(err.mean() - new.mean()) < 1e-7:
                 err = new
                 break
             err = new
