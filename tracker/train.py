@@ -131,7 +131,11 @@ def build_env(cfg: dict, num_envs: int | None = None, randomize: bool | None = N
 def _model_config(config: dict) -> dict:
     """What the checkpointed networks depend on: the actor and critic configs and the observation/action sizes."""
     ppo = config.get("ppo") or {}
-    return {"actor": ppo.get("actor"), "critic": ppo.get("critic"), "obs_sizes": config.get("obs_sizes"),
+    actor = copy.deepcopy(ppo.get("actor"))
+    if isinstance(actor, dict) and isinstance(actor.get("distribution_cfg"), dict):
+        # the std bounds shape exploration, not the weights: a resumed run may tighten them
+        actor["distribution_cfg"].pop("std_range", None)
+    return {"actor": actor, "critic": ppo.get("critic"), "obs_sizes": config.get("obs_sizes"),
             "num_actions": config.get("num_actions")}
 
 
