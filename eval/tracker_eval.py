@@ -60,6 +60,8 @@ def main(argv=None) -> int:
     p.add_argument("--export", default=None, help="write the evaluated policy as a release folder here "
                    "(e.g. checkpoints/tracker), only if it meets the success targets unless --force")
     p.add_argument("--force", action="store_true", help="export even below the acceptance targets")
+    p.add_argument("--sampled-actions", action="store_true", help="also run the policy with actions sampled at "
+                   "its training std (a diagnostic of how much success depends on exploration noise)")
     args = p.parse_args(argv)
     from motiongen.io import check_output_path, write_atomic_file
 
@@ -88,6 +90,8 @@ def main(argv=None) -> int:
     runs = {"replay": (None, False, env_cfg), "replay_stiff_gains": (None, False, stiff)}
     if policy:
         runs["policy"] = (policy, False, env_cfg)
+    if policy and args.sampled_actions:
+        runs["policy_sampled_actions"] = (policy.sampling(args.seed), False, env_cfg)
     if args.robustness:
         runs["replay_randomized"] = (None, True, env_cfg)
         if policy:

@@ -1,4 +1,5 @@
 """Tracker: motion library, environment shapes, reward terms, terminations, IK round trip, tiny PPO run, CLI."""
+import copy
 import json
 from pathlib import Path
 
@@ -426,6 +427,27 @@ def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_c
     other = load_config(None, {**tiny_cfg, "iterations": 2, "ppo": {"actor": {"hidden_dims": [16, 16]}}})
     with pytest.raises(MotionGenError, match="ckpt_000000: checkpoint was trained with a different model config"):
         train(other, tmp_path / "run")
+    # ...but a tighter std bound (exploration, not weights) resumes, and the next rollouts sample within it
+    from tensordict import TensorDict
+
+    from tracker.policy import TrackerPolicy
+
+    tight = copy.deepcopy({**tiny_cfg, "iterations": 2})
+    tight["ppo"]["actor"]["distribution_cfg"]["std_range"] = [1e-6, 0.05]
+    tight = load_config(None, tight)
+    train(tight, tmp_path / "run")
+    pol = TrackerPolicy.from_pretrained(tmp_path / "run")
+    assert json.loads((pol.path / "trainer_state.json").read_text())["iteration"] == 1
+    assert float(pol.actor.distribution.std_param.max()) > 0.05  # the raw parameter is left alone ...
+    n = pol.config["obs_sizes"]["actor"]
+    pol.actor(TensorDict({"actor": torch.zeros(1, n)}, batch_size=[1]), stochastic_output=True)
+    assert float(pol.actor.output_std.max()) <= 0.05 + 1e-9  # ... the distribution is bounded
+    np.testing.assert_allclose(pol.action_std(), pol.actor.output_std[0].detach().numpy(), rtol=1e-6)
+    # the diagnostic sampling policy: the mean plus noise at that std, seeded
+    obs = {"actor": np.random.default_rng(0).standard_normal((4000, n)).astype(np.float32)}
+    noise = pol.sampling(seed=1)(obs) - pol(obs)
+    np.testing.assert_allclose(noise.std(axis=0), pol.action_std(), rtol=0.1)
+    np.testing.assert_array_equal(pol.sampling(seed=1)(obs), pol.sampling(seed=1)(obs))
 
 
 def test_references_are_ik_retargeted_and_extend_a_saved_run(tiny_cfg, tiny_corpus, tmp_path):

@@ -140,6 +140,23 @@ class TrackerPolicy:
         a = torch.from_numpy(np.ascontiguousarray(obs["actor"]))
         return self.actor(TensorDict({"actor": a}, batch_size=[a.shape[0]])).numpy()
 
+    def action_std(self) -> np.ndarray:
+        """(29,) the std training sampled its actions with (the Gaussian's std, within its std_range)."""
+        d = self.actor.distribution
+        std = d.std_param if d.std_type == "scalar" else d.log_std_param.exp()
+        lo, hi = d.std_range
+        return std.detach().clamp(lo, hi).numpy().astype(np.float64)
+
+    def sampling(self, seed: int = 0):
+        """A diagnostic policy that samples actions as training does (mean + std * noise, seeded), to measure how
+        much of what training saw depends on the exploration noise; the release policy is the deterministic mean."""
+        rng, std = np.random.default_rng(seed), self.action_std()
+
+        def act(obs: dict) -> np.ndarray:
+            a = self(obs)
+            return a + std * rng.standard_normal(a.shape)
+        return act
+
 
 def export_policy(ckpt, out, metrics: dict, command: str = "") -> Path:
     """Write the release folder (config.json, actor-only model.safetensors, MANIFEST.json with the measured metrics)."""
