@@ -122,6 +122,29 @@ def transition_counts(records: list[dict], window_s: float | None = None) -> tup
     return falls, reached
 
 
+def falls_by_category(records: list[dict], window_s: float | None = None) -> dict[str, dict]:
+    """Where the falls happen: per category of the command being executed, {"executed", "falls",
+    "at_transition"} (a fall within `window_s` after a command other than the first starts), most falls first.
+    Records without categories (written before they were kept) are skipped."""
+    if window_s is None:
+        from motiongen.simulate import TRANSITION_WINDOW_S
+
+        window_s = TRANSITION_WINDOW_S
+    out: dict[str, dict] = {}
+    for rec in records:
+        cats = rec.get("categories")
+        if not cats:
+            continue
+        for st in rec["steps"]:
+            c = out.setdefault(cats[st["step"]], {"executed": 0, "falls": 0, "at_transition": 0})
+            c["executed"] += 1
+            if st["fell"]:
+                c["falls"] += 1
+                t = st.get("fall_time_s")
+                c["at_transition"] += bool(st["step"] > 0 and t is not None and t <= window_s)
+    return dict(sorted(out.items(), key=lambda kv: (-kv[1]["falls"], kv[0])))
+
+
 def row_metrics(records: list[dict], seed: int = 0) -> dict:
     """The table's measures for one row from its per-sequence records (each {"kind": "pair"|"sequence", "fell",
     "steps": [simulate's step records]})."""
@@ -149,13 +172,14 @@ def draw_sequences(texts: list[list[str]], categories: list[str], pairs: int, se
     `split_command` splits back into exactly those texts. Each gets its own simulation seed. Deterministic in `seed`."""
     from motiongen.lm.prompt import split_command
 
-    pool = []
+    pool, pool_cat = [], []
     for ts, cat in zip(texts, categories):
         if "+" in str(cat):
             continue
         one = [t for t in ts if split_command(t) == [t]]
         if one:
             pool.append(one)
+            pool_cat.append(str(cat))
     if len(pool) < 2:
         raise MotionGenError(f"the test split has {len(pool)} single-command clips; at least 2 are needed")
     rng = np.random.default_rng(seed)
@@ -172,7 +196,7 @@ def draw_sequences(texts: list[list[str]], categories: list[str], pairs: int, se
             else:  # pragma: no cover - the corpus texts are written to split back
                 raise MotionGenError(f"could not join {cmds} into a command that splits back into them")
             out.append({"kind": kind, "index": i, "texts": cmds, "command": command,
-                        "seed": int(rng.integers(2**31 - 1))})
+                        "seed": int(rng.integers(2**31 - 1)), "categories": [pool_cat[c] for c in clips]})
     return out
 
 
@@ -208,7 +232,8 @@ def run_sequence(task: dict) -> dict:
     res, _ = simulate_command(gen, task["command"], policy_dir=task["policy"], replay=task["replay"],
                               seed=task["seed"], threads=_THREADS, progress=False, **task["sampling"])
     return {"wall_s": round(time.time() - t0, 2), "kind": task["kind"], "index": task["index"],
-            "texts": task["texts"], "command": task["command"], "seed": task["seed"], "fell": bool(res["fell"]),
+            "texts": task["texts"], "categories": task.get("categories"), "command": task["command"],
+            "seed": task["seed"], "fell": bool(res["fell"]),
             "fell_at": res["fell_at"], "steps_executed": res["steps_executed"], "steps": res["steps"]}
 
 
@@ -264,7 +289,33 @@ def markdown(rows: list[dict], notes: list[str]) -> str:
         cells = [r["name"], f"`{_shown(r['model'])}`", "PD replay" if r["replay"] else "policy"]
         cells += [_fmt(r["metrics"][k], d, rate) for k, _, d, rate in MEASURES]
         lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+    text = "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+    return text + falls_markdown(rows)
+
+
+def falls_markdown(rows: list[dict]) -> str:
+    """The "where the falls happen" table: falls / executions per command category and row (at transitions in
+    parentheses), categories by the policy rows' total falls."""
+    rows = [r for r in rows if r.get("falls_by_category")]
+    if not rows:
+        return ""
+    cats: dict[str, int] = {}
+    for r in rows:
+        for c, v in r["falls_by_category"].items():
+            cats[c] = cats.get(c, 0) + (0 if r["replay"] else v["falls"])
+    order = sorted(cats, key=lambda c: (-cats[c], c))
+    lines = ["", "## Where the falls happen", "",
+             "Falls / commands executed, per category of the command the robot was executing (falls within 1 s of "
+             "a transition in parentheses).", "",
+             "| command category | " + " | ".join(r["name"] for r in rows) + " |",
+             "|:---|" + "|".join([":---:"] * len(rows)) + "|"]
+    for c in order:
+        cells = []
+        for r in rows:
+            v = r["falls_by_category"].get(c)
+            cells.append("-" if v is None else f"{v['falls']}/{v['executed']} ({v['at_transition']})")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def csv_text(rows: list[dict]) -> str:
@@ -467,6 +518,7 @@ def main(argv=None) -> int:
     wall = time.time() - t0
     for r in rows:
         r["metrics"] = row_metrics(records[r["name"]], seed=args.seed)
+        r["falls_by_category"] = falls_by_category(records[r["name"]])
     n_seq = sum(s["kind"] == "sequence" for s in seqs)
     notes = [
         f"{args.pairs} random pairs and {n_seq} random {SEQUENCE_LENGTH}-command sequences of test-split texts "
@@ -490,7 +542,7 @@ def main(argv=None) -> int:
             "wall_s": round(wall, 1),
             "intervals": {"rates": "Wilson score, 95%",
                           "means": f"percentile bootstrap over sequences, {BOOTSTRAP_RESAMPLES} resamples, 95%"},
-            "drawn": [{k: s[k] for k in ("kind", "index", "command", "texts", "seed")} for s in seqs]}
+            "drawn": [{k: s[k] for k in ("kind", "index", "command", "texts", "categories", "seed")} for s in seqs]}
     example = None
     if args.example_video:
         i = _example_pair(records)

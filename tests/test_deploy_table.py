@@ -84,6 +84,14 @@ def test_transition_falls_are_counted_on_hand_made_records():
     ok = {"kind": "pair", "fell": False, "steps": []}
     assert dt._example_pair({"base": recs[:4], "r0": [recs[0], ok, ok, ok]}) == 1
     assert dt._example_pair({"base": recs[3:4], "r0": [ok]}) is None
+    # where the falls happen, per category of the command being executed
+    cats = [["walk", "squat"], ["squat", "walk"], ["walk", "wave"], ["wave", "squat"], ["wave"] * 7]
+    by = dt.falls_by_category([{**r, "categories": c} for r, c in zip(recs, cats)])
+    assert by == {"squat": {"executed": 3, "falls": 1, "at_transition": 1},
+                  "walk": {"executed": 3, "falls": 2, "at_transition": 0},
+                  "wave": {"executed": 5, "falls": 1, "at_transition": 1}}
+    assert list(by) == ["walk", "squat", "wave"]  # most falls first, then by name
+    assert dt.falls_by_category(recs) == {}  # records from before categories were kept
 
 
 def test_sequences_are_seeded_single_commands_that_split_back():
@@ -102,6 +110,7 @@ def test_sequences_are_seeded_single_commands_that_split_back():
         assert split_command(s["command"]) == s["texts"]
         assert "bow" not in s["texts"] and "wave then squat" not in s["texts"]
         assert len(set(s["texts"])) == len(s["texts"])  # 8 usable clips: distinct clips in a 7-command sequence
+        assert s["categories"] == [cats[next(i for i, ts in enumerate(texts) if t in ts)] for t in s["texts"]]
     with pytest.raises(MotionGenError):
         dt.draw_sequences([["wave"]], ["wave_right"], 1, 0, seed=0)
 
@@ -148,13 +157,16 @@ def test_tiny_run_writes_md_csv_json_png(tiny_corpus, tiny_lm, tmp_path, capsys)
     names = ["base", "r0", "replay"]
     # Markdown: one row per model plus replay, a column per measure
     md = (out / "deploy.md").read_text()
-    table = [ln for ln in md.splitlines() if ln.startswith("| ")]
+    main_md, falls_md = md.split("## Where the falls happen")
+    table = [ln for ln in main_md.splitlines() if ln.startswith("| ")]
     assert len(table) == 1 + len(names)
     header = [c.strip() for c in table[0].strip("|").split("|")]
     assert header == ["model", "checkpoint", "tracked by"] + [h for _, h, _, _ in dt.MEASURES]
     assert [ln.split("|")[1].strip() for ln in table[1:]] == names
     assert all(len(ln.strip("|").split("|")) == len(header) for ln in table)
     assert "Wilson" in md and "bootstrap" in md
+    falls = [ln for ln in falls_md.splitlines() if ln.startswith("| ")]
+    assert falls[0].split("|")[2:-1] == [f" {n} " for n in names] and len(falls) >= 2
     # CSV
     rows = list(csv.DictReader((out / "deploy.csv").open()))
     assert [r["name"] for r in rows] == names and [r["mode"] for r in rows] == ["policy", "policy", "replay"]
@@ -181,6 +193,9 @@ def test_tiny_run_writes_md_csv_json_png(tiny_corpus, tiny_lm, tmp_path, capsys)
                 assert (s["transition_error_mm"] is None) == (s["step"] == 0)
         m = next(r for r in js["rows"] if r["name"] == name)["metrics"]
         tf, tn = dt.transition_counts(recs)
+        by = next(r for r in js["rows"] if r["name"] == name)["falls_by_category"]
+        assert sum(v["executed"] for v in by.values()) == sum(len(r["steps"]) for r in recs)
+        assert sum(v["falls"] for v in by.values()) == sum(r["fell"] for r in recs)
         assert m["fall_pairs"]["n"] == 2 and (m["fall_transitions"] or {"k": 0, "n": 0})["n"] == tn
         assert tn == sum(len(r["steps"]) - 1 for r in recs)
     # one model path in two rows, same seeds: the same runs (the closed loop is deterministic)
