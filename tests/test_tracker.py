@@ -448,6 +448,14 @@ def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_c
     noise = pol.sampling(seed=1)(obs) - pol(obs)
     np.testing.assert_allclose(noise.std(axis=0), pol.action_std(), rtol=0.1)
     np.testing.assert_array_equal(pol.sampling(seed=1)(obs), pol.sampling(seed=1)(obs))
+    # std_schedule: the bound applies from its iteration on, and each checkpoint records the bound it resumes with
+    sched = load_config(None, {**tiny_cfg, "iterations": 3, "std_schedule": [[2, 0.05]],
+                               "ppo": {**tiny_cfg["ppo"], "save_interval": 1}, "keep_checkpoints": 5})
+    train(sched, tmp_path / "sched")
+    bounds = {int(c.name[-6:]): json.loads((c / "config.json").read_text())["ppo"]["actor"]["distribution_cfg"]
+              ["std_range"][1] for c in sorted((tmp_path / "sched" / "checkpoints").iterdir())}
+    assert bounds[1] == 0.05 and bounds[2] == 0.05 and bounds[0] > 1.0
+    assert float(TrackerPolicy.from_pretrained(tmp_path / "sched").action_std().max()) <= 0.05 + 1e-6
 
 
 def test_references_are_ik_retargeted_and_extend_a_saved_run(tiny_cfg, tiny_corpus, tmp_path):

@@ -69,6 +69,10 @@ class TrackerConfig:
     eval_interval: int = option(0, "iterations between validations on fixed val clips (0: off)")
     eval_split: str = option("val", "split of the validation clips")
     eval_clips: int = option(100, "validation clips")
+    # PPO's std grows where noise pays (stepping got easier with it), and then the deterministic mean the release
+    # uses is not what training learned: bound it from given iterations on.
+    std_schedule: list = option([], "[[iteration, max_std], ...]: from each iteration on, the actor's action std is "
+                                    "bounded by max_std (the upper end of its distribution's std_range)")
     env: EnvConfig = option(EnvConfig, "the batched MuJoCo environment (tracker.env.EnvConfig)")
     ppo: PPOConfig = option(PPOConfig, "PPO (rsl_rl)")
 
@@ -164,11 +168,30 @@ class TrackerRunner(OnPolicyRunner):
         self.val_motions = None
         if int(cfg.get("eval_interval") or 0) > 0:
             self.val_motions = build_motions(cfg, split=cfg["eval_split"], max_clips=int(cfg["eval_clips"]))
+        self._std_hi = float(self.alg.actor.distribution.std_range[1])
+        self.set_std_bound(0)
+        self.iteration_callbacks.append(lambda runner, it, *_: runner.set_std_bound(it + 1))
+
+    def set_std_bound(self, iteration: int) -> float:
+        """Bound the action std of the rollouts of `iteration` by std_schedule (else the actor's own std_range)."""
+        hi = self._std_hi
+        for start, bound in sorted(self.full_cfg.get("std_schedule") or []):
+            if iteration >= int(start):
+                hi = min(self._std_hi, float(bound))
+        dist = self.alg.actor.distribution
+        dist.std_range[1] = hi
+        if hasattr(dist, "log_std_range"):
+            dist.log_std_range[1] = float(np.log(hi))
+        return hi
 
     def checkpoint_config(self) -> dict:
         obs = self.vec.env.observations()
-        return {**self.full_cfg, "obs_sizes": {k: int(v.shape[1]) for k, v in obs.items()},
-                "num_actions": self.vec.num_actions}
+        cfg = copy.deepcopy(self.full_cfg)
+        # the std bound the next rollouts use (std_schedule's), so a loaded policy knows the std it was trained with
+        if isinstance(cfg["ppo"]["actor"].get("distribution_cfg"), dict):
+            cfg["ppo"]["actor"]["distribution_cfg"]["std_range"] = [float(x) for x in
+                                                                     self.alg.actor.distribution.std_range]
+        return {**cfg, "obs_sizes": {k: int(v.shape[1]) for k, v in obs.items()}, "num_actions": self.vec.num_actions}
 
     def validate(self) -> dict:
         """Success of the current (deterministic) policy on the fixed validation clips, from their first frame."""
@@ -255,6 +278,7 @@ class TrackerRunner(OnPolicyRunner):
         self.logger.tot_timesteps = int(st.get("total_timesteps", 0))
         self.logger.tot_time = float(st.get("total_time_s", 0.0))
         self.current_learning_iteration = int(st["iteration"])
+        self.set_std_bound(self.current_learning_iteration + 1)
         # The progress log keeps only what the resumed state has seen.
         trim_jsonl(self.run_dir / "progress.jsonl", lambda rec: rec.get("iteration", -1) <= st["iteration"])
         return int(st["iteration"])
