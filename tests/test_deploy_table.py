@@ -233,3 +233,30 @@ def test_worker_processes_give_the_records_of_one_process(tiny_corpus, tiny_lm):
     one = dt.run_rows(rows, seqs, policy, threads=1, workers=1, progress=False, sampling={"max_steps": 4})
     two = dt.run_rows(rows, seqs, policy, threads=1, workers=2, progress=False, sampling={"max_steps": 4})
     assert {k: _no_wall(v) for k, v in one.items()} == {k: _no_wall(v) for k, v in two.items()}
+
+
+def test_deploy_analysis_bins_transition_falls_by_error_and_matches_transitions(tmp_path, capsys):
+    from eval import deploy_analysis as da
+
+    def rec(i, *steps):
+        return {"kind": "pair", "index": i, "fell": any(s["fell"] for s in steps), "steps": list(steps)}
+
+    base = [rec(0, _step(0), _step(1, True, 0.5, 150.0)), rec(1, _step(0), _step(1, trans=30.0)),
+            rec(2, _step(0), _step(1, True, 2.0, 90.0))]  # a fall 2 s in: not at the transition
+    r0 = [rec(0, _step(0), _step(1, trans=35.0)), rec(1, _step(0), _step(1, True, 0.2, 60.0)),
+          rec(2, _step(0, True, 1.0, None, 0.2))]  # fell in the first command: no transition reached
+    payload = {"rows": [{"name": "base", "replay": False}, {"name": "r0", "replay": False},
+                        {"name": "replay", "replay": True}], "records": {"base": base, "r0": r0, "replay": []}}
+    out = da.analyse(payload)
+    assert out["rows"] == ["base", "r0"]  # the policy rows
+    assert [(b["n"], b["falls"]) for b in out["pooled_by_error"]] == [(2, 0), (1, 1), (1, 0), (1, 1)]
+    assert out["per_row"]["base"]["median_error_mm"] == 90.0
+    assert out["per_row"]["base"]["share_above_80mm"] == pytest.approx(2 / 3)
+    assert out["per_row"]["r0"]["transitions"] == 2 and out["per_row"]["r0"]["falls"] == 1
+    assert out["matched"] == {"base vs r0": {"n": 2, "falls_a": 1, "falls_b": 1}}
+    with pytest.raises(MotionGenError, match="no rows sft"):
+        da.analyse(payload, ["base", "sft"])
+    path = tmp_path / "deploy.json"
+    path.write_text(json.dumps(payload))
+    assert da.main([str(path), "--rows", "base", "r0"]) == 0
+    assert json.loads(capsys.readouterr().out)["matched"]["base vs r0"]["n"] == 2
