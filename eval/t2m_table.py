@@ -352,6 +352,9 @@ def _executed_notes(executed: dict, args, n_test: int, n_exec: int) -> list[str]
         "simulated keypoints, interpolated to the 20 fps frame times, are scored with the same evaluator, FID "
         "reference and functions as the kinematic rows." + (" A single repetition: no interval ('–')."
                                                             if first["repeats"] == 1 else ""),
+        *(["Real (executed): the real test motions of the same clips, with one seeded text each, through the same "
+           "retarget -> track -> score path. It shows what physics alone changes (the evaluator was trained on "
+           "kinematic motion only); read the model rows against it, not against Real."] if "Real" in executed else []),
         "After a fall: only what was executed is scored -- the frames up to the fall (the step on which the fall is "
         "detected dropped), nothing after it and nothing filled in -- and the fall rate stands beside it; a motion "
         f"with fewer than {MIN_EXECUTED_FRAMES} executed frames is left out of the quality columns (unscored: "
@@ -477,6 +480,17 @@ def main(argv=None) -> int:
             from eval.executed import retarget_pool
 
             pool = stack.enter_context(retarget_pool(args.workers))
+        if args.executed:
+            # Real motions through the same retarget -> track -> score path: what physics alone does to real
+            # data, the reference the executed rows are read against (the evaluator never saw simulated motion).
+            rng = np.random.default_rng([args.seed, 7])
+            real_kept = [{"texts": [ts[rng.integers(len(ts))] for ts in data["test"]["texts"]],
+                          "motions": [np.asarray(k, dtype=np.float32) for k in data["test"]["keypoints"]]}]
+            executed["Real"] = evaluate_executed(real_kept, ev, data["reference_emb"], policy, clips=exec_clips,
+                                                 categories=data["test"]["category"], seed=args.seed,
+                                                 batch_size=args.batch_size, pool=pool, threads=args.threads,
+                                                 progress=not args.no_progress, name="Real")
+            print(f"t2m_table: Real{EXECUTED_SUFFIX}: {_brief(executed['Real']['metrics'])}", file=sys.stderr)
         for name, path in zip(names, args.models):
             gen = load_generator(path)
             res = evaluate_generator(gen, ev, data["test"], data["reference_emb"], repeats=args.repeats,
@@ -500,6 +514,11 @@ def main(argv=None) -> int:
                 executed[name] = ex
                 print(f"t2m_table: {name}{EXECUTED_SUFFIX}: {_brief(ex['metrics'])} ({ex['timing_s']['total']:.0f}s)",
                       file=sys.stderr)
+    if "Real" in executed:
+        ex = executed["Real"]
+        rows.append({"name": "Real" + EXECUTED_SUFFIX, "model": None, "mode": "executed", "metrics": ex["metrics"],
+                     "kinematic_same_clips": ex["kinematic"], "counts": ex["counts"], "timing_s": ex["timing_s"],
+                     "clips": ex["clips"]})
     for name, path in zip(names, args.models):  # the physical block, after the kinematic rows
         if name in executed:
             ex = executed[name]

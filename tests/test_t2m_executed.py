@@ -99,7 +99,7 @@ def test_tiny_executed_rows(tiny_corpus, tiny_models, tmp_path, capsys):
             "--executed", "--executed-max-clips", "4", "--executed-repeats", "1", "--workers", "1", "--no-progress"]
     assert main(argv) == 0
     capsys.readouterr()
-    names = ["Real", "tiny", "tiny (executed)"]
+    names = ["Real", "tiny", "Real (executed)", "tiny (executed)"]
     cols = TABLE1_COLUMNS + EXECUTED_COLUMNS
     # Markdown: the executed row beside the kinematic one, with the two physics columns
     md = out.with_suffix(".md").read_text()
@@ -109,8 +109,9 @@ def test_tiny_executed_rows(tiny_corpus, tiny_models, tmp_path, capsys):
     assert [ln.split("|")[1].strip() for ln in table[1:]] == names
     cells = {ln.split("|")[1].strip(): [c.strip() for c in ln.strip("|").split("|")[1:]] for ln in table[1:]}
     assert cells["tiny"][-2:] == ["-", "-"]  # kinematic rows have no physics
-    assert cells["tiny (executed)"][-2].endswith("± –")  # one executed repetition: no interval
-    assert "After a fall: only what was executed is scored" in md
+    assert cells["tiny (executed)"][-2].strip("*").endswith("± –")  # one executed repetition: no interval
+    assert "After a fall: only what was executed is scored" in md and "Real (executed): the real test motions" in md
+    assert cells["Real (executed)"][-2].strip("*").endswith("± –") and cells["Real"][-2:] == ["-", "-"]
     # CSV: every column, the physics ones filled for the executed row only
     rows = {r["name"]: r for r in csv.DictReader(out.with_suffix(".csv").open())}
     assert list(rows) == names
@@ -141,6 +142,10 @@ def test_tiny_executed_rows(tiny_corpus, tiny_models, tmp_path, capsys):
         assert (r["fall_time_s"] is None) == (not r["fell"])
         assert r["tracking_error_m"] is None or 0.0 <= r["tracking_error_m"] < 1.0
         assert math.isfinite(r["retarget_error_m"]) and isinstance(r["text"], str)
+    # the real motions went through the same path, on the same clips
+    real = next(r for r in js["rows"] if r["name"] == "Real (executed)")
+    assert [r["clip"] for r in real["clips"]] == clips and real["counts"]["executed"] == 4
+    assert all(r["tracking_error_m"] is None or 0.0 <= r["tracking_error_m"] < 1.0 for r in real["clips"])
     assert out.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
 
 
