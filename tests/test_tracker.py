@@ -438,7 +438,7 @@ def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_c
     train(tight, tmp_path / "run")
     pol = TrackerPolicy.from_pretrained(tmp_path / "run")
     assert json.loads((pol.path / "trainer_state.json").read_text())["iteration"] == 1
-    assert float(pol.actor.distribution.std_param.max()) > 0.05  # the raw parameter is left alone ...
+    assert float(pol.actor.distribution.std_param.detach().max()) > 0.05  # the raw parameter is left alone ...
     n = pol.config["obs_sizes"]["actor"]
     pol.actor(TensorDict({"actor": torch.zeros(1, n)}, batch_size=[1]), stochastic_output=True)
     assert float(pol.actor.output_std.max()) <= 0.05 + 1e-9  # ... the distribution is bounded
