@@ -20,19 +20,12 @@ DEFAULT_EDGES_MM = (40.0, 80.0, 120.0)
 def transitions(records: list[dict], window_s: float | None = None) -> list[dict]:
     """Every transition reached in `records` (a command other than the first that started executing):
     {"key": (kind, index, step), "error_mm", "fell_at_transition"}; transitions without an error are skipped."""
-    if window_s is None:
-        from motiongen.simulate import TRANSITION_WINDOW_S
+    from eval.deploy_table import fell_at_transition
 
-        window_s = TRANSITION_WINDOW_S
-    out = []
-    for rec in records:
-        for st in rec["steps"]:
-            if st["step"] == 0 or st.get("transition_error_mm") is None:
-                continue
-            t = st.get("fall_time_s")
-            out.append({"key": (rec["kind"], rec["index"], st["step"]), "error_mm": float(st["transition_error_mm"]),
-                        "fell_at_transition": bool(st["fell"] and t is not None and t <= window_s)})
-    return out
+    return [{"key": (rec["kind"], rec["index"], st["step"]), "error_mm": float(st["transition_error_mm"]),
+             "fell_at_transition": fell_at_transition(st, window_s)}
+            for rec in records for st in rec["steps"]
+            if st["step"] > 0 and st.get("transition_error_mm") is not None]
 
 
 def by_error_bin(trans: list[dict], edges=DEFAULT_EDGES_MM) -> list[dict]:

@@ -103,22 +103,32 @@ def bootstrap_mean(groups: list[list[float]], resamples: int = BOOTSTRAP_RESAMPL
 # Counting on per-sequence records (what simulate_command returns)
 
 
+def _window(window_s: float | None) -> float:
+    if window_s is None:
+        from motiongen.simulate import TRANSITION_WINDOW_S
+
+        return TRANSITION_WINDOW_S
+    return window_s
+
+
+def fell_at_transition(step: dict, window_s: float | None = None) -> bool:
+    """Whether a step record is a fall within `window_s` (default motiongen.simulate.TRANSITION_WINDOW_S) after a
+    command other than the first started."""
+    t = step.get("fall_time_s")
+    return bool(step["step"] > 0 and step["fell"] and t is not None and t <= _window(window_s))
+
+
 def transition_counts(records: list[dict], window_s: float | None = None) -> tuple[int, int]:
     """(falls at transitions, transitions reached): a transition is reached when a command other than the first
     starts executing; it is a fall at the transition when the robot falls within `window_s` (default
     motiongen.simulate.TRANSITION_WINDOW_S) after that command starts."""
-    if window_s is None:
-        from motiongen.simulate import TRANSITION_WINDOW_S
-
-        window_s = TRANSITION_WINDOW_S
     falls = reached = 0
     for rec in records:
         for st in rec["steps"]:
             if st["step"] == 0:
                 continue
             reached += 1
-            t = st.get("fall_time_s")
-            falls += bool(st["fell"] and t is not None and t <= window_s)
+            falls += fell_at_transition(st, window_s)
     return falls, reached
 
 
@@ -126,10 +136,6 @@ def falls_by_category(records: list[dict], window_s: float | None = None) -> dic
     """Where the falls happen: per category of the command being executed, {"executed", "falls",
     "at_transition"} (a fall within `window_s` after a command other than the first starts), most falls first.
     Records without categories (written before they were kept) are skipped."""
-    if window_s is None:
-        from motiongen.simulate import TRANSITION_WINDOW_S
-
-        window_s = TRANSITION_WINDOW_S
     out: dict[str, dict] = {}
     for rec in records:
         cats = rec.get("categories")
@@ -138,10 +144,8 @@ def falls_by_category(records: list[dict], window_s: float | None = None) -> dic
         for st in rec["steps"]:
             c = out.setdefault(cats[st["step"]], {"executed": 0, "falls": 0, "at_transition": 0})
             c["executed"] += 1
-            if st["fell"]:
-                c["falls"] += 1
-                t = st.get("fall_time_s")
-                c["at_transition"] += bool(st["step"] > 0 and t is not None and t <= window_s)
+            c["falls"] += bool(st["fell"])
+            c["at_transition"] += fell_at_transition(st, window_s)
     return dict(sorted(out.items(), key=lambda kv: (-kv[1]["falls"], kv[0])))
 
 
