@@ -16,8 +16,9 @@ eval_split: val
 eval_clips: 100
 # The action std grew to 0.3-1.2 by iteration 3325, and the policy stepped with its noise (val side steps 14% with
 # the mean, 50% with sampled actions): bound it so the mean learns to step (issue 13, RESULTS). It applies from the
-# given iterations on.
-std_schedule: [[3325, 0.3], [3825, 0.15]]
+# given iterations on. At 5350 (bound 0.15) full val was still 89.7% with the mean, 93.7% sampled (side step left
+# 21% -> 64%, walk backward 29% -> 71%): halve it again.
+std_schedule: [[3325, 0.3], [3825, 0.15], [5350, 0.075]]
 env:
   num_envs: 512            # with the small update below: ~2.3 s/iteration (the 25-minute pilots of issue 13)
   threads: 2               # mujoco.rollout thread pool (the 2 cores)
