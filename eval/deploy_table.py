@@ -500,8 +500,11 @@ def main(argv=None) -> int:
 
         if "base" not in models or "r0" not in models:
             raise MotionGenError("--example-video needs rows named base and r0")
+        from tracker.track import check_offscreen_rendering
+
         check_animation_path(args.example_video)
         check_animation_path(_r0_video_path(args.example_video))
+        check_offscreen_rendering()  # the video comes after all the physics: fail now, not after it
 
     import torch
 

@@ -2,12 +2,18 @@
 small run on tiny models through the real closed loop (motiongen.simulate) and the shipped tracker policy."""
 import csv
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from eval import deploy_table as dt
 from motiongen.errors import MotionGenError, run_script
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_wilson_interval_known_values():
@@ -130,6 +136,30 @@ def test_bad_input_is_one_line_error(argv, message, capsys, tmp_path):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("python -m eval.deploy_table: error: ") and message in err
+
+
+def test_video_without_a_gl_context_fails_before_the_physics(tmp_path):
+    """No display and a GLFW backend: a one-line error at once, not after the whole table (as once happened)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MUJOCO_GL"] = "glfw"
+    r = subprocess.run([sys.executable, "-m", "eval.deploy_table", "--out", str(tmp_path / "o"),
+                        "--example-video", str(tmp_path / "ex.gif")], cwd=REPO, env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 2
+    err = r.stderr.strip().splitlines()[-1]
+    assert err.startswith("python -m eval.deploy_table: error: offscreen rendering failed (set MUJOCO_GL=egl")
+    assert not (tmp_path / "o").exists()
+
+
+def test_headless_default_gl_backend_is_egl():
+    """MuJoCo reads MUJOCO_GL when first imported: importing the tracker sets the headless default before that."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
+    code = "import tracker.env, os, sys; sys.stdout.write(os.environ['MUJOCO_GL'])"
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout == "egl"
+    env["MUJOCO_GL"] = "osmesa"  # a user's choice stays
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert r.stdout == "osmesa"
 
 
 def test_output_folder_is_checked_first(tmp_path):

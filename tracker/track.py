@@ -148,12 +148,22 @@ def track_motion(motion: dict, policy_dir=None, replay: bool = False, from_stand
     return result, extras
 
 
+def check_offscreen_rendering():
+    """Fail now, not after minutes of physics, when no offscreen GL context opens (clear one-line error)."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>")
+    try:
+        mujoco.Renderer(m, 8, 8).close()
+    except Exception as exc:  # GL backends raise their own error types; the cause stays chained
+        raise MotionGenError(f"offscreen rendering failed (set MUJOCO_GL=egl or osmesa): {exc}") from exc
+
+
 def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(320, 240), progress: bool = True,
                  captions: list[str] | None = None):
     """Simulated G1 (left) beside the reference stick figure (right); captions: one per reference frame (e.g.
     the command being executed)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    import mujoco
+    import mujoco  # the GL backend default is set when motiongen is imported (motiongen/__init__.py)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
