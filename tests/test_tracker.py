@@ -441,7 +441,7 @@ def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_c
     assert float(pol.actor.distribution.std_param.detach().max()) > 0.05  # the raw parameter is left alone ...
     n = pol.config["obs_sizes"]["actor"]
     pol.actor(TensorDict({"actor": torch.zeros(1, n)}, batch_size=[1]), stochastic_output=True)
-    assert float(pol.actor.output_std.max()) <= 0.05 + 1e-9  # ... the distribution is bounded
+    assert float(pol.actor.output_std.detach().max()) <= 0.05 + 1e-9  # ... the distribution is bounded
     np.testing.assert_allclose(pol.action_std(), pol.actor.output_std[0].detach().numpy(), rtol=1e-6)
     # the diagnostic sampling policy: the mean plus noise at that std, seeded
     obs = {"actor": np.random.default_rng(0).standard_normal((4000, n)).astype(np.float32)}
