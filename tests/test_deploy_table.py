@@ -151,17 +151,6 @@ def test_video_without_a_gl_context_fails_before_the_physics(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-def test_headless_default_gl_backend_is_egl():
-    """MuJoCo reads MUJOCO_GL when first imported: importing the tracker sets the headless default before that."""
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
-    code = "import tracker.env, os, sys; sys.stdout.write(os.environ['MUJOCO_GL'])"
-    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0 and r.stdout == "egl"
-    env["MUJOCO_GL"] = "osmesa"  # a user's choice stays
-    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
-    assert r.stdout == "osmesa"
-
-
 def test_output_folder_is_checked_first(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(MotionGenError, match="not a writable folder"):

@@ -1,5 +1,9 @@
 """Stick-figure rendering: GIF written atomically with the right frames, bad input rejected clearly."""
 import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
@@ -68,3 +72,15 @@ def test_bad_arguments(tmp_path, clips):
         with pytest.raises(MotionGenError, match=r"use a \.gif"):
             render_stick_figures([clips[0]], ["x"], tmp_path / "d.mp4")
     assert not any(tmp_path.iterdir())
+
+
+def test_headless_default_gl_backend_is_egl():
+    """MuJoCo reads MUJOCO_GL when first imported: importing the tracker sets the headless default before that."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
+    code = "import tracker.env, os, sys; sys.stdout.write(os.environ['MUJOCO_GL'])"
+    repo = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-c", code], cwd=repo, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout == "egl"
+    env["MUJOCO_GL"] = "osmesa"  # a user's choice stays
+    r = subprocess.run([sys.executable, "-c", code], cwd=repo, env=env, capture_output=True, text=True, timeout=120)
+    assert r.stdout == "osmesa"

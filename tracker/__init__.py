@@ -9,4 +9,4 @@
 - `policy.py`: checkpoint folders and the inference policy; `evaluate.py`: one-episode-per-clip evaluation;
   `track.py`: `motiongen track motion.npz`.
 """
-import motiongen  # noqa: E402,F401  (its environment defaults, e.g. MUJOCO_GL, before tracker.env imports mujoco)
+import motiongen  # noqa: F401  (its environment defaults, e.g. MUJOCO_GL, before tracker.env imports mujoco)

@@ -148,22 +148,30 @@ def track_motion(motion: dict, policy_dir=None, replay: bool = False, from_stand
     return result, extras
 
 
-def check_offscreen_rendering():
-    """Fail now, not after minutes of physics, when no offscreen GL context opens (clear one-line error)."""
+def _open_renderer(model, height: int, width: int):
+    """A mujoco.Renderer, or a one-line error when no offscreen GL context opens (the GL backend default is set
+    when motiongen is imported: motiongen/__init__.py)."""
     import mujoco
 
-    m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>")
     try:
-        mujoco.Renderer(m, 8, 8).close()
+        return mujoco.Renderer(model, height, width)
     except Exception as exc:  # GL backends raise their own error types; the cause stays chained
         raise MotionGenError(f"offscreen rendering failed (set MUJOCO_GL=egl or osmesa): {exc}") from exc
+
+
+def check_offscreen_rendering():
+    """Fail now, not after minutes of physics, when no offscreen GL context opens."""
+    import mujoco
+
+    _open_renderer(mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>"),
+                   8, 8).close()
 
 
 def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(320, 240), progress: bool = True,
                  captions: list[str] | None = None):
     """Simulated G1 (left) beside the reference stick figure (right); captions: one per reference frame (e.g.
     the command being executed)."""
-    import mujoco  # the GL backend default is set when motiongen is imported (motiongen/__init__.py)
+    import mujoco
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -177,10 +185,7 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
     m = load_g1_model(sim=False)
     d = mujoco.MjData(m)
     W, H = size
-    try:
-        renderer = mujoco.Renderer(m, H, W)
-    except Exception as exc:  # GL backends raise their own error types; the cause stays chained
-        raise MotionGenError(f"offscreen rendering failed (set MUJOCO_GL=egl or osmesa): {exc}") from exc
+    renderer = _open_renderer(m, H, W)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
     cam.trackbodyid = m.body("pelvis").id
