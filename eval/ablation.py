@@ -61,7 +61,8 @@ class AblationEval:
     corpus: str = option("data/corpus", "corpus folder")
     base_model: str | None = option(None, "the SFT model the runs start from, scored as a reference row (null: skip)")
     repeats: int = option(5, "repetitions per run")
-    max_clips: int | None = option(None, "the first N test clips (null: all)")
+    split: str = option("test", "the corpus split scored: test for the table, val to choose a recipe (issue 14)")
+    max_clips: int | None = option(None, "the first N clips of the split (null: all)")
     gen_batch_size: int = option(64, "prompts per generation batch")
     temperature: float = option(1.0, "sampling temperature")
     top_k: int | None = option(None, "top-k sampling (null: off)")
@@ -93,6 +94,8 @@ def load_config(path, overrides=()) -> dict:
     cfg = config_to_dict(load(AblationConfig, path, overrides))
     if not cfg["runs"]:
         raise MotionGenError(f"{path}: no runs listed")
+    if cfg["eval"]["split"] not in ("test", "val"):
+        raise MotionGenError(f"{path}: eval.split must be test or val, got {cfg['eval']['split']!r}")
     for i, r in enumerate(cfg["runs"]):
         if "w_sft" not in r or r.get("smooth_variant") not in VARIANT_LABEL:
             raise MotionGenError(f"{path}: run {i} needs w_sft and smooth_variant (plain or normalized), got {r}")
@@ -101,6 +104,12 @@ def load_config(path, overrides=()) -> dict:
 
 def run_name(run: dict) -> str:
     return run.get("name") or f"{run['smooth_variant']}-wsft{run['w_sft']}"
+
+
+def run_label(run: dict) -> str:
+    """The table's name for a run: its reward and w_SFT, plus any other override it sets (beta, max_steps, ...)."""
+    extra = [f"{'β' if k == 'beta' else k}={v}" for k, v in run.items() if k not in ("name", "w_sft", "smooth_variant")]
+    return ", ".join([f"{VARIANT_LABEL[run['smooth_variant']]}, w_SFT={run['w_sft']}", *extra])
 
 
 def _fmt(v) -> str:
@@ -158,7 +167,7 @@ def table2(rows: list[dict], out_stem, notes: list[str] = (), meta: dict | None 
     paths = write_table(out_stem, rows, TABLE2_COLUMNS, "Table 2: GRPO w_SFT ablation (plain vs normalized smooth reward)",
                         notes, meta, extra_keys=("smooth_variant", "w_sft"), name_header="Run")
     runs = [dict(r, group=VARIANT_LABEL.get(r.get("smooth_variant"), r.get("smooth_variant")),
-                 label=f"{r['w_sft']}") for r in rows if r.get("smooth_variant")]
+                 label=r["name"].split("w_SFT=", 1)[-1]) for r in rows if r.get("smooth_variant")]
     refs = [r for r in rows if not r.get("smooth_variant") and r["name"] != "Real"]
     if runs:
         paths["fid_vs_smooth"] = scatter_plot(out_stem.with_name(out_stem.name + "_fid_vs_smooth.png"), runs,
@@ -218,7 +227,8 @@ def main(argv=None) -> int:
     torch.set_num_threads(int(e.get("threads", 1)))
     t1 = time.time()
     ev = Evaluator.from_pretrained(_resolve(e.get("evaluator", "checkpoints/evaluator")))
-    data = load_eval_data(e.get("corpus", "data/corpus"), ev, e.get("max_clips"), not args.no_progress)
+    split = e.get("split", "test")
+    data = load_eval_data(e.get("corpus", "data/corpus"), ev, e.get("max_clips"), not args.no_progress, split=split)
     repeats, seed = int(e.get("repeats", 5)), int(e.get("seed", 0))
     real = real_reference(ev, data["test"], repeats=repeats, seed=seed, reference_emb=data["reference_emb"])
     rows = [{"name": "Real", "metrics": _flat_to_metrics(real)}]
@@ -245,13 +255,13 @@ def main(argv=None) -> int:
             continue
         model_dir = Path(trained[name]["dir"]) / str(cfg["grpo"].get("model_subdir", "final"))
         res = score(name, model_dir)
-        rows.append({"name": f"{VARIANT_LABEL[run['smooth_variant']]}, w_SFT={run['w_sft']}", "run": name,
+        rows.append({"name": run_label(run), "run": name,
                      "smooth_variant": run["smooth_variant"], "w_sft": run["w_sft"], "model": str(model_dir),
                      "metrics": res["metrics"], "train_s": trained[name].get("train_s"), "timing_s": res["timing_s"]})
     eval_wall = time.time() - t1
     g = cfg["grpo"]
     notes = [
-        f"{repeats} repetitions (mean ± 95% CI) over {len(data['test']['texts'])} test clips, one generation per "
+        f"{repeats} repetitions (mean ± 95% CI) over {len(data['test']['texts'])} {split} clips, one generation per "
         "clip per repetition; FID against the real train motions (as Table 1); no MultiModality here.",
         f"GRPO runs: {g.get('script', 'grpo_finetune.py')} --config {g.get('config')} with "
         f"{json.dumps(g.get('overrides') or {})} plus each run's w_sft / smooth_variant"

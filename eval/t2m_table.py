@@ -107,14 +107,17 @@ def _score(evaluator, texts: list[str], motions, reference_emb: np.ndarray, rng,
             "skeleton": skel, "smooth": smooth}
 
 
-def load_eval_data(corpus, evaluator, max_clips: int | None = None, progress: bool = True) -> dict:
-    """Test split (keypoints, texts, features) and the evaluator embeddings of the train motions (FID
-    reference). `corpus` is a path or a loaded DatasetDict."""
+def load_eval_data(corpus, evaluator, max_clips: int | None = None, progress: bool = True, split: str = "test") -> dict:
+    """The scored split (keypoints, texts, features; the test split unless `split` names another, returned under
+    "test") and the evaluator embeddings of the train motions (FID reference). `corpus` is a path or a loaded
+    DatasetDict."""
     from eval.data import load_split
     from motiongen.data.schema import load_corpus
 
     dd = load_corpus(corpus) if isinstance(corpus, (str, Path)) else corpus
-    test = load_split(dd["test"], max_clips, progress, "test")
+    if split not in dd or split == "train":
+        raise MotionGenError(f"load_eval_data: no scoreable split {split!r} (have {sorted(dd)})")
+    test = load_split(dd[split], max_clips, progress, split)
     train = load_split(dd["train"], None, progress, "train")
     return {"test": test, "train": train, "reference_emb": evaluator.embed_features(train["features"])}
 

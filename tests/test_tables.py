@@ -257,6 +257,22 @@ def test_ablation_config_lists_the_paper_runs():
     assert "max_steps" in cfg["grpo"]["overrides"]
 
 
+def test_round2_ablation_is_chosen_on_val_and_names_every_override(tmp_path):
+    from eval.ablation import load_config, run_label, run_name
+
+    cfg = load_config(REPO / "configs/ablation_lm2.yaml")
+    assert cfg["eval"]["split"] == "val" and cfg["grpo"]["config"] == "configs/grpo_lm2.yaml"
+    assert len({run_name(r) for r in cfg["runs"]}) == len(cfg["runs"])
+    # runs that differ only in beta or steps must not share a table row name
+    assert len({run_label(r) for r in cfg["runs"]}) == len(cfg["runs"])
+    assert run_label({"w_sft": 1.5, "smooth_variant": "normalized", "beta": 0.2, "max_steps": 40}) == \
+        "R+_smooth, w_SFT=1.5, β=0.2, max_steps=40"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text((REPO / "configs/ablation_lm2.yaml").read_text().replace("split: val", "split: train"))
+    with pytest.raises(MotionGenError, match="eval.split"):
+        load_config(bad)
+
+
 def test_grpo_command_and_resumable_runs(tmp_path):
     from eval.ablation import grpo_command, train_runs
 

@@ -59,6 +59,39 @@ def test_env_reset_step_shapes(env):
     assert info["keypoint_error"].max() < 0.1
 
 
+def test_observation_goal_is_each_future_frame_in_the_pelvis_frame(env):
+    """The batched goal (all future frames in one gather) equals the per-frame formula, bit for bit in float32,
+    the actor's observation is the critic's prefix, and a non-finite state still gives finite observations."""
+    from tracker.env import quat_to_mat, yaw_of
+
+    env.reset()
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        obs, *_ = env.step(rng.uniform(-0.5, 0.5, size=(env.num_envs, 29)))
+    ml, st, n = env.motions, env.state, env.num_envs
+    Rm = quat_to_mat(st[:, 4:8])
+    steps = env.t0 + env.episode_length_buf
+    stand = env.kin.stand_joint_pos
+    goal = []
+    for f in env.future:
+        idx = ml.index(env.clip, steps + f)
+        kp = np.einsum("nij,nkj->nki", Rm.transpose(0, 2, 1), ml.keypoints[idx] - st[:, None, 1:4]).reshape(n, -1)
+        dyaw = yaw_of(ml.root_quat[idx]) - yaw_of(st[:, 4:8])
+        goal += [ml.joint_pos[idx] - stand, kp, ml.root_pos[idx, 2:3], np.sin(dyaw)[:, None], np.cos(dyaw)[:, None]]
+    goal = np.concatenate(goal, axis=1).astype(np.float32)
+    actor = obs["actor"]
+    assert actor.flags.c_contiguous and np.array_equal(actor, obs["critic"][:, :actor.shape[1]])
+    assert np.array_equal(actor[:, -goal.shape[1]:], goal)
+    saved = env.state.copy()
+    env.state[0, 8] = np.nan
+    try:
+        bad = env.observations()
+        assert np.isfinite(bad["actor"]).all() and np.isfinite(bad["critic"]).all()
+        assert np.array_equal(bad["actor"][1:], env.observations()["actor"][1:])
+    finally:
+        env.state[:] = saved
+
+
 def _state(n=2):
     z = np.zeros((n, 29))
     kp = np.tile(np.linspace(0, 1, 45).reshape(1, 15, 3), (n, 1, 1))

@@ -605,22 +605,29 @@ class TrackingEnv:
         qd = st[:, self.vadr] * sc["joint_vel"]
         stand = self.kin.stand_joint_pos
         steps = self.t0 + self.episode_length_buf
+        # all future frames in one gather (per-element arithmetic as one frame at a time: the same bits)
+        fidx = ml.index(self.clip[None], steps[None] + self.future[:, None])  # (F, N)
+        rel = ml.keypoints[fidx] - root_p[:, None]  # (F, N, K, 3)
+        # R^T rel written out: einsum's own sum order (bit for bit), in under half its time on strided operands
+        Rr = Rm[None, :, None]
+        kp_local = rel[..., 0:1] * Rr[..., 0, :] + rel[..., 1:2] * Rr[..., 1, :] + rel[..., 2:3] * Rr[..., 2, :]
+        dyaw = yaw_of(ml.root_quat[fidx]) - yaw_of(st[:, 4:8])
+        ref_q, ref_z = ml.joint_pos[fidx] - stand, ml.root_pos[fidx, 2:3]
         goal = []
-        yaw = yaw_of(st[:, 4:8])
-        for f in self.future:
-            idx = ml.index(self.clip, steps + f)
-            kp_local = np.einsum("nij,nkj->nki", RT, ml.keypoints[idx] - root_p[:, None])
-            dyaw = yaw_of(ml.root_quat[idx]) - yaw
-            goal += [ml.joint_pos[idx] - stand, kp_local.reshape(N, -1), ml.root_pos[idx, 2:3],
-                     np.sin(dyaw)[:, None], np.cos(dyaw)[:, None]]
-        actor = np.concatenate([gravity, gyro, q - stand, qd, self.action] + goal, axis=1)
+        for f in range(len(self.future)):
+            goal += [ref_q[f], kp_local[f].reshape(N, -1), ref_z[f], np.sin(dyaw[f])[:, None], np.cos(dyaw[f])[:, None]]
         idx = ml.index(self.clip, steps)
         lin_vel = np.einsum("nij,nj->ni", RT, st[:, v0:v0 + 3]) * sc["lin_vel"]
         phase = (steps / np.maximum(ml.length[self.clip] - 1, 1))[:, None]
-        critic = np.concatenate([actor, lin_vel, self.foot_force.reshape(N, 6) * sc["force"],
-                                 self.pool_params[self.model_idx], phase, ml.joint_vel[idx] * sc["joint_vel"],
-                                 root_p[:, 2:3] - ml.root_pos[idx, 2:3]], axis=1)
-        return {"actor": np.nan_to_num(actor.astype(np.float32)), "critic": np.nan_to_num(critic.astype(np.float32))}
+        # the actor's observation is the critic's prefix: build, cast and clean one array
+        parts = [gravity, gyro, q - stand, qd, self.action] + goal
+        n_actor = sum(x.shape[1] for x in parts)
+        parts += [lin_vel, self.foot_force.reshape(N, 6) * sc["force"], self.pool_params[self.model_idx], phase,
+                  ml.joint_vel[idx] * sc["joint_vel"], root_p[:, 2:3] - ml.root_pos[idx, 2:3]]
+        critic = np.concatenate(parts, axis=1).astype(np.float32)
+        if not np.isfinite(critic).all():
+            np.nan_to_num(critic, copy=False)
+        return {"actor": np.ascontiguousarray(critic[:, :n_actor]), "critic": critic}
 
     def close(self):
         if self._roll is not None:
