@@ -4,10 +4,11 @@
     python -m eval.r0_compare --models checkpoints/lm-base checkpoints/lm-r0 [--clips 200] [--out eval/results/r0_compare]
 
 Same prompts and same seeds for every model: `--clips` single-category test clips, one seeded text each, and
-a *non-standard* start pose in the pose slot (the last frame of another test clip, canonicalised). Reported per
+a *non-standard* start pose in the pose slot: a rest-like one (the last frame of another test clip, canonicalised)
+and a mid-motion one (a frame from the middle 30-70% of a squat, lunge, bow or reach test clip). Reported per
 model: Smooth s (`rewards.smoothness`, lower is better), Skeleton (`rewards.skeleton`, g1 profile), the
 keyframe-consistency error (`rewards.consistency_error_mm`: mean over the first four frames of the mean
-per-keypoint distance to the given pose, mm) and the category match rate of the same nearest-neighbour judge
+per-keypoint distance to the given pose, mm; for both kinds of start) and the category match rate of the same nearest-neighbour judge
 as `eval/lm_category_check.py` (generation from the stand pose, the LM issue's check). Writes JSON + Markdown.
 """
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+MID_MOTION_CATEGORIES = ("squat", "lunge", "bow", "reach_down", "reach_forward", "reach_up")
 
 
 def main(argv=None) -> int:
@@ -63,6 +65,14 @@ def main(argv=None) -> int:
     cats = [str(test[i]["category"]) for i in clips]
     others = rng.integers(len(test), size=len(clips))
     poses = [canonicalize(np.asarray(test[int(j)]["keypoints"], np.float32)[-1:])[0][0] for j in others]
+    # Mid-motion starts (issue 14): a robot interrupted half-way through a squat, lunge, bow or reach; a frame from
+    # the middle 30-70% of such a test clip, drawn with the same seed for every model
+    mid_src = [i for i, c in enumerate(test["category"]) if str(c) in MID_MOTION_CATEGORIES]
+    mid_poses = []
+    for j in rng.choice(mid_src, size=len(clips)):
+        kp = np.asarray(test[int(j)]["keypoints"], np.float32)
+        f = int(rng.integers(int(0.3 * len(kp)), max(int(0.7 * len(kp)), int(0.3 * len(kp)) + 1)))
+        mid_poses.append(canonicalize(kp, f)[0][f])
 
     results = {}
     judge = None
@@ -74,19 +84,25 @@ def main(argv=None) -> int:
             tr = data["train"]
             keep = [i for i, c in enumerate(tr.categories) if "+" not in c]
             judge = NearestNeighbour(gen.vq.decode_batch([tr.tokens[i] for i in keep]), [tr.categories[i] for i in keep])
-        posed, stand = [], []
+        posed, stand, mid = [], [], []
         for s in range(0, len(texts), args.batch_size):
             sl = slice(s, s + args.batch_size)
             posed += gen.generate_batch(texts[sl], start_poses=poses[sl], seed=args.seed + s, temperature=args.temperature)
+            mid += gen.generate_batch(texts[sl], start_poses=mid_poses[sl], seed=args.seed + s, temperature=args.temperature)
             stand += gen.generate_batch(texts[sl], seed=args.seed + s, temperature=args.temperature)
         sm = [smoothness(m) for m in posed]
         sk = [skeleton(m) for m in posed]
         ce = [consistency_error_mm(m, pose) for m, pose in zip(posed, poses)]
         acc = float(np.mean([a == b for a, b in zip(judge.predict(stand), cats)]))
         acc_posed = float(np.mean([a == b for a, b in zip(judge.predict(posed), cats)]))
+        ce_mid = [consistency_error_mm(m, pose) for m, pose in zip(mid, mid_poses)]
+        acc_mid = float(np.mean([a == b for a, b in zip(judge.predict(mid), cats)]))
         results[model] = {"smooth": float(np.mean(sm)), "skeleton": float(np.mean(sk)),
                           "consistency_error_mm": float(np.mean(ce)), "category_match": acc,
-                          "category_match_nonstandard_start": acc_posed, "frames_mean": float(np.mean([len(m) for m in posed]))}
+                          "category_match_nonstandard_start": acc_posed,
+                          "consistency_error_mm_mid_motion": float(np.mean(ce_mid)),
+                          "category_match_mid_motion_start": acc_mid,
+                          "frames_mean": float(np.mean([len(m) for m in posed]))}
     res = {"clips": len(clips), "seed": args.seed, "temperature": args.temperature, "models": results,
            "wall_time_s": round(time.time() - t0, 1)}
     if len(args.models) >= 2:
@@ -95,17 +111,22 @@ def main(argv=None) -> int:
             "smooth_change_pct": 100 * (r["smooth"] - b["smooth"]) / b["smooth"],
             "skeleton_change": r["skeleton"] - b["skeleton"],
             "consistency_error_change_pct": 100 * (r["consistency_error_mm"] - b["consistency_error_mm"]) / b["consistency_error_mm"],
+            "consistency_error_mid_motion_change_pct": 100 * (r["consistency_error_mm_mid_motion"]
+                                                              - b["consistency_error_mm_mid_motion"]) / b["consistency_error_mm_mid_motion"],
             "category_match_change_points": 100 * (r["category_match"] - b["category_match"]),
         }
     from motiongen.io import print_json, write_atomic_file
 
     out = Path(args.out)
-    lines = ["| model | Smooth s ↓ | Skeleton ↑ | consistency error (mm) ↓ | category match (stand start) | category match (given start) |",
-             "|:--|:--:|:--:|:--:|:--:|:--:|"]
+    lines = ["| model | Smooth s ↓ | Skeleton ↑ | consistency error, rest-like start (mm) ↓ | consistency error, "
+             "mid-motion start (mm) ↓ | category match (stand start) | (rest-like start) | (mid-motion start) |",
+             "|:--|:--:|:--:|:--:|:--:|:--:|:--:|:--:|"]
     for m, v in results.items():
         lines.append(f"| {m} | {v['smooth']:.4f} | {v['skeleton']:.4f} | {v['consistency_error_mm']:.1f} | "
-                     f"{100 * v['category_match']:.1f}% | {100 * v['category_match_nonstandard_start']:.1f}% |")
-    write_atomic_file(out.with_suffix(".md"), "\n".join(lines) + f"\n\n{len(clips)} test clips, non-standard start poses, "
+                     f"{v['consistency_error_mm_mid_motion']:.1f} | {100 * v['category_match']:.1f}% | "
+                     f"{100 * v['category_match_nonstandard_start']:.1f}% | {100 * v['category_match_mid_motion_start']:.1f}% |")
+    write_atomic_file(out.with_suffix(".md"), "\n".join(lines) + f"\n\n{len(clips)} test clips; rest-like start = the last frame of another test clip, mid-motion start = a "
+                      f"frame from the middle (30-70%) of a {'/'.join(MID_MOTION_CATEGORIES)} test clip; "
                       f"seed {args.seed}, wall {res['wall_time_s']} s.\n")
     print_json(res, out.with_suffix(".json"), indent=1)
     return 0
