@@ -1,7 +1,8 @@
 """Table 2 and Fig. 4 of the paper: the w_SFT ablation of GRPO fine-tuning, for the plain smooth reward
 (R_smooth = -s) and the normalized one (R+_smooth = exp(-|s - mu| / sigma)).
 
-    python -m eval.ablation [--config configs/ablation.yaml] [--repeats 5] [--eval-only] [--dry-run]
+    python -m eval.ablation [--config configs/ablation.yaml] [--repeats 5] [--only NAME ...] [--train-only | --eval-only]
+                            [--dry-run]
 
 For each run in the config it calls the GRPO script as a subprocess,
     python grpo_finetune.py --config configs/grpo.yaml w_sft=<w> smooth_variant=<v> <overrides> output_dir=<dir>
@@ -189,6 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, help="override eval.repeats")
     p.add_argument("--max-clips", type=int, help="override eval.max_clips")
     p.add_argument("--eval-only", action="store_true", help="do not train; evaluate the finished runs")
+    p.add_argument("--train-only", action="store_true",
+                   help="train the unfinished runs and stop (e.g. two processes with --only on two cores, then --eval-only)")
     p.add_argument("--dry-run", action="store_true", help="print the GRPO commands and stop")
     p.add_argument("--out", help="override the output stem (default: config's out)")
     p.add_argument("--no-progress", action="store_true")
@@ -215,7 +218,7 @@ def main(argv=None) -> int:
                    if not args.only or run_name(r) in args.only}
     else:
         trained = train_runs(cfg, args.only, args.dry_run)
-    if args.dry_run:
+    if args.dry_run or args.train_only:
         return 0
     train_wall = time.time() - t0
 
