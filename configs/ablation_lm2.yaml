@@ -27,6 +27,7 @@ eval:
   evaluator: checkpoints/evaluator
   corpus: data/corpus2
   base_model: checkpoints/lm2-pose-sft
+  reference_models: {lm2-base: checkpoints/lm2-base}   # the issue's R0 targets are relative to the base
   split: val
   repeats: 3
   max_clips: 320

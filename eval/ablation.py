@@ -61,6 +61,7 @@ class AblationEval:
     evaluator: str = option("checkpoints/evaluator", "the retrieval evaluator checkpoint")
     corpus: str = option("data/corpus", "corpus folder")
     base_model: str | None = option(None, "the SFT model the runs start from, scored as a reference row (null: skip)")
+    reference_models: dict = option({}, "more reference rows, name -> model folder (e.g. the base before the SFT)")
     repeats: int = option(5, "repetitions per run")
     split: str = option("test", "the corpus split scored: test for the table, val to choose a recipe (issue 14)")
     max_clips: int | None = option(None, "the first N clips of the split (null: all)")
@@ -252,6 +253,9 @@ def main(argv=None) -> int:
         res = score("SFT base", _resolve(e["base_model"]))
         rows.append({"name": "SFT base", "model": str(e["base_model"]), "metrics": res["metrics"],
                      "timing_s": res["timing_s"]})
+    for ref_name, ref_path in (e.get("reference_models") or {}).items():
+        res = score(ref_name, _resolve(ref_path))
+        rows.append({"name": ref_name, "model": str(ref_path), "metrics": res["metrics"], "timing_s": res["timing_s"]})
     for run in cfg["runs"]:
         name = run_name(run)
         if name not in trained:

@@ -29,6 +29,8 @@ def main(argv=None) -> int:
     p.add_argument("--models", nargs="+", required=True)
     p.add_argument("--corpus", default=str(ROOT / "data" / "corpus"))
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
+    p.add_argument("--split", default="test", choices=("test", "val"),
+                   help="the clips drawn (val: to choose a model or recipe; test: to report)")
     p.add_argument("--clips", type=int, default=200)
     p.add_argument("--split-clips", type=int, default=0,
                    help="draw from the first N test clips only (0 = all; 640 = the test split before it grew)")
@@ -55,7 +57,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(args.threads)
     t0 = time.time()
     dd = load_corpus(args.corpus)
-    test = dd["test"]
+    test = dd[args.split]
     if args.split_clips:
         test = test.select(range(min(args.split_clips, len(test))))
     rng = np.random.default_rng(args.seed)
@@ -103,7 +105,7 @@ def main(argv=None) -> int:
                           "consistency_error_mm_mid_motion": float(np.mean(ce_mid)),
                           "category_match_mid_motion_start": acc_mid,
                           "frames_mean": float(np.mean([len(m) for m in posed]))}
-    res = {"clips": len(clips), "seed": args.seed, "temperature": args.temperature, "models": results,
+    res = {"split": args.split, "clips": len(clips), "seed": args.seed, "temperature": args.temperature, "models": results,
            "wall_time_s": round(time.time() - t0, 1)}
     if len(args.models) >= 2:
         b, r = results[args.models[0]], results[args.models[-1]]
@@ -125,8 +127,9 @@ def main(argv=None) -> int:
         lines.append(f"| {m} | {v['smooth']:.4f} | {v['skeleton']:.4f} | {v['consistency_error_mm']:.1f} | "
                      f"{v['consistency_error_mm_mid_motion']:.1f} | {100 * v['category_match']:.1f}% | "
                      f"{100 * v['category_match_nonstandard_start']:.1f}% | {100 * v['category_match_mid_motion_start']:.1f}% |")
-    write_atomic_file(out.with_suffix(".md"), "\n".join(lines) + f"\n\n{len(clips)} test clips; rest-like start = the last frame of another test clip, mid-motion start = a "
-                      f"frame from the middle (30-70%) of a {'/'.join(MID_MOTION_CATEGORIES)} test clip; "
+    sp = args.split
+    write_atomic_file(out.with_suffix(".md"), "\n".join(lines) + f"\n\n{len(clips)} {sp} clips; rest-like start = the last frame of another {sp} clip, mid-motion start = a "
+                      f"frame from the middle (30-70%) of a {'/'.join(MID_MOTION_CATEGORIES)} {sp} clip; "
                       f"seed {args.seed}, wall {res['wall_time_s']} s.\n")
     print_json(res, out.with_suffix(".json"), indent=1)
     return 0
