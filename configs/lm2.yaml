@@ -4,6 +4,9 @@
 # data/corpus, byte for byte). 10% of the texts are replaced by the content-free one, so classifier-free
 # guidance contrasts with a learnt unconditional model. One cosine schedule over the wall time that the first
 # round's two base stages took together (26 + 45 min on this 2-core CPU; MiniLM adds ~0.1 s per step).
+# text_word_embeddings: the first run without it (git 0bdf986 code, 2,264 steps) confused sides: category check
+# 74.5% against round 1's 84.4%, wave_right 0%, wave_left 8% (both -> wave_both); MiniLM's final states of "left"
+# and "right" in the same sentence have cosine 0.88-0.91, its input embeddings 0.49 (docs/RESULTS.md).
 # `motiongen train-lm --config configs/lm2.yaml` (re-run the same command to resume)
 model:
   n_layer: 4
@@ -12,6 +15,7 @@ model:
   n_positions: 320     # ~40 word pieces + 7 pose/marker + 250 motion (50 steps = 200 frames) + end
   dropout: 0.1
   text_encoder: minilm
+  text_word_embeddings: true   # + MiniLM's frozen word-piece embeddings (its final states blur left/right)
 train:
   corpus: data/corpus2
   vqvae_dir: checkpoints/vqvae

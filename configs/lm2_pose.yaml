@@ -12,6 +12,7 @@ model:
   n_positions: 320
   dropout: 0.1
   text_encoder: minilm
+  text_word_embeddings: true   # + MiniLM's frozen word-piece embeddings (its final states blur left/right)
   init_from: checkpoints/lm2-base
 train:
   corpus: data/corpus2

@@ -61,6 +61,9 @@ class LMModelConfig:
     text_encoder: str = option(DEFAULT_MODEL["text_encoder"],
                                "words: word-level text vocabulary trained on the corpus; minilm: the frozen "
                                "pretrained MiniLM reads the text (motiongen.lm.textlm)")
+    text_word_embeddings: bool = option(DEFAULT_MODEL["text_word_embeddings"],
+                                        "minilm: add a learned projection of MiniLM's frozen word-piece (input) "
+                                        "embeddings to its contextual states at the text positions")
 
 
 @dataclass

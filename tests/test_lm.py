@@ -450,6 +450,44 @@ def test_minilm_conditioning_reads_the_frozen_encoder(mtok, mvocab, mini_model):
     assert not torch.allclose(a, b)
 
 
+def test_minilm_word_embeddings_add_each_pieces_static_embedding_and_tell_sides_apart(mtok, mvocab, tmp_path):
+    """text_word_embeddings: each text position also gets a projection of MiniLM's frozen input embedding of its
+    piece, so "left" and "right" differ at the model's input as much as the encoder's vocabulary tells them apart;
+    the flag round-trips through config.json and a base without it cannot seed a model with it."""
+    from transformers import AutoModelForCausalLM
+
+    from motiongen.errors import MotionGenError
+    from motiongen.lm.textlm import text_encoder
+
+    torch.manual_seed(0)
+    cfg = {"n_layer": 2, "n_embd": 32, "n_head": 4, "n_positions": 128, "dropout": 0.0, "text_encoder": "minilm"}
+    m = build_model({**cfg, "text_word_embeddings": True}, mtok, mvocab).eval()
+    wte = m.transformer.wte
+    enc = PromptEncoder(mtok, mvocab)
+    left, right = (enc.prompt_ids(f"raise your {w} arm", [1, 2, 3, 4, 5]) for w in ("left", "right"))
+    n = len(left) - 7
+    with torch.no_grad():
+        emb = wte(torch.tensor([left]))[0]
+        states, _ = text_encoder().encode_ids([tuple(i - mvocab.text_offset for i in left[:n])])[0]
+        static = text_encoder().word_embeddings[torch.tensor(left[:n]) - mvocab.text_offset]
+        assert torch.allclose(emb[:n], wte.text_proj(wte.text_norm(states)) + wte.word_proj(wte.word_norm(static)),
+                              atol=1e-5)
+        side = [i for i in range(n) if left[i] != right[i]]
+        assert len(side) == 1
+        both = wte(torch.tensor([left, right]))
+        cos = torch.nn.functional.cosine_similarity
+        static_cos = cos(static[side[0]], text_encoder().word_embeddings[right[side[0]] - mvocab.text_offset], dim=0)
+        assert static_cos < 0.7  # the encoder's input embeddings tell the side words apart
+        assert torch.allclose(both[0], emb, atol=1e-6) and not torch.allclose(both[0, side[0]], both[1, side[0]])
+    m.save_pretrained(tmp_path / "m")
+    again = AutoModelForCausalLM.from_pretrained(tmp_path / "m", use_safetensors=True)
+    assert again.config.text_word_embeddings and hasattr(again.transformer.wte, "word_proj")
+    with pytest.raises(MotionGenError, match="text_word_embeddings"):
+        build_model({**cfg, "init_from": str(tmp_path / "m")}, mtok, mvocab)
+    with pytest.raises(MotionGenError, match="needs text_encoder: minilm"):
+        build_model({**cfg, "text_encoder": "words", "text_word_embeddings": True}, mtok, mvocab)
+
+
 def test_minilm_fast_sampler_matches_hf_forward_and_generate(mtok, mvocab, mini_model):
     """The KV-cache loop computes HF's logits, and its greedy samples equal HF `generate` with the motion
     grammar (what TRL samples with), for prompts of different lengths."""

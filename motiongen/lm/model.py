@@ -29,6 +29,7 @@ DEFAULT_MODEL = {
     "dropout": 0.1,
     "init_from": None,  # a local HF causal-LM folder to start from instead of a fresh GPT-2
     "text_encoder": "words",  # words | minilm (see motiongen.lm.vocab and motiongen.lm.textlm)
+    "text_word_embeddings": False,  # minilm: also MiniLM's static word-piece embeddings at the text positions
 }
 
 
@@ -45,6 +46,10 @@ def build_model(model_cfg: dict, tokenizer, vocab: MotionVocab):
 
         raise MotionGenError(f"model.text_encoder must be one of {', '.join(textlm.TEXT_ENCODERS)}, "
                              f"got {cfg['text_encoder']!r}")
+    if cfg["text_word_embeddings"] and not minilm:
+        from motiongen.errors import MotionGenError
+
+        raise MotionGenError("model.text_word_embeddings needs text_encoder: minilm")
     if minilm != (vocab.text_offset is not None):
         from motiongen.errors import MotionGenError
 
@@ -57,6 +62,12 @@ def build_model(model_cfg: dict, tokenizer, vocab: MotionVocab):
 
             raise MotionGenError(f"{cfg['init_from']}: its text conditioning differs from model.text_encoder "
                                  f"{cfg['text_encoder']!r}")
+        if minilm and bool(getattr(model.config, "text_word_embeddings", False)) != bool(cfg["text_word_embeddings"]):
+            from motiongen.errors import MotionGenError
+
+            raise MotionGenError(f"{cfg['init_from']}: text_word_embeddings is "
+                                 f"{bool(getattr(model.config, 'text_word_embeddings', False))}, the config says "
+                                 f"{bool(cfg['text_word_embeddings'])}")
         n_emb = vocab.text_offset if minilm else len(tokenizer)
         if model.get_input_embeddings().num_embeddings != n_emb:
             model.resize_token_embeddings(n_emb, mean_resizing=False)
@@ -73,7 +84,7 @@ def build_model(model_cfg: dict, tokenizer, vocab: MotionVocab):
         config = textlm.MotionLMConfig(vocab_size=vocab.text_offset, text_offset=vocab.text_offset,
                                        text_vocab_size=len(tokenizer) - vocab.text_offset,
                                        conditioning_sha256=textlm.minilm_sha256(), pose_token_id=vocab.pose_id,
-                                       **common)
+                                       text_word_embeddings=bool(cfg["text_word_embeddings"]), **common)
         model = textlm.MotionLMForCausalLM(config)
     else:
         model = GPT2LMHeadModel(GPT2Config(vocab_size=len(tokenizer), **common))

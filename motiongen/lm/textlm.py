@@ -14,7 +14,9 @@ own sampler -- conditions the model the same way. The model's input embedding (`
 GPT-2 `wte` module) looks up markers and motion tokens as usual and, for every row that holds text ids, runs the
 frozen MiniLM over `[CLS] text [SEP]` and replaces
 
-- each text position's embedding by a learned projection of MiniLM's contextual state of that piece, and
+- each text position's embedding by a learned projection of MiniLM's contextual state of that piece (plus, with
+  `text_word_embeddings`, a learned projection of MiniLM's frozen input embedding of the piece: the contextual
+  states of side words are nearly alike, see `TextEncoder`), and
 - adds a learned projection of MiniLM's sentence embedding (mean-pooled, normalised: the one the model was
   trained for) to the `<|pose|>` marker right after the text. A prompt without text (the content-free prompt of
   classifier-free guidance) gets the sentence embedding of the empty text there.
@@ -98,6 +100,10 @@ class TextEncoder:
         tok = self.st.tokenizer
         self.cls_id, self.sep_id, self.pad_id = tok.cls_token_id, tok.sep_token_id, tok.pad_token_id
         self.dim = (getattr(self.st, "get_embedding_dimension", None) or self.st.get_sentence_embedding_dimension)()
+        # MiniLM's own (frozen) input embedding of each word piece, before any context mixing: it keeps words
+        # apart that its sentence-similarity training drew together (the final states of "left" and "right" in
+        # "raise your left/right arm" have cosine 0.88, the input embeddings 0.49)
+        self.word_embeddings = self.st[0].auto_model.get_input_embeddings().weight.detach().float()
         self.max_len = int(self.st.max_seq_length)
         self.cache: OrderedDict[tuple, tuple[torch.Tensor, torch.Tensor]] = OrderedDict()
         self.cache_size = cache_size
@@ -176,13 +182,14 @@ class MotionLMConfig(GPT2Config):
     def __init__(self, conditioning: str = "minilm", conditioning_package: str = MINILM_PACKAGE,
                  conditioning_model: str = MINILM_MODEL, conditioning_sha256: str | None = None,
                  text_offset: int = 0, text_vocab_size: int = 30522, text_dim: int = 384, pose_token_id: int = 2,
-                 **kwargs):
+                 text_word_embeddings: bool = False, **kwargs):
         super().__init__(**kwargs)
         self.conditioning, self.conditioning_package, self.conditioning_model = (conditioning, conditioning_package,
                                                                                  conditioning_model)
         self.conditioning_sha256 = conditioning_sha256
         self.text_offset, self.text_vocab_size, self.text_dim = int(text_offset), int(text_vocab_size), int(text_dim)
         self.pose_token_id = int(pose_token_id)
+        self.text_word_embeddings = bool(text_word_embeddings)
 
 
 class TextConditionedEmbedding(nn.Embedding):
@@ -199,6 +206,9 @@ class TextConditionedEmbedding(nn.Embedding):
         self.text_proj = nn.Linear(config.text_dim, config.n_embd)
         self.sent_proj = nn.Linear(config.text_dim, config.n_embd)
         self.sent_scale = math.sqrt(config.text_dim)  # a normalised embedding has entries of ~1/sqrt(dim)
+        if getattr(config, "text_word_embeddings", False):
+            self.word_norm = nn.LayerNorm(config.text_dim)
+            self.word_proj = nn.Linear(config.text_dim, config.n_embd)
 
     def forward(self, input_ids: torch.Tensor) -> torch.Tensor:
         is_text = input_ids >= self.text_offset
@@ -219,7 +229,12 @@ class TextConditionedEmbedding(nn.Embedding):
             states = torch.cat([s for s, _ in encoded]).to(emb.device, dtype)
             sel = torch.zeros_like(is_text)
             sel[rows] = is_text[rows]
-            emb[sel] = self.text_proj(self.text_norm(states)).to(emb.dtype)
+            text_emb = self.text_proj(self.text_norm(states))
+            if hasattr(self, "word_proj"):
+                pieces = input_ids[sel] - self.text_offset
+                static = encoder.word_embeddings[pieces.cpu()].to(emb.device, dtype)
+                text_emb = text_emb + self.word_proj(self.word_norm(static))
+            emb[sel] = text_emb.to(emb.dtype)
         rows_t = torch.tensor(rows, device=emb.device)
         marked = is_pose[rows_t].any(-1)  # rows with a <|pose|> marker: it carries the sentence embedding
         if bool(marked.any()):
