@@ -35,12 +35,35 @@ def paraphrase_texts(categories: list[str], seed: int) -> list[str]:
     return [held_out_texts(c, rng) for c in categories]
 
 
+def encoder_nn_match(corpus, texts: list[str], labels: list[str]) -> dict:
+    """The text encoder's own reading of the paraphrases, without the LM: the category of the nearest (cosine)
+    single-category training text to each paraphrase in MiniLM's sentence-embedding space. A reference for how far
+    the frozen encoder carries the held-out words, not a judge of motion."""
+    from motiongen.data.schema import load_corpus
+    from motiongen.lm.textlm import text_encoder
+
+    train = load_corpus(corpus)["train"]
+    pairs = sorted({(t, str(c)) for ts, c in zip(train["texts"], train["category"]) if "+" not in str(c) for t in ts})
+    st = text_encoder().st
+    ref = st.encode([t for t, _ in pairs], batch_size=256, convert_to_numpy=True, normalize_embeddings=True)
+    ref_cats = np.array([c for _, c in pairs])
+    uniq = sorted(set(texts))
+    q = st.encode(uniq, batch_size=256, convert_to_numpy=True, normalize_embeddings=True)
+    nn = dict(zip(uniq, ref_cats[np.argmax(q @ ref.T, axis=1)]))
+    hits = np.array([nn[t] == c for t, c in zip(texts, labels)])
+    per = {c: float(hits[np.array(labels) == c].mean()) for c in sorted(set(labels))}
+    return {"category_match": float(hits.mean()), "training_texts": len(pairs), "per_category": per}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.paraphrase_check", description=__doc__.split("\n")[0])
     add_check_arguments(p)
     p.add_argument("--max-clips", type=int, default=0, help="at most this many single-category clips (0 = all)")
     p.add_argument("--split-clips", type=int, default=0, help="use only the first N clips of the split (0 = all)")
     p.add_argument("--no-corpus-texts", action="store_true", help="skip the comparison with the clips' corpus texts")
+    p.add_argument("--encoder-nn", action="store_true",
+                   help="also report what the frozen MiniLM alone knows: the category of each paraphrase's nearest "
+                        "single-category training text in its sentence-embedding space (no motion involved)")
     args = parse_check_arguments(p, argv)
 
     import torch
@@ -75,6 +98,7 @@ def main(argv=None):
     corpus_hits = None
     if not args.no_corpus_texts:
         corpus_hits, _ = run([split.texts[i][0] for i in clips], "corpus texts")
+    encoder_nn = encoder_nn_match(args.corpus, texts, labels) if args.encoder_nn else None
     unknown = sorted({w for t in texts for w in gen.unknown_words(t)})
     result = {
         "model": str(args.model), "split": args.split, "clips": len(clips),
@@ -82,6 +106,7 @@ def main(argv=None):
         "judge_ceiling_on_real_vq_motions": ceiling_acc,
         "match_over_ceiling": float(hits.mean() / ceiling_acc) if ceiling_acc and len(hits) else 0.0,
         "corpus_text_category_match": None if corpus_hits is None else float(corpus_hits.mean()),
+        "encoder_sentence_nn_category_match": encoder_nn,
         **match_breakdown(hits, preds, labels),
         "held_out_templates": HELD_OUT,
         "words_the_model_cannot_read": unknown,

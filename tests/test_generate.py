@@ -235,7 +235,19 @@ def test_paraphrase_check_runs(tiny_minilm, tiny_corpus, tmp_path):
     assert res["clips"] == 12 and 0.0 <= res["paraphrase_category_match"] <= 1.0
     assert 0.0 <= res["judge_ceiling_on_real_vq_motions"] <= 1.0 and res["corpus_text_category_match"] is not None
     assert json.loads(out.read_text())["held_out_templates"]["walk_forward"] == "an individual ambles onward"
-    assert res["words_the_model_cannot_read"] == []
+    assert res["words_the_model_cannot_read"] == [] and res["encoder_sentence_nn_category_match"] is None
+
+
+def test_encoder_nn_reads_a_training_text_as_its_own_category(tiny_corpus):
+    from eval.paraphrase_check import encoder_nn_match
+    from motiongen.data.schema import load_corpus
+
+    tr = load_corpus(tiny_corpus)["train"]
+    single = [(str(ts[0]), str(c)) for ts, c in zip(tr["texts"], tr["category"]) if "+" not in str(c)][:6]
+    res = encoder_nn_match(tiny_corpus, [t for t, _ in single], [c for _, c in single])
+    assert res["category_match"] == 1.0 and set(res["per_category"]) == {c for _, c in single}
+    wrong = encoder_nn_match(tiny_corpus, [single[0][0]], ["no_such_category"])
+    assert wrong["category_match"] == 0.0
 
 
 def test_lm_category_check_runs(tiny, tiny_corpus, tmp_path):
