@@ -62,11 +62,11 @@ def build_model(model_cfg: dict, tokenizer, vocab: MotionVocab):
 
             raise MotionGenError(f"{cfg['init_from']}: its text conditioning differs from model.text_encoder "
                                  f"{cfg['text_encoder']!r}")
-        if minilm and bool(getattr(model.config, "text_word_embeddings", False)) != bool(cfg["text_word_embeddings"]):
+        has_words = bool(getattr(model.config, "text_word_embeddings", False))
+        if minilm and has_words != bool(cfg["text_word_embeddings"]):
             from motiongen.errors import MotionGenError
 
-            raise MotionGenError(f"{cfg['init_from']}: text_word_embeddings is "
-                                 f"{bool(getattr(model.config, 'text_word_embeddings', False))}, the config says "
+            raise MotionGenError(f"{cfg['init_from']}: text_word_embeddings is {has_words}, the config says "
                                  f"{bool(cfg['text_word_embeddings'])}")
         n_emb = vocab.text_offset if minilm else len(tokenizer)
         if model.get_input_embeddings().num_embeddings != n_emb:

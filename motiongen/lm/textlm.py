@@ -206,7 +206,7 @@ class TextConditionedEmbedding(nn.Embedding):
         self.text_proj = nn.Linear(config.text_dim, config.n_embd)
         self.sent_proj = nn.Linear(config.text_dim, config.n_embd)
         self.sent_scale = math.sqrt(config.text_dim)  # a normalised embedding has entries of ~1/sqrt(dim)
-        if getattr(config, "text_word_embeddings", False):
+        if config.text_word_embeddings:
             self.word_norm = nn.LayerNorm(config.text_dim)
             self.word_proj = nn.Linear(config.text_dim, config.n_embd)
 
