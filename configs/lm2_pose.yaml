@@ -20,6 +20,7 @@ train:
   cache_dir: runs/lm_cache
   output_dir: runs/lm2-pose-sft
   export_dir: checkpoints/lm2-pose-sft
+  export_fp16: true         # half-size file (loaded back as float32): keeps checkpoints/ under 80 MB
   pose_conditioning: true
   start_pose: any_frame
   any_frame_rate: 0.5

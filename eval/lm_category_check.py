@@ -105,6 +105,7 @@ def add_check_arguments(p) -> None:
     p.add_argument("--temperature", type=float, help="default: the checkpoint's (motiongen.json)")
     p.add_argument("--top-k", type=int, help="default: the checkpoint's; 0 = none")
     p.add_argument("--guidance", type=float, help="default: the checkpoint's; 1 = none")
+    p.add_argument("--guidance-start", type=int, help="motion steps before guidance starts (default: the checkpoint's)")
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", help="also write the JSON here")
@@ -160,7 +161,8 @@ def main(argv=None):
 
     if args.plain:
         args.temperature, args.top_k, args.guidance = 1.0, 0, 1.0
-    kw = dict(temperature=args.temperature, top_k=args.top_k, greedy=args.greedy, guidance=args.guidance)
+    kw = dict(temperature=args.temperature, top_k=args.top_k, greedy=args.greedy, guidance=args.guidance,
+              guidance_start=args.guidance_start)
     used = gen.sampling_defaults()
     used.update({k: v for k, v in kw.items() if v is not None and k != "greedy"})
     preds, lengths = [], []

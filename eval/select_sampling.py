@@ -25,6 +25,9 @@ def main(argv=None):
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"), help="token cache of the corpus")
     p.add_argument("--top-k", type=int, nargs="+", default=[0, 5, 10, 20], help="0 = no top-k")
     p.add_argument("--guidance", type=float, nargs="+", default=[1.0, 1.5, 2.0, 3.0], help="1 = no guidance")
+    p.add_argument("--guidance-start", type=int, default=0,
+                   help="motion steps sampled before guidance starts (fixed over the grid; chosen with the "
+                        "consistency error of eval.r0_compare, which this check does not measure)")
     p.add_argument("--texts-per-clip", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
@@ -45,14 +48,15 @@ def main(argv=None):
             r = category_check(["--model", args.model, "--corpus", args.corpus, "--cache-dir", args.cache_dir, "--split", "val",
                                 "--texts-per-clip", str(args.texts_per_clip), "--compositions", "0",
                                 "--seed", str(args.seed), "--threads", str(args.threads),
-                                "--temperature", "1.0", "--top-k", str(k), "--guidance", str(g)])
+                                "--temperature", "1.0", "--top-k", str(k), "--guidance", str(g),
+                                "--guidance-start", str(args.guidance_start)])
             rows.append({"top_k": k, "guidance": g, "category_match": r["category_match"],
                          "mean_generated_frames": r["mean_generated_frames"], "texts": r["texts"]})
             print(f"top_k={k} guidance={g}: {r['category_match']:.3f}", file=sys.stderr)
     best = max(rows, key=lambda r: (r["category_match"], -r["guidance"], r["top_k"]))
     result = {"model": args.model, "split": "val", "seed": args.seed, "grid": rows,
               "chosen": {"temperature": 1.0, "top_k": best["top_k"] or None, "top_p": None,
-                         "guidance": best["guidance"]},
+                         "guidance": best["guidance"], "guidance_start": args.guidance_start},
               "chosen_val_category_match": best["category_match"]}
     if args.write:
         meta_path = Path(args.model) / "motiongen.json"

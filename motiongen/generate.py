@@ -149,13 +149,16 @@ class MotionGenerator:
         cache = self._pose_tokens
         keys = [np.ascontiguousarray(p, dtype=np.float32).tobytes() for p in poses]
         missing = [i for i, k in enumerate(keys) if k not in cache]
+        fresh = {}
         if missing:
-            if len(cache) + len(missing) > 256:
-                cache.clear()
             coded = self.vq.encode_batch([np.repeat(poses[i][None], 4, 0) for i in missing])
-            for i, c in zip(missing, coded):
-                cache[keys[i]] = c[0]
-        return [cache[k] for k in keys]
+            fresh = {keys[i]: c[0] for i, c in zip(missing, coded)}
+        out = [fresh[k] if k in fresh else cache[k] for k in keys]
+        # bounded: cleared only after this call's codes are read (a full cache once dropped this batch's hits)
+        if len(cache) + len(fresh) > 256:
+            cache.clear()
+        cache.update(fresh)
+        return out
 
     def _limits(self, max_steps, min_steps):
         max_steps = self.max_steps if max_steps is None else int(max_steps)
@@ -178,14 +181,15 @@ class MotionGenerator:
     # ------------------------------------------------------------------ API
     def sampling_defaults(self) -> dict:
         """The checkpoint's recommended sampling (motiongen.json "generation"): used for every argument left
-        at None. Plain sampling is temperature=1, top_k=None, top_p=None, guidance=1."""
-        d = {"temperature": 1.0, "top_k": None, "top_p": None, "guidance": 1.0}
+        at None. Plain sampling is temperature=1, top_k=None, top_p=None, guidance=1. guidance_start: the motion
+        steps sampled before guidance starts (0 = guide from the first step)."""
+        d = {"temperature": 1.0, "top_k": None, "top_p": None, "guidance": 1.0, "guidance_start": 0}
         d.update({k: v for k, v in (self.meta.get("generation") or {}).items() if k in d})
         return d
 
     def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                      top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
-                     guidance: float | None = None) -> list[np.ndarray]:
+                     guidance: float | None = None, guidance_start: int | None = None) -> list[np.ndarray]:
         """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
         guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
         same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample."""
@@ -194,6 +198,9 @@ class MotionGenerator:
         top_k = dflt["top_k"] if top_k is None else (None if int(top_k) == 0 else top_k)
         top_p = dflt["top_p"] if top_p is None else (None if float(top_p) == 1.0 else top_p)
         guidance = float(dflt["guidance"] or 1.0) if guidance is None else float(guidance)
+        guidance_start = int(dflt["guidance_start"] or 0) if guidance_start is None else int(guidance_start)
+        if guidance_start < 0:
+            raise MotionGenError(f"guidance_start must be >= 0, got {guidance_start}")
         self._check_sampling(temperature, top_k, top_p)
         if not np.isfinite(guidance) or guidance < 0:
             raise MotionGenError(f"guidance must be >= 0, got {guidance}")
@@ -216,11 +223,12 @@ class MotionGenerator:
             uncond = [self.encoder.uncond_prompt_ids(pc) for pc in pose_codes]
         return self.sampler.sample(prompts, max_steps=max_steps, min_steps=min_steps, temperature=temperature,
                                    top_k=top_k, top_p=top_p, greedy=greedy, seed=seed, uncond_prompts=uncond,
-                                   guidance=guidance)
+                                   guidance=guidance, guidance_start=guidance_start)
 
     def generate_batch(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                        top_k=None, top_p=None, greedy: bool = False, return_tokens: bool = False,
-                       max_steps=None, min_steps=None, guidance: float | None = None):
+                       max_steps=None, min_steps=None, guidance: float | None = None,
+                       guidance_start: int | None = None):
         """Single-step texts (no splitting) -> list of (4 L_i, 15, 3) float32 motions.
 
         Frame: the VQ-VAE's canonical frame, i.e. frame 0's pelvis at x = y = 0 facing +x -- which is also the
@@ -228,13 +236,13 @@ class MotionGenerator:
         each motion is placed where its start pose stands and then expressed relative to it. Start poses
         default to the stand pose. With return_tokens, returns (motions, list of (L_i, 5) codes)."""
         codes = self.sample_codes(texts, start_poses, seed, temperature, top_k, top_p, greedy, max_steps, min_steps,
-                                  guidance)
+                                  guidance, guidance_start)
         motions = self.vq.decode_batch(codes) if codes else []
         return (motions, codes) if return_tokens else motions
 
     def generate(self, text: str, start_pose=None, seed: int = 0, temperature: float | None = None, top_k=None,
                  top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
-                 guidance: float | None = None) -> GenerationResult:
+                 guidance: float | None = None, guidance_start: int | None = None) -> GenerationResult:
         """A possibly multi-step command -> one world-frame motion (see the module docstring)."""
         from motiongen.geometry import apply_placement, placement_of
         from motiongen.lm.prompt import check_text, split_command
@@ -256,7 +264,8 @@ class MotionGenerator:
         for k, step_text in enumerate(steps):
             codes = self.sample_codes([step_text], [pose], seed=seed + 1000003 * k, temperature=temperature,
                                       top_k=top_k, top_p=top_p, greedy=greedy, max_steps=max_steps,
-                                      min_steps=min_steps, guidance=guidance)[0]
+                                      min_steps=min_steps, guidance=guidance,
+                                      guidance_start=guidance_start)[0]
             canon = self.vq.decode(codes)
             world = apply_placement(canon, placement_of(pose[None]))
             pieces.append(world)
@@ -289,6 +298,8 @@ def add_arguments(parser):
                         "(default: the checkpoint's; 1 = off)")
     parser.add_argument("--guidance", type=float, help="contrast with a content-free prompt: logits_u + g (logits_c"
                         " - logits_u); 1 = off (default: the checkpoint's)")
+    parser.add_argument("--guidance-start", type=int, help="motion steps sampled before guidance starts, so the "
+                        "start follows the given pose (default: the checkpoint's)")
     parser.add_argument("--greedy", action="store_true", help="always take the most likely token")
     parser.add_argument("--max-steps", type=int, help="at most this many 4-frame steps per command step")
     parser.add_argument("--threads", type=int, default=1,
@@ -323,7 +334,8 @@ def run(args):
     if args.simulate:
         return _run_simulated(gen, args, start)
     res = gen.generate(args.text, start_pose=start, seed=args.seed, temperature=args.temperature, top_k=args.top_k,
-                       top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps, guidance=args.guidance)
+                       top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps, guidance=args.guidance,
+                       guidance_start=args.guidance_start)
     res.save_npz(args.out)
     secs = len(res.keypoints) / FPS
     print(f"wrote {args.out}: {len(res.keypoints)} frames ({secs:.1f} s) in {len(res.texts)} step(s): "
@@ -377,7 +389,7 @@ def _run_simulated(gen, args, start) -> int:
     result, extras = simulate_command(gen, args.text, policy_dir=args.policy, replay=args.replay, seed=args.seed,
                                       threads=args.threads, temperature=args.temperature, top_k=args.top_k,
                                       top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps,
-                                      guidance=args.guidance)
+                                      guidance=args.guidance, guidance_start=args.guidance_start)
     segs, a = [], 0
     for st in result["steps"]:
         segs.append((a, a + st["frames"]))

@@ -153,6 +153,17 @@ def test_api_errors(gen):
         gen.generate("squat", start_pose=np.full((15, 3), np.nan))
 
 
+def test_pose_code_cache_survives_overflow(gen):
+    """A batch mixing a cached pose with enough new ones to overflow the cache gets every pose's codes."""
+    rng = np.random.default_rng(0)
+    stand = gen._stand()
+    first = gen._pose_codes(stand[None])[0]
+    poses = np.concatenate([stand[None], stand[None] + rng.normal(0, 0.01, (300, 15, 3)).astype(np.float32)])
+    codes = gen._pose_codes(poses)
+    assert len(codes) == 301 and np.array_equal(codes[0], first)
+    assert len(gen._pose_tokens) <= 301
+
+
 def test_sampling_defaults_and_guidance(gen, tiny, tmp_path):
     assert gen.sampling_defaults()["guidance"] >= 1.0
     a = gen.generate_batch(["squat"], seed=2, guidance=2.0, top_k=5, return_tokens=True)[1][0]
@@ -162,6 +173,14 @@ def test_sampling_defaults_and_guidance(gen, tiny, tmp_path):
                  "--top-k", "0", "--top-p", "1"]) == 0
     with pytest.raises(MotionGenError, match="guidance"):
         gen.generate("squat", guidance=-1)
+    with pytest.raises(MotionGenError, match="guidance_start"):
+        gen.generate("squat", guidance_start=-1)
+    # guidance that starts after the last step is plain sampling
+    c = gen.generate_batch(["squat"], seed=2, guidance=2.0, top_k=5, guidance_start=50, return_tokens=True)[1][0]
+    d = gen.generate_batch(["squat"], seed=2, guidance=1.0, top_k=5, return_tokens=True)[1][0]
+    assert np.array_equal(c, d)
+    assert main(["generate", "squat", "--model", str(tiny[1]), "--out", str(tmp_path / "h.npz"), "--guidance", "2",
+                 "--guidance-start", "1"]) == 0
 
 
 def test_select_sampling_picks_best_on_val_and_writes_it(tiny, tiny_corpus, tmp_path):
@@ -179,7 +198,7 @@ def test_select_sampling_picks_best_on_val_and_writes_it(tiny, tiny_corpus, tmp_
     assert res["chosen_val_category_match"] == best
     written = json.loads((model / "motiongen.json").read_text())["generation"]
     assert written == res["chosen"]
-    assert written["top_k"] in (None, 3) and written["guidance"] in (1.0, 2.0)
+    assert written["top_k"] in (None, 3) and written["guidance"] in (1.0, 2.0) and written["guidance_start"] == 0
     # the copy was changed, the shared fixture folder was not
     assert "generation_selected_by" not in json.loads((tiny[1] / "motiongen.json").read_text())
 

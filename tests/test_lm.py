@@ -363,6 +363,23 @@ def test_sampler_guidance(tok, vocab, tiny_model):
     assert all(np.array_equal(a, b) for a, b in zip(g0, s.sample(uncond, 6, greedy=True)))
 
 
+def test_sampler_guidance_start_leaves_the_first_steps_unguided(tok, vocab, tiny_model):
+    s = MotionSampler(tiny_model, vocab)
+    enc = PromptEncoder(tok, vocab)
+    prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in TEXTS[:3]]
+    uncond = [[vocab.unk_id] + p[-7:] for p in prompts]
+    kw = dict(seed=4, uncond_prompts=uncond, guidance=0.0, min_steps=6)  # 0: the content-free prompt alone
+    plain = s.sample(prompts, 6, seed=4, min_steps=6)
+    never = s.sample(prompts, 6, guidance_start=6, **kw)  # guidance would start after the last step
+    assert all(np.array_equal(a, b) for a, b in zip(plain, never))
+    late = s.sample(prompts, 6, guidance_start=2, **kw)
+    full = s.sample(prompts, 6, guidance_start=0, **kw)
+    # the same noise: the first two steps are the conditional model's, the rest differ from them somewhere
+    assert all(np.array_equal(a[:2], b[:2]) for a, b in zip(late, plain))
+    assert any(not np.array_equal(a, b) for a, b in zip(late, plain))
+    assert any(not np.array_equal(a[:2], b[:2]) for a, b in zip(full, plain))
+
+
 # ---------------------------------------------------------------------------------------- pretrained text encoder
 @pytest.fixture(scope="module")
 def mtok():

@@ -2,7 +2,10 @@
 sampling) -> VQ-VAE decode to (80, 15, 3) keypoints, through `MotionGenerator.generate` (prompt building,
 pose tokens, placement included). Median of 20 runs after 3 warm-ups; target <= 150 ms with 2 torch threads
 (the token loop itself runs on `--sampler-threads`, default 1: see motiongen.lm.model.MotionSampler).
-Also sampling throughput (tokens/s) at batch 16 via `generate_batch`. Prints JSON.
+Also sampling throughput (tokens/s) at batch 16 via `generate_batch`. For an LM on the frozen MiniLM
+(`text_encoder: minilm`), whose outputs are cached per text, it also times the first command of a new text: the
+encoder's cache is emptied before every run (`latency_ms_median_new_text`), and the encoder alone on the same text
+(`text_encode_ms_median`). Prints JSON.
 
     python -m eval.benchmarks.generate_latency [--model checkpoints/lm-r0] [--threads 2]
 """
@@ -53,6 +56,25 @@ def main(argv=None):
         res = gen.generate(text, seed=100 + s, **kw)
         times.append(time.perf_counter() - t)
         frames = len(res.keypoints)
+    # a text the process has not seen: the MiniLM cache emptied before each run, so its forward pass is timed too
+    enc = None
+    if gen.meta.get("text_encoder") == "minilm":
+        from motiongen.lm.textlm import text_encoder
+
+        enc = text_encoder()
+    new_text, enc_t = [], []
+    if enc is not None:
+        for s in range(args.runs):
+            enc.cache.clear()
+            t = time.perf_counter()
+            gen.generate(text, seed=300 + s, **kw)
+            new_text.append(time.perf_counter() - t)
+        ids = tuple(gen.tokenizer(text, add_special_tokens=False)["input_ids"])
+        for s in range(args.runs):
+            enc.cache.clear()
+            t = time.perf_counter()
+            enc.encode_ids([ids])
+            enc_t.append(time.perf_counter() - t)
     # the same, split into sampling and decoding
     samp, dec = [], []
     for s in range(args.runs):
@@ -93,8 +115,10 @@ def main(argv=None):
         "latency_ms_p90": round(1000 * float(np.percentile(times, 90)), 1),
         "sample_ms_median": round(1000 * float(np.median(samp)), 1),
         "decode_ms_median": round(1000 * float(np.median(dec)), 1),
+        "latency_ms_median_new_text": round(1000 * float(np.median(new_text)), 1) if new_text else None,
+        "text_encode_ms_median": round(1000 * float(np.median(enc_t)), 1) if enc_t else None,
         "target_ms": 150,
-        "meets_target": bool(np.median(times) <= 0.150),
+        "meets_target": bool(max(np.median(times), np.median(new_text) if new_text else 0) <= 0.150),
         "realtime_factor": round(frames / 20 / float(np.median(times)), 1),
         f"batch{args.batch}_tokens_per_s": round(n_tok / float(np.median(bt)), 1),
         f"batch{args.batch}_s_median": round(float(np.median(bt)), 3),

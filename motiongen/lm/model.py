@@ -236,10 +236,12 @@ class MotionSampler:
 
     def sample(self, prompts: list[list[int]], max_steps: int, min_steps: int = 1, temperature: float = 1.0,
                top_k: int | None = None, top_p: float | None = None, greedy: bool = False, seed: int = 0,
-               uncond_prompts: list[list[int]] | None = None, guidance: float = 1.0):
+               uncond_prompts: list[list[int]] | None = None, guidance: float = 1.0, guidance_start: int = 0):
         """`guidance` > 1 with `uncond_prompts` (one per prompt, e.g. the same pose slot with a content-free
         text) samples from logits_u + guidance * (logits_c - logits_u) (classifier-free-style guidance): both
-        prompts are run side by side and fed the same sampled tokens."""
+        prompts are run side by side and fed the same sampled tokens. Motion steps before `guidance_start` are
+        sampled from the conditional logits alone: the first steps of a pose-conditioned motion reproduce the
+        given pose, and amplifying the text there only pulls them away from it."""
         prev = torch.get_num_threads()
         if self.threads is not None and self.threads != prev:
             torch.set_num_threads(self.threads)
@@ -249,14 +251,14 @@ class MotionSampler:
             elif len(uncond_prompts) != len(prompts):
                 raise ValueError("one unconditional prompt per prompt")
             return self._sample(prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed,
-                                uncond_prompts, float(guidance))
+                                uncond_prompts, float(guidance), int(guidance_start))
         finally:
             if torch.get_num_threads() != prev:
                 torch.set_num_threads(prev)
 
     @torch.inference_mode()
     def _sample(self, prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed, uncond=None,
-                guidance=1.0):
+                guidance=1.0, guidance_start=0):
         v = self.vocab
         B = len(prompts)
         K = v.code_num
@@ -325,7 +327,12 @@ class MotionSampler:
             n = len(alive)
             # guidance mixes the hidden states: the logits are linear in them, so this is
             # logits_u + guidance * (logits_c - logits_u) with one matmul instead of two
-            hs = h if uncond is None else torch.lerp(h[n:], h[:n], guidance)
+            if uncond is None:
+                hs = h
+            elif step < guidance_start:
+                hs = h[:n]
+            else:
+                hs = torch.lerp(h[n:], h[:n], guidance)
             logits = hs @ part_w[part, :K + may_end].T
             if greedy:
                 choice = logits.argmax(-1)
