@@ -70,7 +70,7 @@ def main(argv=None):
             gen.generate(text, seed=300 + s, **kw)
             new_text.append(time.perf_counter() - t)
         ids = tuple(gen.tokenizer(text, add_special_tokens=False)["input_ids"])
-        for s in range(args.runs):
+        for _ in range(args.runs):
             enc.cache.clear()
             t = time.perf_counter()
             enc.encode_ids([ids])
