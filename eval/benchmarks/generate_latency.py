@@ -57,13 +57,11 @@ def main(argv=None):
         times.append(time.perf_counter() - t)
         frames = len(res.keypoints)
     # a text the process has not seen: the MiniLM cache emptied before each run, so its forward pass is timed too
-    enc = None
+    new_text, enc_t = [], []
     if gen.meta.get("text_encoder") == "minilm":
         from motiongen.lm.textlm import text_encoder
 
         enc = text_encoder()
-    new_text, enc_t = [], []
-    if enc is not None:
         for s in range(args.runs):
             enc.cache.clear()
             t = time.perf_counter()
