@@ -165,12 +165,15 @@ def main(argv=None):
               guidance_start=args.guidance_start)
     used = gen.sampling_defaults()
     used.update({k: v for k, v in kw.items() if v is not None and k != "greedy"})
-    preds, lengths = [], []
+    from rewards import skeleton_batch
+
+    preds, lengths, skeletons = [], [], []
     t_gen = time.time()
     for s in tqdm(range(0, len(texts), args.batch_size), desc="generate", leave=False):
         motions = gen.generate_batch(texts[s:s + args.batch_size], seed=args.seed + s, **kw)
         preds += judge.predict(motions)
         lengths += [len(m) for m in motions]
+        skeletons += skeleton_batch(motions)
     gen_s = time.time() - t_gen
     hits = np.array([a == b for a, b in zip(preds, labels)])
 
@@ -201,6 +204,7 @@ def main(argv=None):
         "judge_ceiling_on_real_vq_motions": ceiling_acc,
         **match_breakdown(hits, preds, labels),
         "mean_generated_frames": float(np.mean(lengths)),
+        "skeleton": float(np.mean(skeletons)),  # rewards.skeleton, as Table 1's column, over the same motions
         "compositions": comp,
         "sampling": {**used, "greedy": args.greedy, "seed": args.seed},
         "judge": "1-NN over VQ-decoded single-category train motions (descriptor in eval/lm_category_check.py)",

@@ -36,23 +36,58 @@ def paraphrase_texts(categories: list[str], seed: int) -> list[str]:
 
 
 def encoder_nn_match(corpus, texts: list[str], labels: list[str]) -> dict:
-    """The text encoder's own reading of the paraphrases, without the LM: the category of the nearest (cosine)
-    single-category training text to each paraphrase in MiniLM's sentence-embedding space. A reference for how far
-    the frozen encoder carries the held-out words, not a judge of motion."""
+    """The text encoder's own reading of the paraphrases, without the LM or any motion: a reference for how far the
+    frozen MiniLM carries the held-out words. Three readers, all fitted on the single-category *training* texts only:
+    - `category_match`: the category of the nearest (cosine) training text in MiniLM's sentence-embedding space;
+    - `centroid_category_match`: the nearest category mean of those embeddings;
+    - `linear_probe_category_match`: a multinomial logistic regression (fixed settings: full batch, Adam lr 1e-2,
+      300 epochs, weight decay 1e-3, seed 0) over the sentence embedding and the mean of MiniLM's static word-piece
+      input embeddings, the two inputs the LM's text conditioning adds to its token states."""
+    import torch
+
     from motiongen.data.schema import load_corpus
     from motiongen.lm.textlm import text_encoder
 
     train = load_corpus(corpus)["train"]
     pairs = sorted({(t, str(c)) for ts, c in zip(train["texts"], train["category"]) if "+" not in str(c) for t in ts})
     st = text_encoder().st
-    ref = st.encode([t for t, _ in pairs], batch_size=256, convert_to_numpy=True, normalize_embeddings=True)
-    ref_cats = np.array([c for _, c in pairs])
+    word_emb = st[0].auto_model.embeddings.word_embeddings.weight.detach().float().numpy()
+
+    def features(ts):
+        sent = st.encode(ts, batch_size=256, convert_to_numpy=True, normalize_embeddings=True)
+        static = np.stack([word_emb[st.tokenizer(t, add_special_tokens=False)["input_ids"] or [0]].mean(0) for t in ts])
+        static /= np.linalg.norm(static, axis=1, keepdims=True)
+        return sent, static
+
+    ref, ref_static = features([t for t, _ in pairs])
+    cats = sorted({c for _, c in pairs})
+    ref_y = np.array([cats.index(c) for _, c in pairs])
     uniq = sorted(set(texts))
-    q = st.encode(uniq, batch_size=256, convert_to_numpy=True, normalize_embeddings=True)
-    nn = dict(zip(uniq, ref_cats[np.argmax(q @ ref.T, axis=1)]))
-    hits = np.array([nn[t] == c for t, c in zip(texts, labels)])
+    q, q_static = features(uniq)
+    nn_pred = ref_y[np.argmax(q @ ref.T, axis=1)]
+    centroids = np.stack([ref[ref_y == k].mean(0) for k in range(len(cats))])
+    centroid_pred = np.argmax(q @ centroids.T, axis=1)
+    torch.manual_seed(0)
+    x, xq = torch.tensor(np.hstack([ref, ref_static])), torch.tensor(np.hstack([q, q_static]))
+    probe = torch.nn.Linear(x.shape[1], len(cats))
+    opt = torch.optim.Adam(probe.parameters(), lr=1e-2, weight_decay=1e-3)
+    y = torch.tensor(ref_y)
+    for _ in range(300):  # unit-norm inputs scaled x10 so that the logits can separate 30 classes
+        opt.zero_grad()
+        torch.nn.functional.cross_entropy(probe(x * 10), y).backward()
+        opt.step()
+    with torch.no_grad():
+        probe_pred = probe(xq * 10).argmax(1).numpy()
+
+    def score(pred):
+        by_text = dict(zip(uniq, (cats[k] for k in pred)))
+        hits = np.array([by_text[t] == c for t, c in zip(texts, labels)])
+        return hits, float(hits.mean())
+
+    hits, nn_acc = score(nn_pred)
     per = {c: float(hits[np.array(labels) == c].mean()) for c in sorted(set(labels))}
-    return {"category_match": float(hits.mean()), "training_texts": len(pairs), "per_category": per}
+    return {"category_match": nn_acc, "centroid_category_match": score(centroid_pred)[1],
+            "linear_probe_category_match": score(probe_pred)[1], "training_texts": len(pairs), "per_category": per}
 
 
 def main(argv=None):
@@ -62,8 +97,9 @@ def main(argv=None):
     p.add_argument("--split-clips", type=int, default=0, help="use only the first N clips of the split (0 = all)")
     p.add_argument("--no-corpus-texts", action="store_true", help="skip the comparison with the clips' corpus texts")
     p.add_argument("--encoder-nn", action="store_true",
-                   help="also report what the frozen MiniLM alone knows: the category of each paraphrase's nearest "
-                        "single-category training text in its sentence-embedding space (no motion involved)")
+                   help="also report what the frozen MiniLM alone knows (no motion involved): the category that a "
+                        "nearest-neighbour, a nearest-centroid and a linear-probe reader of its features, fitted on "
+                        "the single-category training texts, give each paraphrase")
     args = parse_check_arguments(p, argv)
 
     import torch

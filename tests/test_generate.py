@@ -203,6 +203,26 @@ def test_select_sampling_picks_best_on_val_and_writes_it(tiny, tiny_corpus, tmp_
     assert "generation_selected_by" not in json.loads((tiny[1] / "motiongen.json").read_text())
 
 
+def test_select_sampling_skeleton_floor_keeps_only_pairs_at_least_as_plausible(tiny, tiny_corpus, tmp_path):
+    from eval.select_sampling import main as select
+
+    args = ["--model", str(tiny[1]), "--corpus", str(tiny_corpus), "--cache-dir", str(tmp_path / "cache"),
+            "--top-k", "0", "3", "--guidance", "1", "3"]
+    free = select(args)
+    # the floor: the same model at its own sampling (plain), i.e. the grid's (0, 1) pair on the same texts
+    res = select(args + ["--skeleton-floor", str(tiny[1])])
+    floor = res["skeleton_floor"]
+    plain = next(r for r in res["grid"] if r["top_k"] == 0 and r["guidance"] == 1.0)
+    assert floor["skeleton"] == pytest.approx(plain["skeleton"]) and floor["met"]
+    eligible = [r for r in res["grid"] if r["skeleton"] >= floor["skeleton"]]
+    assert floor["eligible_pairs"] == len(eligible) >= 1
+    assert res["chosen_val_skeleton"] >= floor["skeleton"]
+    assert res["chosen_val_category_match"] == max(r["category_match"] for r in eligible)
+    assert "Skeleton" in res["rule"] and free["skeleton_floor"] is None
+    assert [r["skeleton"] for r in free["grid"]] == [r["skeleton"] for r in res["grid"]]  # same texts, same seeds
+    assert all(0.0 < r["skeleton"] <= 1.0 for r in res["grid"])
+
+
 # ---------------------------------------------------------------------------------------- pretrained text encoder
 @pytest.fixture(scope="module")
 def tiny_minilm(tiny, tiny_corpus, tmp_path_factory):
@@ -280,3 +300,19 @@ def test_lm_category_check_runs(tiny, tiny_corpus, tmp_path):
     hits = round(res["category_match"] * res["texts"])
     assert sum(res["top_confusions"].values()) <= res["texts"] - hits
     assert res["compositions"]["texts"] == 2
+
+
+def test_run_script_exit_status(capsys):
+    """A script's main() that returns its result dict succeeded (status 0, nothing on stderr); an int is the status;
+    a MotionGenError is one line and status 2."""
+    from motiongen.errors import MotionGenError, run_script
+
+    def fail():
+        raise MotionGenError("bad prompt")
+
+    for script_main, status in ((lambda: {"category_match": 0.9}, 0), (lambda: None, 0), (lambda: 3, 3), (fail, 2)):
+        with pytest.raises(SystemExit) as e:
+            run_script(script_main, "prog")
+        assert e.value.code == status
+    err = capsys.readouterr().err
+    assert err == "prog: error: bad prompt\n"
