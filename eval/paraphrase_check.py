@@ -119,7 +119,8 @@ def main(argv=None):
     texts = paraphrase_texts(labels, args.seed)
     ceiling = judge.predict(gen.vq.decode_batch([split.tokens[i] for i in clips]))
     ceiling_acc = float(np.mean([a == b for a, b in zip(ceiling, labels)]))
-    kw = dict(temperature=args.temperature, top_k=args.top_k, guidance=args.guidance)
+    kw = dict(temperature=args.temperature, top_k=args.top_k, guidance=args.guidance,
+              guidance_start=args.guidance_start)
     used = gen.sampling_defaults()
     used.update({k: v for k, v in kw.items() if v is not None})
 

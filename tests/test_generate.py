@@ -275,6 +275,11 @@ def test_paraphrase_check_runs(tiny_minilm, tiny_corpus, tmp_path):
     assert 0.0 <= res["judge_ceiling_on_real_vq_motions"] <= 1.0 and res["corpus_text_category_match"] is not None
     assert json.loads(out.read_text())["held_out_templates"]["walk_forward"] == "an individual ambles onward"
     assert res["words_the_model_cannot_read"] == [] and res["encoder_sentence_nn_category_match"] is None
+    # a sampling flag from the shared check options is used, not silently dropped
+    late = check(["--model", str(tiny_minilm[1]), "--corpus", str(tiny_corpus), "--cache-dir", str(tmp_path / "c"),
+                  "--split", "train", "--max-clips", "4", "--threads", "1", "--no-corpus-texts",
+                  "--guidance", "2", "--guidance-start", "3"])
+    assert late["sampling"]["guidance_start"] == 3 and late["sampling"]["guidance"] == 2.0
 
 
 def test_encoder_nn_reads_a_training_text_as_its_own_category(tiny_corpus):
