@@ -40,10 +40,10 @@ def encoder_nn_match(corpus, texts: list[str], labels: list[str]) -> dict:
     frozen MiniLM carries the held-out words. Three readers, all fitted on the single-category *training* texts only:
     - `category_match`: the category of the nearest (cosine) training text in MiniLM's sentence-embedding space;
     - `centroid_category_match`: the nearest category mean of those embeddings;
-    - `linear_probe_category_match`: a multinomial logistic regression (fixed settings: full batch, Adam lr 1e-2,
-      300 epochs, weight decay 1e-3, seed 0) over the sentence embedding and the mean of MiniLM's static word-piece
-      input embeddings, the two inputs the LM's text conditioning adds to its token states."""
-    import torch
+    - `linear_probe_category_match`: scikit-learn's multinomial logistic regression (C = 1, up to 2,000 iterations) over the
+      sentence embedding and the mean of MiniLM's static word-piece input embeddings, the two inputs the LM's text
+      conditioning adds to its token states."""
+    from sklearn.linear_model import LogisticRegression
 
     from motiongen.data.schema import load_corpus
     from motiongen.lm.textlm import text_encoder
@@ -67,17 +67,8 @@ def encoder_nn_match(corpus, texts: list[str], labels: list[str]) -> dict:
     nn_pred = ref_y[np.argmax(q @ ref.T, axis=1)]
     centroids = np.stack([ref[ref_y == k].mean(0) for k in range(len(cats))])
     centroid_pred = np.argmax(q @ centroids.T, axis=1)
-    torch.manual_seed(0)
-    x, xq = torch.tensor(np.hstack([ref, ref_static])), torch.tensor(np.hstack([q, q_static]))
-    probe = torch.nn.Linear(x.shape[1], len(cats))
-    opt = torch.optim.Adam(probe.parameters(), lr=1e-2, weight_decay=1e-3)
-    y = torch.tensor(ref_y)
-    for _ in range(300):  # unit-norm inputs scaled x10 so that the logits can separate 30 classes
-        opt.zero_grad()
-        torch.nn.functional.cross_entropy(probe(x * 10), y).backward()
-        opt.step()
-    with torch.no_grad():
-        probe_pred = probe(xq * 10).argmax(1).numpy()
+    probe = LogisticRegression(max_iter=2000).fit(np.hstack([ref, ref_static]), ref_y)
+    probe_pred = probe.predict(np.hstack([q, q_static]))
 
     def score(pred):
         by_text = dict(zip(uniq, (cats[k] for k in pred)))

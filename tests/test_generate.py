@@ -290,8 +290,11 @@ def test_encoder_nn_reads_a_training_text_as_its_own_category(tiny_corpus):
     single = [(str(ts[0]), str(c)) for ts, c in zip(tr["texts"], tr["category"]) if "+" not in str(c)][:6]
     res = encoder_nn_match(tiny_corpus, [t for t, _ in single], [c for _, c in single])
     assert res["category_match"] == 1.0 and set(res["per_category"]) == {c for _, c in single}
+    # the category-mean and linear-probe readers, fitted on the same training texts, mostly read them back too
+    assert res["centroid_category_match"] >= 0.5 and res["linear_probe_category_match"] >= 0.5
     wrong = encoder_nn_match(tiny_corpus, [single[0][0]], ["no_such_category"])
     assert wrong["category_match"] == 0.0
+    assert wrong["centroid_category_match"] == 0.0 and wrong["linear_probe_category_match"] == 0.0
 
 
 def test_lm_category_check_runs(tiny, tiny_corpus, tmp_path):
