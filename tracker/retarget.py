@@ -4,6 +4,8 @@ Position tasks on the 15 keypoint sites `kp_<name>` of the Menagerie G1, a light
 pose, so redundant joints such as wrists and waist stay sensible), joint-position and joint-velocity limits.
 Each frame is warm-started from the previous frame's solution; the first frame starts from the stand pose placed
 at the first pelvis keypoint with the motion's heading, and runs without velocity limits until it converges.
+Optionally (`foot_rotations`), orientation tasks on the two feet: ankle and toe keypoints fix a foot's pitch and
+heading but not its roll, which the light posture prior alone lets drift until a sole edge dips into the floor.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import numpy as np
 
 from motiongen.errors import MotionGenError
 from motiongen.geometry import heading
-from motiongen.robot import SITE_PREFIX, G1Kinematics, g1_kinematics, load_g1_model
+from motiongen.robot import FOOT_BODIES, SITE_PREFIX, G1Kinematics, g1_kinematics, load_g1_model
 from motiongen.skeleton import FPS, KEYPOINT_NAMES, check_keypoints
 
 
@@ -32,7 +34,8 @@ class RetargetResult:
 
 class Retargeter:
     def __init__(self, posture_cost: float = 1e-3, pelvis_cost: float = 2.0, iters: int = 20, first_iters: int = 300,
-                 tol: float = 2e-4, solver: str = "daqp", damping: float = 1e-4, velocity_limits: bool = True):
+                 tol: float = 2e-4, solver: str = "daqp", damping: float = 1e-4, velocity_limits: bool = True,
+                 foot_orientation_cost: float = 0.1):
         self.model = load_g1_model(sim=False)
         self.kin: G1Kinematics = g1_kinematics()
         self.iters, self.first_iters, self.tol = iters, first_iters, tol
@@ -41,6 +44,8 @@ class Retargeter:
         self.tasks = [mink.FrameTask(SITE_PREFIX + n, "site", position_cost=pelvis_cost if n == "pelvis" else 1.0,
                                      orientation_cost=0.0) for n in KEYPOINT_NAMES]
         self.posture = mink.PostureTask(self.model, cost=posture_cost)
+        self.foot_tasks = [mink.FrameTask(b, "body", position_cost=0.0, orientation_cost=foot_orientation_cost)
+                           for b in FOOT_BODIES]
         q_stand = self.kin.qpos(self.kin.stand_joint_pos[None], self.kin.stand_root_pos[None],
                                 self.kin.stand_root_quat[None])[0]
         self.q_stand = q_stand
@@ -60,9 +65,13 @@ class Retargeter:
         sites = self.kin.site_ids
         return np.linalg.norm(d.site_xpos[sites] - kp_frame, axis=1)
 
-    def _solve_frame(self, kp_frame, dt, iters, limits):
+    def _solve_frame(self, kp_frame, dt, iters, limits, foot_rot=None):
         self._set_targets(kp_frame)
         tasks = self.tasks + [self.posture]
+        if foot_rot is not None:
+            for task, R in zip(self.foot_tasks, foot_rot):
+                task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(R), np.zeros(3)))
+            tasks = tasks + self.foot_tasks
         err = self._errors(kp_frame)
         for _ in range(iters):
             v = mink.solve_ik(self.config, tasks, dt, self.solver, damping=self.damping, limits=limits)
@@ -74,9 +83,14 @@ class Retargeter:
             err = new
         return err
 
-    def __call__(self, keypoints, fps: float = FPS, progress: bool = False) -> RetargetResult:
+    def __call__(self, keypoints, fps: float = FPS, progress: bool = False, foot_rotations=None) -> RetargetResult:
+        """`foot_rotations`: optional (T, 2, 3, 3) world orientations of the left and right ankle-roll links."""
         kp = check_keypoints(keypoints, "retarget keypoints").astype(np.float64)
         T = len(kp)
+        if foot_rotations is not None:
+            foot_rotations = np.asarray(foot_rotations, dtype=np.float64)
+            if foot_rotations.shape != (T, 2, 3, 3) or not np.isfinite(foot_rotations).all():
+                raise MotionGenError(f"retarget: foot_rotations must be finite (T, 2, 3, 3), got {foot_rotations.shape}")
         q0 = self.q_stand.copy()
         q0[0:2] = kp[0, 0, :2]
         q0[2] = kp[0, 0, 2]
@@ -92,10 +106,12 @@ class Retargeter:
         for t in it:
             if t == 0:
                 # Free convergence: the stand pose may be far from the first frame.
-                res[t] = self._solve_frame(kp[t], 0.05, self.first_iters, self.config_limit_only)
+                res[t] = self._solve_frame(kp[t], 0.05, self.first_iters, self.config_limit_only,
+                                           None if foot_rotations is None else foot_rotations[t])
             else:
                 # dt per iteration = frame time / iterations: the velocity limits then bound the whole frame's motion.
-                res[t] = self._solve_frame(kp[t], 1.0 / (fps * self.iters), self.iters, self.limits)
+                res[t] = self._solve_frame(kp[t], 1.0 / (fps * self.iters), self.iters, self.limits,
+                                           None if foot_rotations is None else foot_rotations[t])
             out_q[t] = self.config.q
         root_quat = out_q[:, 3:7] / np.linalg.norm(out_q[:, 3:7], axis=1, keepdims=True)
         return RetargetResult(joint_pos=out_q[:, self.kin.qpos_adr].astype(np.float64), root_pos=out_q[:, :3].copy(),

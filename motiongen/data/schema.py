@@ -1,4 +1,9 @@
-"""The corpus schema (one `datasets.DatasetDict`, splits train/val/test) and atomic saving/loading."""
+"""The corpus schema (one `datasets.DatasetDict`, splits train/val/test) and atomic saving/loading.
+
+`source` says where a clip comes from (`scripted`: the embedded G1 scripts; `bvh` / `humanml3d`: human mocap
+retargeted to the G1) and `style` its performance style where the source labels one ("" otherwise). Writers that
+predate them need not fill them: `save_corpus_atomic` and `load_corpus` default them to `scripted` / "".
+"""
 from __future__ import annotations
 
 import os
@@ -9,7 +14,9 @@ from motiongen.errors import MotionGenError
 from motiongen.skeleton import NUM_KEYPOINTS
 
 SPLITS = ("train", "val", "test")
-COLUMNS = ("id", "texts", "category", "fps", "length", "keypoints", "joint_pos", "root_pos", "root_quat")
+COLUMNS = ("id", "texts", "category", "fps", "length", "keypoints", "joint_pos", "root_pos", "root_quat", "source",
+           "style")
+DEFAULTS = {"source": "scripted", "style": ""}
 
 
 def features():
@@ -26,6 +33,8 @@ def features():
         "joint_pos": hfd.List(hfd.List(f32)),
         "root_pos": hfd.List(hfd.List(f32)),
         "root_quat": hfd.List(hfd.List(f32)),
+        "source": hfd.Value("string"),
+        "style": hfd.Value("string"),
     })
 
 
@@ -39,6 +48,9 @@ def save_corpus_atomic(splits: dict, out: str | os.PathLike) -> Path:
         if name not in splits or len(splits[name]["id"]) == 0:
             raise MotionGenError(f"{out}: split {name!r} is empty")
     from motiongen.io import write_atomic_dir
+
+    splits = {k: {**{c: [d] * len(v["id"]) for c, d in DEFAULTS.items() if c not in v}, **v}
+              for k, v in splits.items()}
 
     def write(tmp: Path):
         dd = hfd.DatasetDict({k: hfd.Dataset.from_dict(splits[k], features=features()) for k in SPLITS})
@@ -60,6 +72,9 @@ def load_corpus(path: str | os.PathLike):
         raise MotionGenError(f"{path}: not a corpus saved by motiongen ({type(exc).__name__}: {exc})") from exc
     if not isinstance(dd, hfd.DatasetDict) or any(s not in dd for s in SPLITS):
         raise MotionGenError(f"{path}: expected splits {', '.join(SPLITS)}")
+    for c, d in DEFAULTS.items():  # corpora written before the column existed
+        if c not in dd["train"].column_names:
+            dd = hfd.DatasetDict({k: v.add_column(c, [d] * len(v)) for k, v in dd.items()})
     missing = [c for c in COLUMNS if c not in dd["train"].column_names]
     if missing:
         raise MotionGenError(f"{path}: missing columns {', '.join(missing)}")
