@@ -90,7 +90,12 @@ class EnvConfig:
     num_envs: int = option(256, "parallel environments")
     threads: int = option(2, "physics thread pool (cores)")
     stepper: str = option("rollout", "rollout: mujoco.rollout from the state rows every control step; batch: a "
-                                     "mujoco.batch.Batch that holds the state rows (no copies; same physics bit for bit)")
+                                     "mujoco.batch.Batch that holds the state rows (no copies; same physics bit for "
+                                     "bit); warp: MuJoCo Warp on warp_device (GPU backend, the gpu extra; float32)")
+    warp_device: str = option("cuda", "stepper warp: Warp device (cuda, cuda:N, or cpu for tests)")
+    warp_nconmax: int = option(0, "stepper warp: contacts allocated per world (0: MuJoCo Warp's default)")
+    warp_njmax: int = option(0, "stepper warp: constraint rows allocated per world (0: MuJoCo Warp's default)")
+    warp_graph: bool = option(True, "stepper warp: run a control step's substeps as one CUDA graph (GPU only)")
     batch_persistent: bool = option(False, "stepper batch: one MjData per environment (persistent=True) instead of "
                                            "one per thread; same results, ~0.3 MB more per environment")
     gains: str = option("model", "PD gains: model (the MJCF's: kp 75, ankle pitch 20, ankle roll 2; no kd) or stiff "
@@ -225,15 +230,22 @@ class TrackingEnv:
         self.threads = int(c["threads"])
         self.stepper = str(c["stepper"])
         N = self.num_envs
-        self._roll = self._batch = None
+        self._roll = self._batch = self._warp = None
         if self.stepper == "rollout":
             self._roll = mj_rollout.Rollout(nthread=self.threads if self.threads > 1 else 0)
             self.state = np.zeros((N, self.nstate))  # mjSTATE_FULLPHYSICS rows
             self._state_out = np.zeros((N, self.n_substeps, self.nstate))
         elif self.stepper == "batch":
             self._init_batch(N)
+        elif self.stepper == "warp":
+            from tracker.warp_stepper import WarpStepper  # the gpu extra, imported only when asked for
+
+            self.state = np.zeros((N, self.nstate))
+            self._warp = WarpStepper(self.pool, N, self.n_substeps, device=str(c["warp_device"]),
+                                     nconmax=int(c["warp_nconmax"]), njmax=int(c["warp_njmax"]),
+                                     graph=bool(c["warp_graph"]))
         else:
-            raise MotionGenError(f"unknown stepper {self.stepper!r} (rollout or batch)")
+            raise MotionGenError(f"unknown stepper {self.stepper!r} (rollout, batch or warp)")
         self._datas = [mujoco.MjData(m) for _ in range(max(1, self.threads))]
         # Buffers
         self._sens_out = np.zeros((N, self.n_substeps, m.nsensordata))
@@ -498,6 +510,8 @@ class TrackingEnv:
             self._warmstart[...] = 0
             b.warning[...] = 0  # a simulation stops stepping when its warning counters rise within a call
             b.rollout(self.n_substeps, self._ctrl, record=("sensordata",), out={"sensordata": self._sens_out})
+        elif self._warp is not None:
+            self._warp.step(self.state, self.q_target, self.model_idx, self._sens_out)
         else:
             models = [self.pool[i] for i in self.model_idx]  # skip_checks needs explicit lists
             self._roll.rollout(models, self._datas, self.state,
