@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import shutil
 import sys
 import time
@@ -64,6 +65,9 @@ class TrackerConfig:
     iterations: int = option(20000, "total PPO iterations")
     keep_checkpoints: int = option(3, "newest checkpoints kept")
     torch_threads: int = option(1, "torch CPU threads")
+    # The GPU backend (issue 26): env.stepper warp steps the physics on MuJoCo Warp, and PPO runs on `device`.
+    # Under torchrun (WORLD_SIZE > 1) each process takes cuda:LOCAL_RANK for both and its own environment seed.
+    device: str = option("cpu", "torch device of PPO: cpu, cuda or cuda:N (torchrun: cuda:LOCAL_RANK)")
     # Success on a fixed subset of val clips (from their first frame, no randomisation) at every eval_interval-th
     # iteration (0: off), logged in progress.jsonl and TensorBoard (Val/...).
     eval_interval: int = option(0, "iterations between validations on fixed val clips (0: off)")
@@ -164,7 +168,7 @@ class TrackerRunner(OnPolicyRunner):
     def __init__(self, vec: RslVecEnv, cfg: dict, run_dir: Path, command: str, max_seconds: float | None = None):
         self.full_cfg, self.vec, self.run_dir, self.command = cfg, vec, run_dir, command
         self.max_seconds, self.t_start = max_seconds, time.time()
-        super().__init__(vec, copy.deepcopy(cfg["ppo"]), log_dir=str(run_dir), device="cpu")
+        super().__init__(vec, copy.deepcopy(cfg["ppo"]), log_dir=str(run_dir), device=str(cfg.get("device") or "cpu"))
         self.val_motions = None
         if int(cfg.get("eval_interval") or 0) > 0:
             self.val_motions = build_motions(cfg, split=cfg["eval_split"], max_clips=int(cfg["eval_clips"]))
@@ -203,8 +207,8 @@ class TrackerRunner(OnPolicyRunner):
 
         @torch.inference_mode()
         def policy(obs):
-            a = torch.from_numpy(obs["actor"])
-            return actor(TensorDict({"actor": a}, batch_size=[a.shape[0]])).numpy()
+            a = torch.from_numpy(obs["actor"]).to(self.device)
+            return actor(TensorDict({"actor": a}, batch_size=[a.shape[0]])).cpu().numpy()
 
         t = time.time()
         table = category_table(run_clips(self.full_cfg["env"], self.val_motions, policy=policy))
@@ -251,7 +255,8 @@ class TrackerRunner(OnPolicyRunner):
 
     def resume(self) -> int | None:
         """Load the latest checkpoint of the run folder; -> its iteration, or None when there is none."""
-        _clean_stale_writes(self.run_dir)
+        if self.gpu_global_rank == 0:  # the run folder is rank 0's
+            _clean_stale_writes(self.run_dir)
         ck = list_checkpoints(self.run_dir)
         if not ck:
             return None
@@ -270,7 +275,7 @@ class TrackerRunner(OnPolicyRunner):
             raise MotionGenError(f"{last}: weights do not match the config ({str(exc).splitlines()[0]})") from None
         st = json.loads((last / "trainer_state.json").read_text())
         run = load_run_state(last)
-        if run is not None:
+        if run is not None and self.gpu_global_rank == 0:  # other ranks keep their own (differently seeded) envs
             self.vec.env.set_run_state({k[4:]: v.numpy() for k, v in run.items() if k.startswith("env.")}, st["env"])
             torch.set_rng_state(run["torch_rng"])
             self.vec._steps = int(st["vec_steps"])
@@ -280,17 +285,36 @@ class TrackerRunner(OnPolicyRunner):
         self.current_learning_iteration = int(st["iteration"])
         self.set_std_bound(self.current_learning_iteration + 1)
         # The progress log keeps only what the resumed state has seen.
-        trim_jsonl(self.run_dir / "progress.jsonl", lambda rec: rec.get("iteration", -1) <= st["iteration"])
+        if self.gpu_global_rank == 0:
+            trim_jsonl(self.run_dir / "progress.jsonl", lambda rec: rec.get("iteration", -1) <= st["iteration"])
         return int(st["iteration"])
 
 
+def distributed_config(cfg: dict) -> tuple[dict, int]:
+    """Under torchrun (WORLD_SIZE > 1): `cfg` with PPO and the Warp physics on cuda:LOCAL_RANK, and the rank
+    (its environments are seeded seed + rank, so the GPUs collect different episodes). -> (config, rank)."""
+    world, rank = int(os.getenv("WORLD_SIZE", "1")), int(os.getenv("RANK", "0"))
+    if world <= 1:
+        return cfg, 0
+    local = int(os.getenv("LOCAL_RANK", "0"))
+    cfg = copy.deepcopy(cfg)
+    cfg["device"] = f"cuda:{local}"  # rsl_rl's multi-GPU runner requires exactly this device
+    if cfg["env"]["stepper"] == "warp":
+        cfg["env"]["warp_device"] = f"cuda:{local}"
+    return cfg, rank
+
+
 def train(cfg: dict, run_dir, resume: bool = True, max_minutes: float | None = None, command: str = "") -> Path:
+    cfg, rank = distributed_config(cfg)
+    if int(os.getenv("WORLD_SIZE", "1")) > 1 and max_minutes is not None:
+        raise MotionGenError("--max-minutes is not supported under torchrun (rank 0 alone would stop)")
     torch.set_num_threads(int(cfg["torch_threads"]))
-    torch.manual_seed(cfg["seed"])
+    torch.manual_seed(cfg["seed"] + rank)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_atomic_file(run_dir / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
-    env = build_env(cfg)
+    if rank == 0:  # rsl_rl logs and saves on rank 0 only
+        write_atomic_file(run_dir / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
+    env = build_env(cfg, seed=cfg["seed"] + rank)
     vec = RslVecEnv(env, round_steps=cfg["ppo"]["num_steps_per_env"])
     runner = TrackerRunner(vec, cfg, run_dir, command, max_seconds=None if max_minutes is None else 60 * max_minutes)
     start = runner.resume() if resume else None
