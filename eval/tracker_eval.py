@@ -60,6 +60,9 @@ def main(argv=None) -> int:
     p.add_argument("--export", default=None, help="write the evaluated policy as a release folder here "
                    "(e.g. checkpoints/tracker), only if it meets the success targets unless --force")
     p.add_argument("--force", action="store_true", help="export even below the acceptance targets")
+    p.add_argument("--in-engine", action="store_true", help="also run the policy on MuJoCo Warp (stepper warp, the "
+                   "GPU backend's engine; needs the gpu extra) beside the CPU MuJoCo env: the sim-to-sim gap")
+    p.add_argument("--warp-device", default=None, help="Warp device for --in-engine (default: the policy config's)")
     p.add_argument("--sampled-actions", action="store_true", help="also run the policy with actions sampled at "
                    "its training std (a diagnostic of how much success depends on exploration noise)")
     args = p.parse_args(argv)
@@ -92,19 +95,26 @@ def main(argv=None) -> int:
         runs["policy"] = (policy, False, env_cfg)
     if policy and args.sampled_actions:
         runs["policy_sampled_actions"] = (policy.sampling(args.seed), False, env_cfg)
+    if policy and args.in_engine:
+        warp_over = {"stepper": "warp"} | ({"warp_device": args.warp_device} if args.warp_device else {})
+        runs["policy_warp"] = (policy, False, merge_config(env_cfg, warp_over))
     if args.robustness:
         runs["replay_randomized"] = (None, True, env_cfg)
         if policy:
             runs["policy_randomized"] = (policy, True, env_cfg)
     tables = {}
     for name, (pol, rnd, cfg) in runs.items():
-        res = run_clips(cfg, motions, policy=pol, randomize=rnd, seed=args.seed, threads=args.threads, progress=True)
+        res = run_clips(cfg, motions, policy=pol, randomize=rnd, seed=args.seed, threads=args.threads, progress=True,
+                        stepper=cfg["stepper"] if name == "policy_warp" else None)
         tables[name] = category_table(res)
         out[name] = {"table": tables[name], "clips": [{k: v for k, v in r.items() if not k.startswith("sim_")} for r in res]}
     if policy:
         t = tables["policy"]
         out["acceptance"] = {"non_jump_success": t["non_jump"].get("success_rate"), "non_jump_target": 0.9,
                              "jump_success": t["jump"].get("success_rate"), "jump_target": 0.6}
+    if "policy_warp" in tables:  # issue 26: success on the CPU env within 3 points of success in the engine
+        gap = tables["policy"]["all"].get("success_rate", 0.0) - tables["policy_warp"]["all"].get("success_rate", 0.0)
+        out["sim_to_sim"] = {"success_cpu_minus_warp": gap, "within_3_points": bool(abs(gap) <= 0.03)}
     if args.ik_clips:
         out["ik_round_trip"] = ik_round_trip(split, args.ik_clips, seed=args.seed)
     print(format_table(tables), file=sys.stderr)

@@ -14,9 +14,17 @@ from tracker.motion_lib import MotionLibrary
 SUCCESS_ERROR = 0.1
 
 
-def eval_env_config(env_cfg: dict, motions: MotionLibrary, threads: int | None = None) -> dict:
+def eval_env_config(env_cfg: dict, motions: MotionLibrary, threads: int | None = None,
+                    stepper: str | None = None) -> dict:
+    """The evaluation env: no keypoint termination, clips from their first frame. stepper None: a policy trained
+    under the GPU backend (stepper warp) is evaluated on the CPU MuJoCo env (sim-to-sim; the CPU steppers agree
+    bit for bit), so evaluation and `motiongen track` never need the gpu extra; give "warp" to run in the engine."""
     longest = float(motions.length.max()) / motions.rate + 1.0
     over = {"termination": {"max_keypoint_error": 0.0}, "random_start": False, "max_episode_s": longest}
+    if stepper is not None:
+        over["stepper"] = stepper
+    elif env_cfg.get("stepper") == "warp":
+        over["stepper"] = "rollout"
     if threads is not None:
         over["threads"] = threads
     return merge_config(env_cfg, over)
@@ -25,12 +33,12 @@ def eval_env_config(env_cfg: dict, motions: MotionLibrary, threads: int | None =
 def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: bool = False, seed: int = 0,
               batch: int = 256, threads: int | None = None, record: bool = False, progress: bool = False,
               success_error: float = SUCCESS_ERROR, init_states: np.ndarray | None = None,
-              init_actions: np.ndarray | None = None) -> list[dict]:
+              init_actions: np.ndarray | None = None, stepper: str | None = None) -> list[dict]:
     """policy: callable obs-dict -> actions (N, 29), or None for replay (q_target = q_ref).
     init_states: (num_clips, state size) MuJoCo states to start each clip from instead of its first frame (and
     init_actions the last actions there); with `record`, each result also has the state and action it ended in
-    ("final_state", "final_action"), from which the next motion can continue."""
-    cfg = eval_env_config(env_cfg, motions, threads)
+    ("final_state", "final_action"), from which the next motion can continue. stepper: see eval_env_config."""
+    cfg = eval_env_config(env_cfg, motions, threads, stepper)
     results: list[dict] = [None] * motions.num_clips  # type: ignore[list-item]
     chunks = [np.arange(i, min(i + batch, motions.num_clips)) for i in range(0, motions.num_clips, batch)]
     bar = None
