@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train-evaluator": ("eval.train_evaluator", "train the text-motion retrieval evaluator"),
     "train-tracker": ("tracker.train", "train the PPO motion-tracking policy"),
     "track": ("tracker.track", "execute a keypoint motion on the simulated G1"),
+    "export-motions": ("tracker.export_motions", "write corpus clips as BeyondMimic/mjlab motion NPZ files"),
     "references": ("motiongen.references", "retarget corpus keypoints to G1 joints as tracker training references"),
 }
 
