@@ -94,7 +94,7 @@ class EnvConfig:
                                      "bit); warp: MuJoCo Warp on warp_device (GPU backend, the gpu extra; float32)")
     warp_device: str = option("cuda", "stepper warp: Warp device (cuda, cuda:N, or cpu for tests)")
     warp_nconmax: int = option(0, "stepper warp: contacts allocated per world (0: MuJoCo Warp's default)")
-    warp_njmax: int = option(0, "stepper warp: constraint rows allocated per world (0: MuJoCo Warp's default)")
+    warp_njmax: int = option(0, "stepper warp: constraint rows allocated per world (0: 160, tracker.warp_stepper)")
     warp_graph: bool = option(True, "stepper warp: run a control step's substeps as one CUDA graph (GPU only)")
     batch_persistent: bool = option(False, "stepper batch: one MjData per environment (persistent=True) instead of "
                                            "one per thread; same results, ~0.3 MB more per environment")

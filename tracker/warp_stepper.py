@@ -20,6 +20,10 @@ from motiongen.errors import MotionGenError
 
 # The model fields tracker.env's randomisation pool changes (see TrackingEnv._build_model_pool).
 RANDOMIZED_FIELDS = ("pair_friction", "body_mass", "body_inertia", "actuator_gainprm", "actuator_biasprm")
+# Constraint rows per world: MuJoCo Warp's own default (64 here) overflows when both feet are down with several
+# joints at their limits (63 seen in the first steps of a jump clip); 69 was the most in 150 steps of 32 worlds
+# under random actions, falls included, so 160 leaves room.
+DEFAULT_NJMAX = 160
 
 
 def import_warp():
@@ -55,7 +59,7 @@ class WarpStepper:
         self._pool_fields = {f: np.stack([getattr(p, f) for p in pool]) for f in varied}
         with wp.ScopedDevice(self.device):
             self.mw = mjw.put_model(m, batch_sizes={f: self.N for f in varied})
-            self.dw = mjw.make_data(m, nworld=self.N, nconmax=nconmax or None, njmax=njmax or None)
+            self.dw = mjw.make_data(m, nworld=self.N, nconmax=nconmax or None, njmax=njmax or DEFAULT_NJMAX)
             # one buffer per substep: the env averages the foot contact forces over the substeps
             self._sens = [wp.zeros((self.N, self.nsens), dtype=float) for _ in range(self.n_substeps)]
         # Buffer overflows and a bad qacc make a world's result meaningless (the latter is what MuJoCo's own
