@@ -238,3 +238,22 @@ def test_warp_trained_policy_is_evaluated_on_the_cpu_env_and_runs_in_motiongen_t
     tr = json.loads(out.read_text())
     assert tr["mode"] == "policy" and tr["policy"] == str(release) and not tr["retargeted"]
     assert tr["fps"] == 50.0 and np.isfinite(tr["mpjpe_mean_m"]) and tr["mpjpe_per_frame_m"][0] < 0.01
+
+
+def test_gpu_config_is_the_cpu_run_on_warp_and_cuda(tmp_path):
+    """configs/tracker_gpu.yaml (`base: tracker.yaml`) changes how the run is computed, not what it learns: same
+    corpus, env task, rewards and PPO; a base that includes itself is an error."""
+    from tracker.train import load_config
+
+    gpu, cpu = load_config(REPO / "configs" / "tracker_gpu.yaml"), load_config(REPO / "configs" / "tracker.yaml")
+    assert gpu["env"]["stepper"] == "warp" and gpu["device"] == "cuda" and gpu["env"]["num_envs"] == 4096
+    assert {k for k in gpu["env"] if gpu["env"][k] != cpu["env"][k]} == {"stepper", "num_envs"}
+    assert gpu["ppo"] == cpu["ppo"] and gpu["corpus"] == cpu["corpus"] and gpu["extra_corpora"] == cpu["extra_corpora"]
+    # the std bounds at the CPU run's sample counts (iterations x envs x steps)
+    per_it = lambda c: c["env"]["num_envs"] * c["ppo"]["num_steps_per_env"]  # noqa: E731
+    for (ig, _), (ic, _) in zip(gpu["std_schedule"], cpu["std_schedule"]):
+        assert abs(ig * per_it(gpu) - ic * per_it(cpu)) <= per_it(gpu)
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\n")
+    with pytest.raises(MotionGenError, match="includes itself"):
+        load_config(tmp_path / "a.yaml")

@@ -102,12 +102,33 @@ def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
                                  f"(allowed: {', '.join(allowed)})")
 
 
-def load_config(path=None, overrides=None, extra: dict | None = None) -> dict:
-    """configs/tracker*.yaml (optional) + `overrides` (["env.num_envs=64", ...] or a nested dict) + `extra` -> the
-    full config dict (TrackerConfig's defaults filled in)."""
-    from motiongen.training import load_config as load
+def _yaml_layers(path, seen=()) -> list:
+    """A tracker YAML file -> its config layers: a top-level `base: other.yaml` (relative to the file) is loaded
+    first, so a variant (configs/tracker_gpu.yaml) states only what differs from the run it scales."""
+    from motiongen.training import read_yaml
 
-    cfg = config_to_dict(load(TrackerConfig, path, overrides, extra))
+    path = Path(path)
+    raw = read_yaml(path)
+    base = raw.pop("base", None) if isinstance(raw, dict) else None
+    if base is None:
+        return [(raw, str(path))]
+    parent = (path.parent / str(base)).resolve()
+    if parent in seen:
+        raise MotionGenError(f"{path}: base {base} includes itself")
+    return _yaml_layers(parent, (*seen, path.resolve())) + [(raw, str(path))]
+
+
+def load_config(path=None, overrides=None, extra: dict | None = None) -> dict:
+    """configs/tracker*.yaml (optional; see _yaml_layers for `base:`) + `overrides` (["env.num_envs=64", ...] or a
+    nested dict) + `extra` -> the full config dict (TrackerConfig's defaults filled in)."""
+    from motiongen.training import build_config, parse_overrides
+
+    layers = _yaml_layers(path) if path is not None else []
+    if overrides:
+        layers.append((overrides if isinstance(overrides, dict) else parse_overrides(overrides), "command line"))
+    if extra:
+        layers.append((extra, "options"))
+    cfg = config_to_dict(build_config(TrackerConfig, *layers))
     _check_rsl_rl_arguments(cfg, str(path) if path is not None else "tracker config")
     return cfg
 
