@@ -19,6 +19,16 @@ from motiongen.errors import MotionGenError  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "tracker_tiny.yaml"
+# mjlab's G1 (src/mjlab/asset_zoo/robots/unitree_g1/xmls/g1.xml, mujocolab/mjlab@0eda4e7): its bodies and hinge
+# joints in MuJoCo order, which its motion files index
+_SIDE = ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
+_ARM = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch", "wrist_yaw")
+MJLAB_G1_BODIES = (["pelvis"] + [f"{s}_{j}_link" for s in ("left", "right") for j in _SIDE]
+                   + ["waist_yaw_link", "waist_roll_link", "torso_link"]
+                   + [f"{s}_{j}_link" for s in ("left", "right") for j in _ARM])
+MJLAB_G1_JOINTS = ([f"{s}_{j}_joint" for s in ("left", "right") for j in _SIDE]
+                   + ["waist_yaw_joint", "waist_roll_joint", "waist_pitch_joint"]
+                   + [f"{s}_{j}_joint" for s in ("left", "right") for j in _ARM])
 NO_EXTRA = "the gpu extra is not installed (pip install -e \".[gpu]\": mujoco-warp, warp-lang)"
 
 
@@ -88,7 +98,8 @@ def test_exported_motions_reproduce_our_fk_keypoints(tiny_corpus, tmp_path):
         for k in ("body_pos_w", "body_lin_vel_w", "body_ang_vel_w"):
             assert z[k].shape == (T, m.nbody - 1, 3) and z[k].dtype == np.float32
         # bodies in MuJoCo's depth-first order: the model's own body names, every parent before its children
-        assert list(z["body_names"]) == [m.body(b).name for b in range(1, m.nbody)]
+        assert list(z["body_names"]) == [m.body(b).name for b in range(1, m.nbody)] == MJLAB_G1_BODIES
+        assert list(z["joint_names"]) == MJLAB_G1_JOINTS
         assert all(m.body_parentid[b] < b for b in range(1, m.nbody))
         assert np.allclose(np.linalg.norm(z["body_quat_w"], axis=-1), 1.0, atol=1e-5)
         for t in range(T):
@@ -126,6 +137,19 @@ def test_warp_stepper_without_the_extra_is_a_one_line_error(tiny_cfg, monkeypatc
     monkeypatch.setitem(sys.modules, "mujoco_warp", None)  # import fails, as without the extra
     with pytest.raises(MotionGenError, match=r"needs the gpu extra .*pip install -e \"\.\[gpu\]\""):
         build_env(_warp_cfg(tiny_cfg))
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="a CUDA GPU is present: the error is for machines without one")
+def test_cuda_devices_without_a_gpu_are_one_line_errors(tiny_cfg, tmp_path):
+    from tracker.train import train
+
+    with pytest.raises(MotionGenError, match=r"device cuda: this torch .* sees no CUDA GPU"):
+        train({**tiny_cfg, "device": "cuda", "iterations": 1}, tmp_path / "run")
+    if _has_warp():
+        from tracker.train import build_env
+
+        with pytest.raises(MotionGenError, match=r"env.warp_device 'cuda'"):
+            build_env(_warp_cfg(tiny_cfg, warp_device="cuda"))
 
 
 # ------------------------------------------------------------------------------------------ Warp (the extra)
@@ -257,3 +281,20 @@ def test_gpu_config_is_the_cpu_run_on_warp_and_cuda(tmp_path):
     (tmp_path / "b.yaml").write_text("base: a.yaml\n")
     with pytest.raises(MotionGenError, match="includes itself"):
         load_config(tmp_path / "a.yaml")
+
+
+@needs_warp
+def test_warp_run_resumes_bit_for_bit_on_the_cpu_device(tiny_cfg, tmp_path):
+    """Every control step starts from the saved state rows alone (warm start cleared, models set from model_idx),
+    so a Warp run stopped after 2 of 3 iterations and re-run ends with the weights of an uninterrupted one."""
+    from safetensors.torch import load_file
+
+    from tracker.policy import list_checkpoints
+    from tracker.train import train
+
+    cfg = _warp_cfg(tiny_cfg)
+    train({**cfg, "iterations": 3}, tmp_path / "ref")
+    train({**cfg, "iterations": 2}, tmp_path / "run")
+    train({**cfg, "iterations": 3}, tmp_path / "run")
+    a, b = (load_file(str(list_checkpoints(tmp_path / r)[-1] / "model.safetensors")) for r in ("ref", "run"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

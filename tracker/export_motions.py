@@ -3,8 +3,9 @@
 One file per clip, at the tracker's control rate (50 Hz, as the tracker's MotionLibrary resamples them):
 `joint_pos`, `joint_vel` (T, 29; MuJoCo joint order, which on the G1 is also the actuator order our corpus uses),
 `body_pos_w` (T, B, 3), `body_quat_w` (T, B, 4; wxyz), `body_lin_vel_w`, `body_ang_vel_w` (T, B, 3; world frame),
-`fps`, for the B = 30 robot bodies in MuJoCo's depth-first order (`body_names`), from forward kinematics of the
-simulation model. Velocities are forward differences, as in tracker/motion_lib.py. The files also carry
+`fps`, for the B = 30 robot bodies in MuJoCo's depth-first order (`body_names`, `joint_names`: the same bodies and
+joints in the same order as mjlab's G1, asset_zoo/robots/unitree_g1/xmls/g1.xml), from forward kinematics of the
+simulation model. `fps` is a scalar (mjlab's csv_to_npz writes [fps]; its MotionLoader does not read it). Velocities are forward differences, as in tracker/motion_lib.py. The files also carry
 `keypoints` (T, 15, 3; our skeleton on the same poses), `root_pos` and `root_quat`, so each one is a valid
 `motiongen track` input too. An index.json lists the files with their clip ids, categories and source corpora.
 
@@ -58,7 +59,7 @@ def clip_motion(motions, clip: int, kin) -> dict:
     return {"joint_pos": jp.astype(np.float32), "joint_vel": np.asarray(motions.joint_vel[sl], np.float32),
             "body_pos_w": pos.astype(np.float32), "body_quat_w": quat.astype(np.float32),
             "body_lin_vel_w": _forward_diff(pos, rate).astype(np.float32), "body_ang_vel_w": ang.astype(np.float32),
-            "fps": np.float32(rate), "body_names": np.array(names), "keypoints": motions.keypoints[sl].copy(),
+            "fps": np.float32(rate), "body_names": np.array(names), "joint_names": np.array(kin.joint_names), "keypoints": motions.keypoints[sl].copy(),
             "root_pos": rp.astype(np.float32), "root_quat": rq.astype(np.float32)}
 
 

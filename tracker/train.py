@@ -327,6 +327,10 @@ def distributed_config(cfg: dict) -> tuple[dict, int]:
 
 def train(cfg: dict, run_dir, resume: bool = True, max_minutes: float | None = None, command: str = "") -> Path:
     cfg, rank = distributed_config(cfg)
+    dev = str(cfg.get("device") or "cpu")
+    if dev.startswith("cuda") and not torch.cuda.is_available():
+        raise MotionGenError(f"device {dev}: this torch ({torch.__version__}) sees no CUDA GPU; install a CUDA build "
+                             "of torch on a GPU machine, or set device=cpu")
     if int(os.getenv("WORLD_SIZE", "1")) > 1 and max_minutes is not None:
         raise MotionGenError("--max-minutes is not supported under torchrun (rank 0 alone would stop)")
     torch.set_num_threads(int(cfg["torch_threads"]))

@@ -9,7 +9,8 @@ the state alone (solver warm start cleared). Domain randomisation: the randomise
 world and set from the environment's pool model at each change of `model_idx`.
 
 Warp computes in float32 (the CPU steppers in float64): the two agree closely for a few steps, not bit for bit,
-and a run under `warp` does not resume bit for bit under `rollout` (see tests/test_gpu_backend.py).
+so a run under `warp` does not resume bit for bit under `rollout`; under `warp` on the same device it does (tested
+on Warp's CPU device; GPU kernels that accumulate with atomics may not be deterministic).
 Needs the `gpu` extra: `pip install -e ".[gpu]"` (mujoco-warp, warp-lang).
 """
 from __future__ import annotations
