@@ -6,6 +6,8 @@
   SMILE preference terms and failure-frequency clip sampling, domain randomisation.
 - `vecenv.py` / `train.py`: rsl_rl VecEnv adapter and `motiongen train-tracker` (OnPolicyRunner, safetensors
   checkpoints, resume).
+- `warp_stepper.py`: `env.stepper: warp`, the environment's physics on MuJoCo Warp (GPU backend, the gpu extra);
+  `export_motions.py`: `motiongen export-motions`, clips in the BeyondMimic/mjlab motion NPZ format.
 - `policy.py`: checkpoint folders and the inference policy; `evaluate.py`: one-episode-per-clip evaluation;
   `track.py`: `motiongen track motion.npz`.
 """

@@ -5,7 +5,8 @@
   GIL): `stepper: rollout` runs `mujoco.rollout` from the state rows and copies every substep's state out;
   `stepper: batch` runs a `mujoco.batch.Batch` whose state rows `self.state` is a live view of, so nothing is
   copied in or out. Both give the same physics bit for bit (the batch's solver warm start is cleared before every
-  control step, as `mujoco.rollout` starts each call from a state without one). Keypoints, foot forces and
+  control step, as `mujoco.rollout` starts each call from a state without one). `stepper: warp` runs the same step
+  batched on MuJoCo Warp (the GPU backend, tracker/warp_stepper.py), all else unchanged. Keypoints, foot forces and
   velocities come back as sensor data (sensors added to the model via MjSpec), so no per-environment Python runs
   in the step.
 - Actions: residuals around the reference, q_target = q_ref(t+1) + s * a, with s per joint (see `action_scales`).
