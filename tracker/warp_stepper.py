@@ -70,7 +70,8 @@ class WarpStepper:
         self.mw.opt.warn_overflow = 0  # counted here (self.overflows) instead of printed every step
         self._model_idx = None
         self._graph = None
-        self._use_graph = bool(graph) and self.device.is_cuda
+        # as mjlab's Simulation: a CUDA graph only where the device's memory pool lets a capture allocate
+        self._use_graph = bool(graph) and self.device.is_cuda and wp.is_mempool_enabled(self.device)
         self.overflows = 0  # worlds that overflowed the contact / constraint buffers (counted as diverged)
 
     def set_models(self, model_idx: np.ndarray) -> None:
