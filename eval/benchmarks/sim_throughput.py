@@ -2,7 +2,8 @@
 
 N environments of the training config (feet-only G1, 5 physics substeps per 50 Hz step, domain randomisation on,
 automatic resets), stepped on --threads cores by --stepper (env.stepper: `rollout`, mujoco.rollout from the state
-rows, or `batch`, a mujoco.batch.Batch holding them; the same physics bit for bit), actions from the config's MLP
+rows, or `batch`, a mujoco.batch.Batch holding them; the same physics bit for bit; or `warp`, MuJoCo Warp on
+--warp-device, the GPU backend, with the share of the time its physics call takes), actions from the config's MLP
 actor batched over all environments (a trained checkpoint with --policy, else a freshly initialised one of the same
 size), observation building, rewards and terminations included. Also reports physics-only steps/s (zero actions,
 no policy). Prints JSON; several steppers (`--stepper rollout batch rollout batch`) run one after another in one
@@ -10,7 +11,8 @@ process, each on its own environment built alike, and the JSON then lists one re
 Target (issue 13): >= 10,000 env steps/s with the policy on the 2-core machine.
 
     python -m eval.benchmarks.sim_throughput [--num-envs 1024] [--threads 2] [--steps 100] [--policy DIR]
-                                             [--stepper rollout|batch ...] [--persistent]
+                                             [--stepper rollout|batch|warp ...] [--persistent]
+                                             [--warp-device cuda]
 """
 from __future__ import annotations
 
@@ -31,9 +33,10 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--max-clips", type=int, default=200)
     p.add_argument("--policy", default=None)
-    p.add_argument("--stepper", nargs="+", choices=("rollout", "batch"), default=["rollout"],
+    p.add_argument("--stepper", nargs="+", choices=("rollout", "batch", "warp"), default=["rollout"],
                    help="env.stepper; several run one after another (default %(default)s)")
     p.add_argument("--persistent", action="store_true", help="stepper batch: env.batch_persistent (an MjData per env)")
+    p.add_argument("--warp-device", default="cuda", help="stepper warp: env.warp_device (default %(default)s)")
     args = p.parse_args(argv)
 
     import torch
@@ -56,7 +59,8 @@ def _run(args, stepper: str) -> dict:
     from tracker.train import build_env, load_config
 
     over = {"max_clips": args.max_clips, "env": {"num_envs": args.num_envs, "threads": args.threads,
-                                                 "stepper": stepper, "batch_persistent": args.persistent}}
+                                                 "stepper": stepper, "batch_persistent": args.persistent,
+                                                 "warp_device": args.warp_device}}
     if args.corpus:
         over["corpus"] = args.corpus
     cfg = load_config(args.config, over)
@@ -78,6 +82,16 @@ def _run(args, stepper: str) -> dict:
 
         policy_desc = f"untrained MLPModel {cfg['ppo']['actor']['hidden_dims']} (stochastic)"
 
+    t_phys = [0.0]
+    if env._warp is not None:  # the GPU backend: how much of a step is the engine, how much our NumPy env
+        step = env._warp.step
+
+        def timed(*a):
+            tp = time.perf_counter()
+            step(*a)
+            t_phys[0] += time.perf_counter() - tp
+        env._warp.step = timed
+
     def run(with_policy: bool, steps: int):
         nonlocal obs
         zeros = np.zeros((env.num_envs, env.action.shape[1]))
@@ -94,7 +108,9 @@ def _run(args, stepper: str) -> dict:
         return time.perf_counter() - t0, t_pol
 
     run(True, 5)  # warm-up
+    t_phys[0] = 0.0
     wall, t_pol = run(True, args.steps)
+    phys_share = t_phys[0] / wall if env._warp is not None else None
     wall_phys, _ = run(False, args.steps)
     n = env.num_envs * args.steps
     out = {
@@ -102,10 +118,11 @@ def _run(args, stepper: str) -> dict:
         "env_steps_per_s_with_policy": n / wall,
         "env_steps_per_s_no_policy": n / wall_phys,
         "physics_steps_per_s_with_policy": n * env.n_substeps / wall,
-        "policy_share_of_time": t_pol / wall,
+        "policy_share_of_time": t_pol / wall, "warp_physics_share_of_time": phys_share,
         "target_env_steps_per_s": TARGET,
         "meets_target": n / wall >= TARGET,
         "stepper": stepper, "batch_persistent": bool(args.persistent and stepper == "batch"),
+        "warp_device": args.warp_device if stepper == "warp" else None,
         "num_envs": env.num_envs, "threads": args.threads, "steps": args.steps, "substeps": env.n_substeps,
         "sim_dt": env.cfg["sim_dt"], "ctrl_dt": env.ctrl_dt, "policy": policy_desc,
         "cpu_count": os.cpu_count(), "load_average_1min_before": os.getloadavg()[0],
