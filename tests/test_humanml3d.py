@@ -96,7 +96,7 @@ def test_convert_joints_rejects(bad, match):
 
 def test_import_round_trip(tmp_path):
     root, clips = standard_fixture(tmp_path / "h3d")
-    out = import_humanml3d(root, tmp_path / "corpus")
+    out = import_humanml3d(root, tmp_path / "corpus", retarget=False)
     dd = load_corpus(out)
     rows = {split: {r["id"]: r for r in dd[split]} for split in ("train", "val", "test")}
     assert sorted(rows["train"]) == ["000001", "000001_0", "000001_2", "000003_0"]
@@ -181,11 +181,33 @@ def test_cli_import_humanml3d(tmp_path):
     standard_fixture(root)
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "motiongen.cli", "data", "import-humanml3d", "--root", str(root),
-                        "--out", str(out)], capture_output=True, text=True)
+                        "--out", str(out), "--workers", "1"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     from motiongen.data.schema import load_corpus
     dd = load_corpus(out)
     assert len(dd["train"]) > 0 and dd["train"][0]["keypoints"].shape[1:] == (15, 3)
+    assert np.asarray(dd["train"][0]["joint_pos"]).shape[1:] == (29,)  # retargeted by default
     r = subprocess.run([sys.executable, "-m", "motiongen.cli", "data", "import-humanml3d", "--root",
                         str(tmp_path / "nope"), "--out", str(tmp_path / "o2")], capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr and not (tmp_path / "o2").exists()
+
+
+def test_import_retargets_every_clip_to_the_g1(tmp_path):
+    import json
+
+    from motiongen.profiles import skeleton_profile
+    from motiongen.skeleton import segment_lengths
+
+    root, _ = standard_fixture(tmp_path / "h3d")
+    human = load_corpus(import_humanml3d(root, tmp_path / "human", retarget=False))
+    out = import_humanml3d(root, tmp_path / "g1", workers=1, progress=False)
+    dd = load_corpus(out)
+    listed = [json.loads(x) for x in (out / "quality.jsonl").read_text().splitlines()]
+    assert sorted(q["id"] for q in listed) == sorted(str(i) for s in human.values() for i in s["id"])
+    prof = skeleton_profile("g1")
+    for split in dd.values():
+        for row in split:
+            kp, jp = np.asarray(row["keypoints"]), np.asarray(row["joint_pos"])
+            assert jp.shape == (len(kp), 29) and str(row["source"]) == "humanml3d"
+            seg = segment_lengths(kp)
+            assert ((seg >= prof.lo) & (seg <= prof.hi)).all()  # the G1's bones, not the human's

@@ -35,7 +35,7 @@ class RetargetResult:
 class Retargeter:
     def __init__(self, posture_cost: float = 1e-3, pelvis_cost: float = 2.0, iters: int = 20, first_iters: int = 300,
                  tol: float = 2e-4, solver: str = "daqp", damping: float = 1e-4, velocity_limits: bool = True,
-                 foot_orientation_cost: float = 0.1):
+                 foot_orientation_cost: float = 0.1, wrist_posture_cost: float | None = None):
         self.model = load_g1_model(sim=False)
         self.kin: G1Kinematics = g1_kinematics()
         self.iters, self.first_iters, self.tol = iters, first_iters, tol
@@ -43,7 +43,14 @@ class Retargeter:
         self.config = mink.Configuration(self.model)
         self.tasks = [mink.FrameTask(SITE_PREFIX + n, "site", position_cost=pelvis_cost if n == "pelvis" else 1.0,
                                      orientation_cost=0.0) for n in KEYPOINT_NAMES]
-        self.posture = mink.PostureTask(self.model, cost=posture_cost)
+        cost = np.full(self.model.nv, posture_cost)
+        cost[:6] = 0.0  # the floating base has no posture
+        if wrist_posture_cost is not None:
+            # the hand keypoint sits off the wrist pitch/yaw axes: holding them keeps elbow-hand at the G1's length
+            for i, n in enumerate(self.kin.joint_names):
+                if "wrist_pitch" in n or "wrist_yaw" in n:
+                    cost[self.kin.dof_adr[i]] = wrist_posture_cost
+        self.posture = mink.PostureTask(self.model, cost=cost if wrist_posture_cost is not None else posture_cost)
         self.foot_tasks = [mink.FrameTask(b, "body", position_cost=0.0, orientation_cost=foot_orientation_cost)
                            for b in FOOT_BODIES]
         q_stand = self.kin.qpos(self.kin.stand_joint_pos[None], self.kin.stand_root_pos[None],

@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="BVH files instead of a corpus: each drawn as the source human (metres, 20 fps) beside its "
                    "G1 retarget, with the retarget's quality in the caption")
     p.add_argument("--skeleton", default="auto", help="with --bvh: joint-name preset or YAML map")
+    p.add_argument("--window", nargs=2, type=float, default=None, metavar=("START", "SECONDS"),
+                   help="with --bvh: retarget and draw only this window of each clip (seconds)")
     p.add_argument("--ids", nargs="*", default=None, help="clip ids (default: one clip per category, up to 8)")
     p.add_argument("--split", default=None, help="only look in this split")
     p.add_argument("--categories", nargs="*", default=None, help="pick one clip of each of these categories")
@@ -43,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     h = sub.add_parser("import-humanml3d", help="convert HumanML3D (new_joints + texts) into this schema")
     h.add_argument("--root", required=True, help="HumanML3D folder with new_joints/, texts/, train.txt, val.txt, test.txt")
     h.add_argument("--out", required=True)
+    h.add_argument("--no-retarget", action="store_true",
+                   help="keep the human keypoints (joint columns empty) instead of retargeting every clip to the G1")
+    h.add_argument("--workers", type=int, default=2, help="IK processes for the retargeting (default %(default)s)")
     v = sub.add_parser("import-bvh", help="import BVH mocap (e.g. Bandai-Namco), retargeted to the G1, as a corpus",
                        description="Import BVH mocap retargeted to the G1. DIR is searched recursively for .bvh files "
                        "(labels from the Bandai-Namco .json + cfg/ files, or from file names). Resumable: re-run the "
@@ -93,11 +98,19 @@ def _preview_bvh(args) -> int:
     from motiongen.data.real import BANDAI_NAME, source_keypoints
     from motiongen.data.retarget import G1Retargeter
     from motiongen.render import render_stick_figures
+    from motiongen.skeleton import FPS
 
     rt = G1Retargeter()
     clips, caps = [], []
     for f in args.bvh:
         src, _ = source_keypoints(f, args.skeleton)
+        if args.window:
+            a = int(args.window[0] * FPS)
+            src = src[a:a + max(2, int(args.window[1] * FPS))]
+            if len(src) < 2:
+                from motiongen.errors import MotionGenError
+
+                raise MotionGenError(f"{f}: --window starts after the clip's end")
         r = rt(src)
         m = BANDAI_NAME.match(Path(f).stem)
         label = f"{m['action']} / {m['style']}" if m else Path(f).stem
@@ -171,7 +184,7 @@ def run(args) -> int:
     if args.action == "import-humanml3d":
         from motiongen.data.humanml3d import import_humanml3d
 
-        out = import_humanml3d(args.root, args.out)
+        out = import_humanml3d(args.root, args.out, retarget=not args.no_retarget, workers=args.workers)
         print(f"HumanML3D corpus written to {out}")
         return 0
     if args.action == "combine":

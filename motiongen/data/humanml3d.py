@@ -25,27 +25,25 @@ Conversion (documented choices):
 * Lengths: as in HumanML3D's loader, a clip or sub-clip is kept only if MIN_FRAMES <= T < MAX_FRAMES
   (40 <= T < 200); longer ones are dropped, not truncated (truncating would cut the described action). Each
   (sub-)clip is judged on its own length, so tagged sub-clips of an over-long source clip are still kept.
-* joint_pos / root_pos / root_quat are empty (no robot retargeting); category = "humanml3d"; fps = 20.
+* Retargeting (default): every clip goes through the same retargeting to the G1 as BVH imports
+  (`motiongen.data.retarget`): the corpus keypoints are then the G1's forward kinematics with the joint columns
+  filled, and a clip out of tolerance is left out and listed with its reason in `OUT/quality.jsonl`. With
+  `retarget=False` (`--no-retarget`) the human keypoints are kept as they are and the joint columns are empty.
+* category = "humanml3d"; source = "humanml3d"; fps = 20.
 """
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from motiongen.data.mocap import SMPL_TO_OURS  # the one SMPL-22 mapping, shared with the mocap path
 from motiongen.errors import MotionGenError
 from motiongen.skeleton import FPS, KP, NUM_KEYPOINTS, check_keypoints
 
 SMPL_NUM_JOINTS = 22
-# Our keypoint index -> SMPL-22 joint index.
-SMPL_TO_OURS = np.array([
-    0,              # pelvis
-    1, 4, 7, 10,    # left hip, knee, ankle, foot(toe)
-    2, 5, 8, 11,    # right hip, knee, ankle, foot(toe)
-    16, 18, 20,     # left shoulder, elbow, wrist(hand)
-    17, 19, 21,     # right shoulder, elbow, wrist(hand)
-], dtype=np.int64)
 assert len(SMPL_TO_OURS) == NUM_KEYPOINTS
 
 H3D_TO_Z_UP = np.array([[0.0, 0.0, 1.0],
@@ -148,12 +146,13 @@ def clip_records(name: str, keypoints: np.ndarray, whole: list[str], tagged) -> 
     return records
 
 
-def import_humanml3d(root, out) -> Path:
-    """Convert a HumanML3D folder at `root` into a corpus folder at `out` (written atomically).
-    Everything is read and validated before anything is written; bad input raises one MotionGenError."""
+def import_humanml3d(root, out, retarget: bool = True, workers: int = 2, progress: bool = True) -> Path:
+    """Convert a HumanML3D folder at `root` into a corpus folder at `out` (written atomically), retargeted to the G1
+    unless `retarget` is False. Everything is read and validated before anything is written; bad input raises one
+    MotionGenError."""
     from tqdm.auto import tqdm
 
-    from motiongen.data.schema import SPLITS, save_corpus_atomic
+    from motiongen.data.schema import COLUMNS, SPLITS, save_corpus_atomic
 
     root, out = Path(root), Path(out)
     if not root.is_dir():
@@ -163,8 +162,7 @@ def import_humanml3d(root, out) -> Path:
             raise MotionGenError(f"{root / sub}: folder not found (is {root} a HumanML3D root?)")
     names = {split: _read_split(root, split) for split in SPLITS}
 
-    columns = {split: {c: [] for c in ("id", "texts", "category", "fps", "length", "keypoints",
-                                        "joint_pos", "root_pos", "root_quat")} for split in SPLITS}
+    columns = {split: {c: [] for c in COLUMNS} for split in SPLITS}
     total = sum(len(v) for v in names.values())
     seen: set[str] = set()
     with tqdm(total=total, desc="import HumanML3D", unit="clip") as bar:
@@ -186,6 +184,8 @@ def import_humanml3d(root, out) -> Path:
                     col["fps"].append(FPS)
                     col["length"].append(len(rec["keypoints"]))
                     col["keypoints"].append(rec["keypoints"])
+                    col["source"].append("humanml3d")
+                    col["style"].append("")
                     for c in ("joint_pos", "root_pos", "root_quat"):
                         col[c].append([])
                 bar.update(1)
@@ -193,5 +193,39 @@ def import_humanml3d(root, out) -> Path:
                 raise MotionGenError(
                     f"{root / SPLIT_FILES[split]}: no clip of split {split!r} has a caption and "
                     f"{MIN_FRAMES} <= length < {MAX_FRAMES} frames")
-    return save_corpus_atomic(columns, out)
+    quality = []
+    if retarget:
+        columns, quality = _retarget_columns(columns, workers, progress)
+    path = save_corpus_atomic(columns, out)
+    if retarget:
+        from motiongen.io import write_atomic_file
+
+        write_atomic_file(path / "quality.jsonl", "".join(json.dumps(q) + "\n" for q in quality))
+    return path
+
+
+def _retarget_columns(columns: dict, workers: int, progress: bool) -> tuple[dict, list[dict]]:
+    """Every clip through the G1 retargeting; clips out of tolerance are dropped (and listed)."""
+    from motiongen.data.retarget import retarget_batch
+
+    quality = []
+    out = {}
+    for split, col in columns.items():
+        results = retarget_batch(col["keypoints"], workers, progress, desc=f"retarget {split}")
+        keep = {c: [] for c in col}
+        for i, r in enumerate(results):
+            reason = r if isinstance(r, str) else r.reason
+            quality.append({"id": col["id"][i], "split": split, **({"reason": reason} if reason else {}),
+                            **({} if isinstance(r, str) else {"quality": r.quality.as_dict()})})
+            if reason:
+                continue
+            for c in col:
+                keep[c].append(col[c][i])
+            keep["keypoints"][-1] = r.keypoints
+            keep["joint_pos"][-1], keep["root_pos"][-1], keep["root_quat"][-1] = r.joint_pos, r.root_pos, r.root_quat
+        if not keep["id"]:
+            raise MotionGenError(f"split {split!r}: no clip could be retargeted to the G1 within tolerance "
+                                 f"(first reason: {quality[-1].get('reason')}); --no-retarget keeps the human keypoints")
+        out[split] = keep
+    return out, quality
 

@@ -37,6 +37,9 @@ TOLERANCE = {"ik_residual_m": 0.02, "foot_skate_m": 0.01, "penetration_m": 0.01}
 CONTACT_HEIGHT = 0.03  # m above a point's resting height
 CONTACT_SPEED = 0.3  # m/s
 BLEND_FRAMES = 4
+# Wrist pitch/yaw held near zero: the G1's hand keypoint is off those axes, so a bent wrist changes the
+# elbow-hand length (the skeleton check's band is +-5 mm); human hand data says nothing about the G1's wrist.
+WRIST_POSTURE_COST = 1.0
 # Contact points in order: left ankle, left toe, right ankle, right toe.
 CONTACT_POINTS = (KP["left_ankle"], KP["left_toe"], KP["right_ankle"], KP["right_toe"])
 SIDES = ("left", "right")
@@ -345,7 +348,7 @@ class G1Retargeter:
     def __init__(self, **ik_kwargs):
         from tracker.retarget import Retargeter
 
-        self.ik = Retargeter(**ik_kwargs)
+        self.ik = Retargeter(**{"wrist_posture_cost": WRIST_POSTURE_COST, **ik_kwargs})
         self.kin = g1_kinematics()
 
     def __call__(self, keypoints, fps: float = FPS, contacts: np.ndarray | None = None) -> RetargetedClip:
@@ -373,3 +376,36 @@ def retarget_to_g1(keypoints, fps: float = FPS) -> RetargetedClip:
 
 __all__ = ["ANKLE_HEIGHT", "G1Retargeter", "RetargetQuality", "RetargetedClip", "TOLERANCE", "detect_contacts",
            "g1_geometry", "g1_targets", "retarget_to_g1"]
+
+
+_WORKER_RT: G1Retargeter | None = None
+
+
+def _init_batch_worker():
+    import torch
+
+    torch.set_num_threads(1)
+    global _WORKER_RT
+    _WORKER_RT = G1Retargeter()
+
+
+def _retarget_job(kp: np.ndarray):
+    try:
+        return _WORKER_RT(kp)
+    except MotionGenError as exc:
+        return str(exc)
+
+
+def retarget_batch(clips: list[np.ndarray], workers: int = 2, progress: bool = True, desc: str = "retarget to G1"):
+    """Retarget many human clips -> per clip a RetargetedClip, or the error message (str) for one that failed."""
+    from tqdm.auto import tqdm
+
+    if workers <= 1:
+        _init_batch_worker()
+        it = map(_retarget_job, clips)
+        return [r for r in tqdm(it, total=len(clips), desc=desc, unit="clip", disable=not progress)]
+    import multiprocessing as mp
+
+    with mp.get_context("spawn").Pool(workers, initializer=_init_batch_worker) as pool:
+        it = pool.imap(_retarget_job, clips, chunksize=1)
+        return [r for r in tqdm(it, total=len(clips), desc=desc, unit="clip", disable=not progress)]
