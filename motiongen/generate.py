@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS, check_keypoints
+from motiongen.skeleton import FPS, check_keypoints, check_plausible_keypoints
 
 DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "lm-r0"  # Humanoid-R0: pose-aware + GRPO
 MAX_COMMAND_STEPS = 8
@@ -37,23 +37,15 @@ class GenerationResult:
 
     def save_npz(self, path) -> Path:
         """Write keypoints, fps, texts, segments, tokens (atomically: temporary file then rename)."""
-        import os
-        import tempfile
+        from motiongen.io import atomic_path
 
         path = Path(path)
         if path.suffix != ".npz":
             raise MotionGenError(f"{path}: the output must be a .npz file")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
-        os.close(fd)
-        try:
+        with atomic_path(path) as tmp:
             np.savez(tmp, keypoints=self.keypoints.astype(np.float32), fps=np.int32(FPS),
                      texts=np.array(self.texts, dtype=str), segments=self.segments.astype(np.int64),
                      tokens=self.tokens.astype(np.int64), token_segments=self.token_segments.astype(np.int64))
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
         return path
 
 
@@ -71,7 +63,7 @@ def load_start_pose(path) -> np.ndarray:
         raise MotionGenError(f"{path}: not a readable .npz file ({type(exc).__name__})") from exc
     if kp.ndim == 2:
         kp = kp[None]
-    return check_keypoints(kp, f"{path}: keypoints")[-1]
+    return check_plausible_keypoints(kp, f"{path}: keypoints")[-1]
 
 
 class MotionGenerator:
@@ -325,7 +317,9 @@ def run(args):
     if (args.video or args.json or args.policy or args.replay) and not args.simulate:
         raise MotionGenError("--video, --json, --policy and --replay go with --simulate")
     if args.video:
-        check_animation_path(args.video)
+        from tracker.track import check_video_output
+
+        check_video_output(args.video)
     if args.json:
         check_output_path(args.json, (".json",), "result")
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads, sampler_threads=args.threads)

@@ -2,6 +2,7 @@
 trimming for exact resumes, JSON files and results, and the git commit recorded in manifests."""
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import subprocess
@@ -21,14 +22,29 @@ def check_output_path(path, suffixes: tuple[str, ...] = (), what: str = "output"
         raise MotionGenError(f"{path}: the {what} must be a {' or '.join(suffixes)} file")
     if path.is_dir():
         raise MotionGenError(f"{path}: is a folder; the {what} must be a file path")
-    existing = path.parent.absolute()
+    _check_writable_folder(path.parent, path, what)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise MotionGenError(f"{path}: exists and is not writable")
+    return path
+
+
+def check_output_dir(path, what: str = "output folder") -> Path:
+    """`check_output_path` for a folder a command will fill (a run folder, a corpus): not a file, and inside a
+    folder that is (or can be made) writable. Checked before any work."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise MotionGenError(f"{path}: is a file; the {what} must be a folder")
+    _check_writable_folder(path, path, what)
+    return path
+
+
+def _check_writable_folder(folder: Path, path: Path, what: str) -> None:
+    """`folder` exists as a writable folder, or its nearest existing ancestor is one (the writers make the rest)."""
+    existing = folder.absolute()
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
         raise MotionGenError(f"{path}: cannot write the {what} there ({existing} is not a writable folder)")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise MotionGenError(f"{path}: exists and is not writable")
-    return path
 
 
 def write_atomic_dir(path, write_fn) -> Path:
@@ -134,20 +150,29 @@ def trim_jsonl(path, keep) -> None:
     write_atomic_file(path, "".join(kept))
 
 
-def write_atomic_file(path, text: str) -> Path:
-    """Write `text` to a temp file beside `path`, then rename it over `path` (readers see old or new, never half)."""
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside `path` (same suffix, so a writer that goes by the extension picks the same
+    format) and rename it over `path` when the block ends without an error (readers see the old file or the new
+    one, never half of it); on an error it is removed. The parent folder is made if needed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
+        yield Path(tmp)
+        os.chmod(tmp, 0o644)  # mkstemp makes it owner-only
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-    return path
+
+
+def write_atomic_file(path, text: str) -> Path:
+    """Write `text` to `path` atomically (`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return Path(path)
 
 
 def read_json(path, unreadable: str = "unreadable"):

@@ -127,9 +127,9 @@ def add_arguments(p):
 def run(args) -> int:
     import sys
 
-    from motiongen.io import git_commit, write_atomic_file
+    from motiongen.io import check_output_dir, git_commit, write_atomic_file
 
-    out = Path(args.out)
+    out = check_output_dir(args.out, "references corpus")
     if out.exists() and any(out.iterdir()):
         raise MotionGenError(f"{out} exists; remove it or pick another --out")
     t = time.time()

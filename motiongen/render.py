@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import os
-import tempfile
 import textwrap
 from pathlib import Path
 
 import numpy as np
 
 from motiongen.errors import MotionGenError
+from motiongen.io import atomic_path, check_output_path
 from motiongen.skeleton import FPS, KEYPOINT_NAMES, KP, SKELETON_EDGES, check_keypoints
 
 LEFT_COLOR = "tab:blue"
@@ -48,8 +47,6 @@ def _wrap(text: str, width: int, max_lines: int = 3) -> str:
 
 def check_animation_path(path) -> Path:
     """Fail on an unknown extension, an unwritable place or a missing MP4 backend before any work."""
-    from motiongen.io import check_output_path
-
     path = check_output_path(path, (".gif", ".mp4"), "animation")
     if path.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
         raise MotionGenError(
@@ -103,7 +100,7 @@ def render_stick_figures(
     fps: frame rate of the clips. Shorter clips hold their last frame until the longest one ends.
     max_frames: if given, keep every k-th frame (k = ceil(T_max / max_frames)) and slow the frame rate
         accordingly, so the animation keeps real-time speed.
-    Written atomically (temporary file in the same folder, then os.replace). Returns the output path.
+    Written atomically (motiongen.io.atomic_path). Returns the output path.
     """
     # Our own Figure + Agg canvas (not pyplot): no global backend switch, no GUI, nothing left open.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -194,11 +191,7 @@ def render_stick_figures(
             else:
                 line.set_visible(False)
 
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp_fd, tmp_name = tempfile.mkstemp(prefix=f".{out_path.stem}.", suffix=out_path.suffix, dir=out_path.parent)
-    os.close(tmp_fd)
-    tmp = Path(tmp_name)
-    try:
+    with atomic_path(out_path) as tmp:
         append, close = _open_writer(tmp, fps / stride)
         for f in frame_ids:
             for clip, fc, caption, p, pel in zip(clips, frame_captions, captions, panels, pelvis):
@@ -218,9 +211,5 @@ def render_stick_figures(
             canvas.draw()
             append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
         close()
-        os.replace(tmp, out_path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return out_path
 

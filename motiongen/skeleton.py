@@ -56,6 +56,13 @@ SKELETON_EDGES: tuple[tuple[int, int], ...] = (
     (9, 12),
 )
 
+# What a body in metres looks like, for rejecting input in other units (or garbage) before IK or physics: every
+# G1 and adult human bone of SKELETON_EDGES is 0.05-0.5 m long, so a median length outside BONE_LENGTH_RANGE_M
+# is not a body in metres (millimetres give 50-500); no motion leaves a few hundred metres around the origin.
+BONE_LENGTH_RANGE_M = (0.02, 1.5)
+MAX_ABS_POSITION_M = 500.0
+
+
 def segment_lengths(keypoints: np.ndarray) -> np.ndarray:
     """(..., 15, 3) -> (..., 6) lengths of the six bone segments."""
     kp = np.asarray(keypoints)
@@ -76,4 +83,25 @@ def check_keypoints(keypoints, what: str = "keypoints", min_frames: int = 1) -> 
     if not np.isfinite(arr).all():
         bad = int((~np.isfinite(arr)).any(axis=(1, 2)).sum())
         raise MotionGenError(f"{what}: contains NaN or inf in {bad} frame(s)")
+    return arr
+
+
+def check_plausible_keypoints(keypoints, what: str = "keypoints") -> np.ndarray:
+    """`check_keypoints`, then a one-line MotionGenError for a motion that cannot be a G1 or human body in metres:
+    a position beyond MAX_ABS_POSITION_M, or a bone whose median length over the frames is outside
+    BONE_LENGTH_RANGE_M (e.g. keypoints in millimetres)."""
+    arr = check_keypoints(keypoints, what)
+    far = float(np.abs(arr).max())
+    if far > MAX_ABS_POSITION_M:
+        raise MotionGenError(f"{what}: a position {far:.3g} m from the origin (at most {MAX_ABS_POSITION_M:.0f} m); "
+                             "are the keypoints in metres?")
+    edges = np.array(SKELETON_EDGES)
+    lengths = np.median(np.linalg.norm(arr[:, edges[:, 0]] - arr[:, edges[:, 1]], axis=-1), axis=0)
+    lo, hi = BONE_LENGTH_RANGE_M
+    bad = [(KEYPOINT_NAMES[a], KEYPOINT_NAMES[b], float(v)) for (a, b), v in zip(SKELETON_EDGES, lengths)
+           if not lo <= v <= hi]
+    if bad:
+        a, b, v = bad[0]
+        raise MotionGenError(f"{what}: the {a}-{b} bone is {v:.3g} m long ({len(bad)} of {len(lengths)} bones outside "
+                             f"{lo}-{hi} m, the range of any G1 or human bone); are the keypoints in metres?")
     return arr

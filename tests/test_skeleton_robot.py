@@ -7,7 +7,9 @@ from motiongen.robot import (
     LegIK, NUM_JOINTS, SITE_PREFIX, g1_kinematics, g1_segment_lengths, load_g1_model, menagerie_scene_path, stand_keypoints,
 )
 from motiongen.profiles import skeleton_profile
-from motiongen.skeleton import BONE_SEGMENTS, KEYPOINT_NAMES, PARTS, check_keypoints, segment_lengths
+from motiongen.skeleton import (
+    BONE_SEGMENTS, KEYPOINT_NAMES, PARTS, check_keypoints, check_plausible_keypoints, segment_lengths,
+)
 
 
 def test_keypoint_order_parts_and_segments():
@@ -47,6 +49,18 @@ def test_check_keypoints_rejects_bad_input():
     with pytest.raises(MotionGenError, match="NaN"):
         check_keypoints(bad)
     assert check_keypoints(np.zeros((3, 15, 3))).dtype == np.float32
+
+
+def test_implausible_keypoints_are_one_line_errors():
+    stand = np.repeat(stand_keypoints()[None], 4, axis=0)
+    assert np.array_equal(check_plausible_keypoints(stand), stand.astype(np.float32))
+    for scale, match in ((1e6, "from the origin"), (1e-3, "bone is"), (10.0, "bone is")):
+        with pytest.raises(MotionGenError, match=match) as err:
+            check_plausible_keypoints(stand * scale, "m.npz keypoints")
+        assert "\n" not in str(err.value) and str(err.value).startswith("m.npz keypoints")
+    far = stand + np.array([600.0, 0.0, 0.0])  # a body, but far beyond any room or field
+    with pytest.raises(MotionGenError, match="from the origin"):
+        check_plausible_keypoints(far)
 
 
 def test_model_has_sites_added_programmatically():

@@ -384,7 +384,16 @@ def test_track_cli_checks_outputs_first_and_keeps_the_json_when_the_video_fails(
                 ["--json", str(tmp_path)], ["--video", str(path / "v.mp4")]):  # under a file, not a folder
         assert main(["track", str(path), "--replay", *bad]) == 2
     assert not calls and "error" in capsys.readouterr().err
+    # Keypoints in the wrong unit stop before the IK with one line.
+    np.savez(tmp_path / "big.npz", keypoints=np.asarray(row["keypoints"])[:10] * 1e6, fps=20)
+    assert main(["track", str(tmp_path / "big.npz"), "--replay"]) == 2
+    err = capsys.readouterr().err
+    assert not calls and err.count("\n") == 1 and "are the keypoints in metres?" in err
     monkeypatch.undo()
+    # A video in a folder that does not exist yet is written there (the folder is made), not refused at the end.
+    out = tmp_path / "new" / "dir" / "v.gif"
+    assert main(["track", str(path), "--replay", "--video", str(out), "--video-fps", "4"]) == 0
+    assert out.is_file() and not list(out.parent.glob(".*"))
 
     def broken(*a, **k):
         raise OSError("disk full")

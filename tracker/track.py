@@ -11,15 +11,16 @@ video, so it is kept if the video fails.
 from __future__ import annotations
 
 import json
-import os
+import sys
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from motiongen.errors import MotionGenError
-from motiongen.robot import NUM_JOINTS, G1Kinematics, g1_kinematics
-from motiongen.skeleton import check_keypoints
+from motiongen.io import atomic_path, check_output_path, write_atomic_file
+from motiongen.robot import NUM_JOINTS, G1Kinematics, g1_kinematics, load_g1_model
+from motiongen.skeleton import KEYPOINT_NAMES, SKELETON_EDGES, check_plausible_keypoints
 
 DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "checkpoints" / "tracker"
 STAND_BLEND_S = 1.0
@@ -35,7 +36,7 @@ def load_motion(path) -> dict:
         raise MotionGenError(f"{path}: not a readable .npz ({exc})") from exc
     if "keypoints" not in z:
         raise MotionGenError(f"{path}: no 'keypoints' array (expected (T, 15, 3))")
-    kp = check_keypoints(z["keypoints"], f"{path.name} keypoints")
+    kp = check_plausible_keypoints(z["keypoints"], f"{path.name} keypoints")
     if len(kp) < 2:
         raise MotionGenError(f"{path}: needs at least 2 frames, got {len(kp)}")
     fps = float(z["fps"]) if "fps" in z else 20.0
@@ -104,6 +105,7 @@ def track_motion(motion: dict, policy_dir=None, replay: bool = False, from_stand
         env_cfg = policy.config["env"]
     result: dict = {"mode": "replay" if replay else "policy", "policy": None if replay else str(policy.path)}
     kp, fps = motion["keypoints"], motion["fps"]
+    check_plausible_keypoints(kp, "motion keypoints")  # a one-line error here, not a NoSolutionFound in the IK
     if "joint_pos" in motion:
         jp, rp, rq = motion["joint_pos"], motion["root_pos"], motion["root_quat"]
         result["retargeted"] = False
@@ -171,12 +173,11 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
                  captions: list[str] | None = None):
     """Simulated G1 (left) beside the reference stick figure (right); captions: one per reference frame (e.g.
     the command being executed)."""
+    # matplotlib, imageio and MuJoCo's GL only when a video is asked for (seconds of import, a GL context)
+    import imageio.v2 as iio
     import mujoco
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-
-    from motiongen.robot import load_g1_model
-    from motiongen.skeleton import KEYPOINT_NAMES, SKELETON_EDGES
 
     from motiongen.render import check_animation_path
 
@@ -199,6 +200,12 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
     ax = fig.add_subplot(projection="3d")
     lo, hi = kp.reshape(-1, 3).min(0), kp.reshape(-1, 3).max(0)
     c, r = (lo + hi) / 2, max((hi - lo).max() / 2, 0.9)
+    # The reference's artists are made once and only moved each frame: clearing and rebuilding the axes (what
+    # this did before) cost most of a frame and drew the same picture.
+    colors = {"left": "tab:blue", "right": "tab:red"}
+    bones = [ax.plot(*kp[0, [a, b]].T, color=colors.get(KEYPOINT_NAMES[b].split("_")[0], "0.3"), lw=2)[0]
+             for a, b in SKELETON_EDGES]
+    ax.set_xlim(c[0] - r, c[0] + r), ax.set_ylim(c[1] - r, c[1] + r), ax.set_zlim(0, 2 * r)
     frames = []
     it = times
     if progress:
@@ -211,11 +218,8 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
         renderer.update_scene(d, cam)
         sim_img = renderer.render()
         j = int(np.clip(round(t * motion["fps"]) - extras["lead_frames"], 0, len(kp) - 1))
-        ax.cla()
-        for a, b in SKELETON_EDGES:
-            side = KEYPOINT_NAMES[b].split("_")[0]
-            ax.plot(*kp[j, [a, b]].T, color={"left": "tab:blue", "right": "tab:red"}.get(side, "0.3"), lw=2)
-        ax.set_xlim(c[0] - r, c[0] + r), ax.set_ylim(c[1] - r, c[1] + r), ax.set_zlim(0, 2 * r)
+        for line, (a, b) in zip(bones, SKELETON_EDGES):
+            line.set_data_3d(*kp[j, [a, b]].T)
         cap = f"{captions[j]}\n" if captions else ""
         ax.set_title(f"{cap}reference  t={t:.1f}s", fontsize=8)
         canvas.draw()
@@ -223,13 +227,11 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
         h = min(ref_img.shape[0], sim_img.shape[0])
         frames.append(np.concatenate([sim_img[:h], ref_img[:h, :W]], axis=1))
     renderer.close()
-    import imageio.v2 as iio
-    tmp = path.with_name(".tmp_" + path.name)
-    if ext == ".gif":
-        iio.mimwrite(tmp, frames, format="GIF", duration=1000.0 / fps_out, loop=0)
-    else:
-        iio.mimwrite(tmp, frames, format="FFMPEG", fps=fps_out, codec="libx264", macro_block_size=1)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        if ext == ".gif":
+            iio.mimwrite(tmp, frames, format="GIF", duration=1000.0 / fps_out, loop=0)
+        else:
+            iio.mimwrite(tmp, frames, format="FFMPEG", fps=fps_out, codec="libx264", macro_block_size=1)
     return path
 
 
@@ -244,20 +246,25 @@ def add_arguments(p):
     p.add_argument("--threads", type=int, default=1, help="physics threads (default %(default)s)")
 
 
-def run(args) -> int:
-    import sys
-
-    import torch
-
-    from motiongen.io import check_output_path, write_atomic_file
+def check_video_output(path) -> Path:
+    """Everything a video at `path` needs, checked before any physics: a writable .gif/.mp4 path, an MP4 writer
+    for .mp4, and an offscreen GL context."""
     from motiongen.render import check_animation_path
+
+    path = check_animation_path(path)
+    check_offscreen_rendering()
+    return path
+
+
+def run(args) -> int:
+    import torch
 
     torch.set_num_threads(1)
     # Every output is checked before the simulation, so no run ends in an error after minutes of work.
     if args.json:
         check_output_path(args.json, (".json",), "result")
     if args.video:
-        check_animation_path(args.video)
+        check_video_output(args.video)
     motion = load_motion(args.motion)
     result, extras = track_motion(motion, policy_dir=args.policy, replay=args.replay, from_stand=args.from_stand,
                                   record=bool(args.video), threads=args.threads)
