@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from motiongen.generate import add_sampling_arguments, sampling_kwargs
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -102,10 +104,7 @@ def add_check_arguments(p) -> None:
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
     p.add_argument("--split", default="test")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--temperature", type=float, help="default: the checkpoint's (motiongen.json)")
-    p.add_argument("--top-k", type=int, help="default: the checkpoint's; 0 = none")
-    p.add_argument("--guidance", type=float, help="default: the checkpoint's; 1 = none")
-    p.add_argument("--guidance-start", type=int, help="motion steps before guidance starts (default: the checkpoint's)")
+    add_sampling_arguments(p)
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", help="also write the JSON here")
@@ -128,8 +127,6 @@ def main(argv=None):
     p.add_argument("--split-clips", type=int, default=0,
                    help="use only the first N clips of the split (0 = all; 640 = the test split before it grew)")
     p.add_argument("--compositions", type=int, default=150, help="composition texts to check (0 = none)")
-    p.add_argument("--plain", action="store_true", help="plain sampling: temperature 1, no top-k, no guidance")
-    p.add_argument("--greedy", action="store_true")
     args = parse_check_arguments(p, argv)
 
     import torch
@@ -159,12 +156,8 @@ def main(argv=None):
     ceiling = judge.predict(vq.decode_batch([test.tokens[i] for i in clips]))
     ceiling_acc = float(np.mean([a == test.categories[i] for a, i in zip(ceiling, clips)]))
 
-    if args.plain:
-        args.temperature, args.top_k, args.guidance = 1.0, 0, 1.0
-    kw = dict(temperature=args.temperature, top_k=args.top_k, greedy=args.greedy, guidance=args.guidance,
-              guidance_start=args.guidance_start)
-    used = gen.sampling_defaults()
-    used.update({k: v for k, v in kw.items() if v is not None and k != "greedy"})
+    kw = sampling_kwargs(args)
+    used = gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"})
     from rewards import skeleton_batch
 
     preds, lengths, skeletons = [], [], []
@@ -206,7 +199,7 @@ def main(argv=None):
         "mean_generated_frames": float(np.mean(lengths)),
         "skeleton": float(np.mean(skeletons)),  # rewards.skeleton, as Table 1's column, over the same motions
         "compositions": comp,
-        "sampling": {**used, "greedy": args.greedy, "seed": args.seed},
+        "sampling": {**used, "greedy": bool(args.greedy), "seed": args.seed},
         "judge": "1-NN over VQ-decoded single-category train motions (descriptor in eval/lm_category_check.py)",
         "generation_s": round(gen_s, 1), "total_s": round(time.time() - t0, 1),
     }

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from eval.lm_category_check import add_check_arguments, match_breakdown, parse_check_arguments
+from motiongen.generate import sampling_kwargs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -110,10 +111,8 @@ def main(argv=None):
     texts = paraphrase_texts(labels, args.seed)
     ceiling = judge.predict(gen.vq.decode_batch([split.tokens[i] for i in clips]))
     ceiling_acc = float(np.mean([a == b for a, b in zip(ceiling, labels)]))
-    kw = dict(temperature=args.temperature, top_k=args.top_k, guidance=args.guidance,
-              guidance_start=args.guidance_start)
-    used = gen.sampling_defaults()
-    used.update({k: v for k, v in kw.items() if v is not None})
+    kw = sampling_kwargs(args)
+    used = gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"})
 
     def run(batch_texts, desc):
         preds = []

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from motiongen.generate import add_sampling_arguments, sampling_kwargs
+
 ROOT = Path(__file__).resolve().parents[1]
 MID_MOTION_CATEGORIES = ("squat", "lunge", "bow", "reach_down", "reach_forward", "reach_up")
 
@@ -35,7 +37,7 @@ def main(argv=None) -> int:
     p.add_argument("--split-clips", type=int, default=0,
                    help="draw from the first N test clips only (0 = all; 640 = the test split before it grew)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--temperature", type=float, default=1.0)
+    add_sampling_arguments(p)
     p.add_argument("--batch-size", type=int, default=50)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", default=str(ROOT / "eval" / "results" / "r0_compare"))
@@ -76,10 +78,12 @@ def main(argv=None) -> int:
         f = int(rng.integers(int(0.3 * len(kp)), max(int(0.7 * len(kp)), int(0.3 * len(kp)) + 1)))
         mid_poses.append(canonicalize(kp, f)[0][f])
 
-    results = {}
+    results, temperatures = {}, []
     judge = None
+    kw = sampling_kwargs(args)
     for model in args.models:
         gen = MotionGenerator.from_pretrained(model)
+        temperatures.append(gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"})["temperature"])
         if judge is None:  # references decoded by the first model's VQ-VAE (all models share it)
             vq_dir = resolve_path(gen.meta["vqvae_dir"], model)
             data = encode_corpus(args.corpus, vq_dir, args.cache_dir, progress=False)
@@ -89,9 +93,9 @@ def main(argv=None) -> int:
         posed, stand, mid = [], [], []
         for s in range(0, len(texts), args.batch_size):
             sl = slice(s, s + args.batch_size)
-            posed += gen.generate_batch(texts[sl], start_poses=poses[sl], seed=args.seed + s, temperature=args.temperature)
-            mid += gen.generate_batch(texts[sl], start_poses=mid_poses[sl], seed=args.seed + s, temperature=args.temperature)
-            stand += gen.generate_batch(texts[sl], seed=args.seed + s, temperature=args.temperature)
+            posed += gen.generate_batch(texts[sl], start_poses=poses[sl], seed=args.seed + s, **kw)
+            mid += gen.generate_batch(texts[sl], start_poses=mid_poses[sl], seed=args.seed + s, **kw)
+            stand += gen.generate_batch(texts[sl], seed=args.seed + s, **kw)
         sm = [smoothness(m) for m in posed]
         sk = [skeleton(m) for m in posed]
         ce = [consistency_error_mm(m, pose) for m, pose in zip(posed, poses)]
@@ -105,7 +109,8 @@ def main(argv=None) -> int:
                           "consistency_error_mm_mid_motion": float(np.mean(ce_mid)),
                           "category_match_mid_motion_start": acc_mid,
                           "frames_mean": float(np.mean([len(m) for m in posed]))}
-    res = {"split": args.split, "clips": len(clips), "seed": args.seed, "temperature": args.temperature, "models": results,
+    temperature = temperatures[0] if len(set(temperatures)) == 1 else temperatures  # one per model if they differ
+    res = {"split": args.split, "clips": len(clips), "seed": args.seed, "temperature": temperature, "models": results,
            "wall_time_s": round(time.time() - t0, 1)}
     if len(args.models) >= 2:
         b, r = results[args.models[0]], results[args.models[-1]]

@@ -48,6 +48,7 @@ from eval.metrics import diversity, fid, matching_stats, mean_ci, multimodality
 from eval.tables import Column, bar_plot, print_written, write_table
 from motiongen.geometry import canonicalize
 from motiongen.errors import MotionGenError
+from motiongen.generate import SAMPLING_FLAGS, add_sampling_arguments, sampling_kwargs
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -393,15 +394,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mm-repeats", type=int, help="repetitions that include MultiModality (default: all)")
     p.add_argument("--max-clips", type=int, help="use only the first N test clips (smoke runs)")
     p.add_argument("--gen-batch-size", type=int, default=64, help="texts per generate_batch call")
-    p.add_argument("--temperature", type=float, default=1.0)
-    p.add_argument("--top-k", type=int, default=None)
-    p.add_argument("--top-p", type=float, default=None)
     p.add_argument("--with-start-pose", action="store_true",
                    help="condition on each clip's first frame and add the consistency error (mm) column")
     p.add_argument("--max-steps", type=int, default=None,
                    help="at most this many 4-frame steps per generated motion (default: the checkpoint's; smoke runs)")
     p.add_argument("--batch-size", type=int, default=32,
                    help="R-Precision / MMDist batch (default %(default)s, as the field; smaller only for smoke runs)")
+    add_sampling_arguments(p)
     g = p.add_argument_group("executed rows (the physical block)")
     g.add_argument("--executed", action="store_true",
                    help="add a '<model> (executed)' row per model: its generated motions retargeted (mink IK), "
@@ -420,11 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def gen_kwargs_from(args) -> dict:
-    kw = {"temperature": args.temperature}
-    if args.top_k is not None:
-        kw["top_k"] = args.top_k
-    if args.top_p is not None:
-        kw["top_p"] = args.top_p
+    """The sampling flags given (the rest stay each checkpoint's) and --max-steps."""
+    kw = sampling_kwargs(args)
     if getattr(args, "max_steps", None) is not None:
         kw["max_steps"] = args.max_steps
     return kw
@@ -505,7 +501,8 @@ def main(argv=None) -> int:
             kept = res.pop("motions", None)
             results[name] = res
             if hasattr(gen, "sampling_defaults"):  # what was actually used: the checkpoint's defaults + flags
-                sampling_used[name] = {**gen.sampling_defaults(), **gen_kwargs_from(args)}
+                sampling_used[name] = gen.resolve_sampling(**{k: v for k, v in gen_kwargs_from(args).items()
+                                                              if k in SAMPLING_FLAGS})
             rows.append({"name": name, "model": str(path), "mode": "kinematic", "metrics": res["metrics"],
                          "counts": res["counts"], "timing_s": res["timing_s"]})
             print(f"t2m_table: {name}: {_brief(res['metrics'])} ({res['timing_s']['total']:.0f}s)", file=sys.stderr)

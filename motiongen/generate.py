@@ -25,6 +25,8 @@ from motiongen.skeleton import FPS, check_keypoints, check_plausible_keypoints
 DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "lm-r0"  # Humanoid-R0: pose-aware + GRPO
 MAX_COMMAND_STEPS = 8
 MAX_COMMAND_CHARS = 1000
+# The sampling arguments of sample_codes / generate_batch / generate (and the flags of add_sampling_arguments).
+SAMPLING_FLAGS = ("temperature", "top_k", "top_p", "guidance", "guidance_start")
 
 
 @dataclass
@@ -179,13 +181,15 @@ class MotionGenerator:
         d.update({k: v for k, v in (self.meta.get("generation") or {}).items() if k in d})
         return d
 
-    def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
-                     top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
-                     guidance: float | None = None, guidance_start: int | None = None) -> list[np.ndarray]:
-        """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
-        guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
-        same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample."""
+    def resolve_sampling(self, **given) -> dict:
+        """The sampling a call with these arguments uses: each of SAMPLING_FLAGS left at None (or not given) takes
+        the checkpoint's value (`sampling_defaults`); top_k 0 and top_p 1 mean off (None). Checked: a bad value
+        is a MotionGenError."""
+        unknown = set(given) - set(SAMPLING_FLAGS)
+        if unknown:
+            raise MotionGenError(f"unknown sampling arguments {', '.join(sorted(unknown))}")
         dflt = self.sampling_defaults()
+        temperature, top_k, top_p, guidance, guidance_start = (given.get(k) for k in SAMPLING_FLAGS)
         temperature = dflt["temperature"] if temperature is None else temperature
         top_k = dflt["top_k"] if top_k is None else (None if int(top_k) == 0 else top_k)
         top_p = dflt["top_p"] if top_p is None else (None if float(top_p) == 1.0 else top_p)
@@ -196,6 +200,18 @@ class MotionGenerator:
         self._check_sampling(temperature, top_k, top_p)
         if not np.isfinite(guidance) or guidance < 0:
             raise MotionGenError(f"guidance must be >= 0, got {guidance}")
+        return {"temperature": temperature, "top_k": top_k, "top_p": top_p, "guidance": guidance,
+                "guidance_start": guidance_start}
+
+    def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
+                     top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
+                     guidance: float | None = None, guidance_start: int | None = None) -> list[np.ndarray]:
+        """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
+        guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
+        same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample."""
+        used = self.resolve_sampling(temperature=temperature, top_k=top_k, top_p=top_p, guidance=guidance,
+                                     guidance_start=guidance_start)
+        temperature, top_k, top_p, guidance, guidance_start = (used[k] for k in SAMPLING_FLAGS)
         max_steps, min_steps = self._limits(max_steps, min_steps)
         if isinstance(texts, str):
             texts = [texts]
@@ -271,6 +287,34 @@ class MotionGenerator:
 
 
 # ---------------------------------------------------------------------------------------------------- CLI
+def add_sampling_arguments(parser):
+    """The sampling flags of every command that generates (motiongen generate, eval.t2m_table, eval.r0_compare,
+    eval.lm_category_check, eval.paraphrase_check, ...), in one argument group. Each defaults to the checkpoint's
+    (motiongen.json "generation", `MotionGenerator.sampling_defaults`); read them with `sampling_kwargs(args)`."""
+    g = parser.add_argument_group("sampling (each flag defaults to the checkpoint's, motiongen.json \"generation\")")
+    g.add_argument("--temperature", type=float, help="sampling temperature (plain: 1)")
+    g.add_argument("--top-k", type=int, help="sample only among the k most likely tokens (0 = no limit)")
+    g.add_argument("--top-p", type=float, help="nucleus sampling: smallest token set with this probability (1 = off)")
+    g.add_argument("--guidance", type=float, help="contrast with a content-free prompt: logits_u + g (logits_c - "
+                   "logits_u); 1 = off")
+    g.add_argument("--guidance-start", type=int, help="motion steps sampled before guidance starts, so the start "
+                   "follows the given pose")
+    g.add_argument("--greedy", action="store_true", help="always take the most likely token")
+    g.add_argument("--plain", action="store_true", help="plain sampling instead of the checkpoint's: temperature 1, "
+                   "no top-k or top-p, no guidance (the flags above still apply)")
+    return g
+
+
+def sampling_kwargs(args) -> dict:
+    """The sampling arguments the flags of `add_sampling_arguments` ask for (only those given: the rest stay the
+    checkpoint's), for MotionGenerator.generate / generate_batch / sample_codes."""
+    kw = {"temperature": 1.0, "top_k": 0, "top_p": 1.0, "guidance": 1.0} if getattr(args, "plain", False) else {}
+    kw.update({k: getattr(args, k) for k in SAMPLING_FLAGS if getattr(args, k, None) is not None})
+    if getattr(args, "greedy", False):
+        kw["greedy"] = True
+    return kw
+
+
 def add_arguments(parser):
     parser.add_argument("text", help='the command, e.g. "wave then squat" (steps split at then / and then / after that / '
                         'finally / and / , / ; -- "raise your hand and wave" or "clap while walking" stay one step; '
@@ -283,19 +327,10 @@ def add_arguments(parser):
     parser.add_argument("--start-pose", metavar="NPZ", help="start from the last frame of this file's keypoints "
                         "(default: the G1 stand pose at the origin facing +x)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same motion); default 0")
-    parser.add_argument("--temperature", type=float, help="sampling temperature (default: the checkpoint's, 1.0)")
-    parser.add_argument("--top-k", type=int, help="sample only among the k most likely tokens (default: the "
-                        "checkpoint's; 0 = no limit)")
-    parser.add_argument("--top-p", type=float, help="nucleus sampling: smallest token set with this probability "
-                        "(default: the checkpoint's; 1 = off)")
-    parser.add_argument("--guidance", type=float, help="contrast with a content-free prompt: logits_u + g (logits_c"
-                        " - logits_u); 1 = off (default: the checkpoint's)")
-    parser.add_argument("--guidance-start", type=int, help="motion steps sampled before guidance starts, so the "
-                        "start follows the given pose (default: the checkpoint's)")
-    parser.add_argument("--greedy", action="store_true", help="always take the most likely token")
     parser.add_argument("--max-steps", type=int, help="at most this many 4-frame steps per command step")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch CPU threads (default 1: generation is a chain of tiny ops)")
+    add_sampling_arguments(parser)
     sim = parser.add_argument_group("closed loop (physics)")
     sim.add_argument("--simulate", action="store_true", help="execute the steps one after another in MuJoCo: each "
                      "step starts from the robot's simulated pose, and is tracked by the policy from that state")
@@ -327,9 +362,7 @@ def run(args):
     start = load_start_pose(args.start_pose) if args.start_pose else None
     if args.simulate:
         return _run_simulated(gen, args, start)
-    res = gen.generate(args.text, start_pose=start, seed=args.seed, temperature=args.temperature, top_k=args.top_k,
-                       top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps, guidance=args.guidance,
-                       guidance_start=args.guidance_start)
+    res = gen.generate(args.text, start_pose=start, seed=args.seed, max_steps=args.max_steps, **sampling_kwargs(args))
     res.save_npz(args.out)
     secs = len(res.keypoints) / FPS
     print(f"wrote {args.out}: {len(res.keypoints)} frames ({secs:.1f} s) in {len(res.texts)} step(s): "
@@ -381,9 +414,7 @@ def _run_simulated(gen, args, start) -> int:
     if start is not None:
         raise MotionGenError("--start-pose does not go with --simulate (the robot starts standing)")
     result, extras = simulate_command(gen, args.text, policy_dir=args.policy, replay=args.replay, seed=args.seed,
-                                      threads=args.threads, temperature=args.temperature, top_k=args.top_k,
-                                      top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps,
-                                      guidance=args.guidance, guidance_start=args.guidance_start)
+                                      threads=args.threads, max_steps=args.max_steps, **sampling_kwargs(args))
     segs, a = [], 0
     for st in result["steps"]:
         segs.append((a, a + st["frames"]))

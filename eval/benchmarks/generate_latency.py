@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from motiongen.generate import SAMPLING_FLAGS, add_sampling_arguments, sampling_kwargs
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -31,8 +33,7 @@ def main(argv=None):
     p.add_argument("--runs", type=int, default=20)
     p.add_argument("--steps", type=int, default=20, help="4-frame steps per motion (20 = 4 s at 20 fps)")
     p.add_argument("--batch", type=int, default=16)
-    p.add_argument("--plain", action="store_true", help="plain sampling (no top-k, no guidance) instead of the "
-                   "checkpoint's defaults")
+    add_sampling_arguments(p)
     args = p.parse_args(argv)
 
     import torch
@@ -42,11 +43,8 @@ def main(argv=None):
     torch.set_num_threads(args.threads)
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae, sampler_threads=args.sampler_threads)
     text = "wave your right hand"
-    kw = dict(min_steps=args.steps, max_steps=args.steps)  # a fixed length, so every run does the same work
-    if args.plain:
-        kw.update(temperature=1.0, top_k=0, guidance=1.0)
-    sampling = gen.sampling_defaults()
-    sampling.update({k: v for k, v in kw.items() if k in sampling})
+    kw = dict(min_steps=args.steps, max_steps=args.steps, **sampling_kwargs(args))  # a fixed length: same work
+    sampling = gen.resolve_sampling(**{k: v for k, v in kw.items() if k in SAMPLING_FLAGS})
 
     for s in range(3):
         gen.generate(text, seed=s, **kw)
