@@ -34,69 +34,30 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from eval.metrics import BOOTSTRAP_RESAMPLES, bootstrap_mean, wilson
+from eval.tables import Column, bar_plot, write_table
 from motiongen.errors import MotionGenError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MODELS = {"base": "checkpoints/lm-base", "pose-sft": "checkpoints/lm-pose-sft", "r0": "checkpoints/lm-r0"}
 SEQUENCE_LENGTH = 7
-Z95 = 1.959963984540054
-BOOTSTRAP_RESAMPLES = 2000
 REPLAY_ROW = "replay"
 
-# key, header, unit digits, whether the value is a rate (printed in %)
+# The table's columns: rates with Wilson intervals (in %, with k/n), means with bootstrap intervals; all lower is
+# better, none marked best (the rows are a comparison, not a leaderboard).
 MEASURES = [
-    ("fall_pairs", "fall rate, pairs", 1, True),
-    ("fall_sequences", f"fall rate, {SEQUENCE_LENGTH}-command sequences", 1, True),
-    ("fall_transitions", "fall rate at transitions (≤ 1 s)", 1, True),
-    ("transition_error_mm", "transition error (mm)", 1, False),
-    ("tracking_error_m", "tracking error (m)", 3, False),
+    Column("fall_pairs", "fall rate, pairs", None, 1, "bounds", percent=True),
+    Column("fall_sequences", f"fall rate, {SEQUENCE_LENGTH}-command sequences", None, 1, "bounds", percent=True),
+    Column("fall_transitions", "fall rate at transitions (≤ 1 s)", None, 1, "bounds", percent=True),
+    Column("transition_error_mm", "transition error (mm)", None, 1, "bounds"),
+    Column("tracking_error_m", "tracking error (m)", None, 3, "bounds"),
 ]
-
-
-# --------------------------------------------------------------------------------------------------
-# Intervals
-
-
-def wilson(k: int, n: int, z: float = Z95) -> dict | None:
-    """Rate k/n with its Wilson score interval: {"mean", "lo", "hi", "k", "n"}; None for n = 0."""
-    k, n = int(k), int(n)
-    if n < 0 or k < 0 or k > n:
-        raise MotionGenError(f"wilson: need 0 <= k <= n, got k={k}, n={n}")
-    if n == 0:
-        return None
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    lo = 0.0 if k == 0 else max(0.0, centre - half)  # exact at the ends (no 0.9999999999999999)
-    hi = 1.0 if k == n else min(1.0, centre + half)
-    return {"mean": p, "lo": lo, "hi": hi, "k": k, "n": n}
-
-
-def bootstrap_mean(groups: list[list[float]], resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> dict | None:
-    """Mean of all values pooled over `groups` (one group per sequence), with a percentile-bootstrap 95% interval
-    that resamples whole groups. {"mean", "lo", "hi", "n" (values), "groups"}; lo/hi None when fewer than two
-    groups hold values (a figure computed once has no interval); None when there is no value at all."""
-    groups = [[float(v) for v in g] for g in groups if len(g)]
-    n = sum(len(g) for g in groups)
-    if n == 0:
-        return None
-    sums = np.array([sum(g) for g in groups])
-    counts = np.array([len(g) for g in groups], dtype=np.float64)
-    out = {"mean": float(sums.sum() / counts.sum()), "lo": None, "hi": None, "n": n, "groups": len(groups)}
-    if len(groups) >= 2:
-        idx = np.random.default_rng(seed).integers(len(groups), size=(resamples, len(groups)))
-        means = sums[idx].sum(1) / counts[idx].sum(1)
-        lo, hi = np.percentile(means, [2.5, 97.5])
-        out.update(lo=float(lo), hi=float(hi))
-    return out
 
 
 # --------------------------------------------------------------------------------------------------
@@ -272,31 +233,6 @@ def run_rows(rows: list[dict], seqs: list[dict], policy: str, threads: int, work
 # Outputs
 
 
-def _fmt(m: dict | None, digits: int, rate: bool) -> str:
-    if m is None:
-        return "-"
-    s = 100.0 if rate else 1.0
-    d = digits
-    txt = f"{m['mean'] * s:.{d}f}" + ("%" if rate else "")
-    # A figure computed once has no interval: "–" rather than an interval of zero width.
-    txt += f" [{m['lo'] * s:.{d}f}, {m['hi'] * s:.{d}f}]" if m.get("lo") is not None else " [–]"
-    if rate:
-        txt += f" ({m['k']}/{m['n']})"
-    return txt
-
-
-def markdown(rows: list[dict], notes: list[str]) -> str:
-    head = ["model", "checkpoint", "tracked by"] + [h for _, h, _, _ in MEASURES]
-    lines = ["# Deploy table: commands executed one after another in physics", "",
-             "| " + " | ".join(head) + " |", "|" + "|".join([":---"] * 3 + [":---:"] * len(MEASURES)) + "|"]
-    for r in rows:
-        cells = [r["name"], f"`{_shown(r['model'])}`", "PD replay" if r["replay"] else "policy"]
-        cells += [_fmt(r["metrics"][k], d, rate) for k, _, d, rate in MEASURES]
-        lines.append("| " + " | ".join(cells) + " |")
-    text = "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
-    return text + falls_markdown(rows)
-
-
 def falls_markdown(rows: list[dict]) -> str:
     """The "where the falls happen" table: falls / executions per command category and row (at transitions in
     parentheses), categories by the policy rows' total falls."""
@@ -320,53 +256,6 @@ def falls_markdown(rows: list[dict]) -> str:
             cells.append("-" if v is None else f"{v['falls']}/{v['executed']} ({v['at_transition']})")
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
-
-def csv_text(rows: list[dict]) -> str:
-    import csv
-    import io
-
-    buf = io.StringIO()
-    w = csv.writer(buf)
-    cols = []
-    for k, _, _, rate in MEASURES:
-        cols += [f"{k}_mean", f"{k}_lo", f"{k}_hi", f"{k}_n"] + ([f"{k}_k"] if rate else [])
-    w.writerow(["name", "model", "mode"] + cols)
-    for r in rows:
-        vals = []
-        for k, _, _, rate in MEASURES:
-            m = r["metrics"][k] or {}
-            vals += [m.get("mean"), m.get("lo"), m.get("hi"), m.get("n")] + ([m.get("k")] if rate else [])
-        mode = "replay" if r["replay"] else "policy"
-        w.writerow([r["name"], _shown(r["model"]), mode] + ["" if v is None else v for v in vals])
-    return buf.getvalue()
-
-
-def bar_chart(path, rows: list[dict], title: str) -> Path:
-    from eval.tables import _figure, _save_png
-
-    fig = _figure(3.0 * len(MEASURES), 3.0)
-    names = [r["name"] for r in rows]
-    for j, (k, header, _, rate) in enumerate(MEASURES):
-        ax = fig.add_subplot(1, len(MEASURES), j + 1)
-        s = 100.0 if rate else 1.0
-        means, err = [], [[], []]
-        for r in rows:
-            m = r["metrics"][k]
-            mean = 0.0 if m is None else m["mean"] * s
-            means.append(mean)
-            has = m is not None and m.get("lo") is not None
-            err[0].append(mean - m["lo"] * s if has else 0.0)
-            err[1].append(m["hi"] * s - mean if has else 0.0)
-        ax.bar(range(len(rows)), means, yerr=err, capsize=3,
-               color=["0.6" if r["replay"] else f"C{i % 10}" for i, r in enumerate(rows)])
-        ax.set_xticks(range(len(rows)))
-        ax.set_xticklabels(names, rotation=30, ha="right", fontsize=7)
-        ax.set_title(header + (" (%)" if rate else "") + " ↓", fontsize=8)
-        ax.tick_params(axis="y", labelsize=7)
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    return _save_png(fig, path)
 
 
 def _example_pair(records: dict[str, list[dict]], base: str = "base", r0: str = "r0") -> int | None:
@@ -471,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from motiongen.io import check_output_path, git_commit, write_atomic_file
+    from motiongen.io import check_output_path, git_commit
 
     if args.pairs < 1:
         raise MotionGenError(f"--pairs must be >= 1, got {args.pairs}")
@@ -557,15 +446,16 @@ def main(argv=None) -> int:
         meta["example"] = None if example is None else {"pair": example["index"], "command": example["command"],
                                                         "seed": example["seed"]}
     title = "Deploy table: commands executed one after another in physics"
-    md = markdown(rows, notes)
-    payload = {"title": title, "measures": [{"key": k, "header": h, "rate": rate} for k, h, _, rate in MEASURES],
-               "rows": rows, "notes": notes, "meta": meta, "records": records}
-    paths = {"md": out / "deploy.md", "csv": out / "deploy.csv", "json": out / "deploy.json", "png": out / "deploy.png"}
-    write_atomic_file(paths["md"], md)
-    write_atomic_file(paths["csv"], csv_text(rows))
-    write_atomic_file(paths["json"], json.dumps(payload, indent=1) + "\n")
-    bar_chart(paths["png"], rows, f"{title} (95% intervals)")
-    print(md)
+    for r in rows:  # the text columns and the CSV's
+        r.update(checkpoint=_shown(r["model"]), checkpoint_md=f"`{_shown(r['model'])}`", mode="replay" if r["replay"] else "policy",
+                 tracked_by="PD replay" if r["replay"] else "policy")
+    paths = write_table(out / "deploy", rows, MEASURES, title, notes, meta, reference=REPLAY_ROW,
+                        extra_keys=("checkpoint", "mode"), name_header="model",
+                        text_columns=(("checkpoint", "checkpoint_md"), ("tracked by", "tracked_by")),
+                        markdown_after=falls_markdown(rows), json_extra={"records": records})
+    paths["png"] = bar_plot(out / "deploy.png", rows, MEASURES, f"{title} (95% intervals)", reference=REPLAY_ROW,
+                            max_cols=len(MEASURES))
+    print(paths["md"].read_text())
     print(json.dumps({k: str(v) for k, v in paths.items()}))
     rc = 0
     if args.example_video:

@@ -16,8 +16,13 @@ Protocol details kept from the reference code (write them down next to any repor
   texts, using min(times, K - 1) pairs.
 - The reference uses the global numpy RNG; here each call takes a `seed` (np.random.default_rng).
 - `mean_ci` uses std with ddof=0 (np.std's default, as the reference's get_metric_statistics).
+
+Also the intervals of the deploy table: `wilson` (a rate k/n) and `bootstrap_mean` (a mean over groups of values,
+resampling whole groups).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy import linalg
@@ -200,3 +205,46 @@ def mean_ci(values):
     if arr.ndim == 1:
         return float(mean), float(ci)
     return mean, ci
+
+
+# --------------------------------------------------------------------------------------------------
+# Intervals of rates and of means over groups (the deploy table's)
+
+
+Z95 = 1.959963984540054  # the two-sided 95% normal quantile
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def wilson(k: int, n: int, z: float = Z95) -> dict | None:
+    """Rate k/n with its Wilson score interval: {"mean", "lo", "hi", "k", "n"}; None for n = 0."""
+    k, n = int(k), int(n)
+    if n < 0 or k < 0 or k > n:
+        raise MotionGenError(f"wilson: need 0 <= k <= n, got k={k}, n={n}")
+    if n == 0:
+        return None
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    lo = 0.0 if k == 0 else max(0.0, centre - half)  # exact at the ends (no 0.9999999999999999)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return {"mean": p, "lo": lo, "hi": hi, "k": k, "n": n}
+
+
+def bootstrap_mean(groups: list[list[float]], resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0) -> dict | None:
+    """Mean of all values pooled over `groups` (one group per sequence), with a percentile-bootstrap 95% interval
+    that resamples whole groups. {"mean", "lo", "hi", "n" (values), "groups"}; lo/hi None when fewer than two
+    groups hold values (a figure computed once has no interval); None when there is no value at all."""
+    groups = [[float(v) for v in g] for g in groups if len(g)]
+    n = sum(len(g) for g in groups)
+    if n == 0:
+        return None
+    sums = np.array([sum(g) for g in groups])
+    counts = np.array([len(g) for g in groups], dtype=np.float64)
+    out = {"mean": float(sums.sum() / counts.sum()), "lo": None, "hi": None, "n": n, "groups": len(groups)}
+    if len(groups) >= 2:
+        idx = np.random.default_rng(seed).integers(len(groups), size=(resamples, len(groups)))
+        means = sums[idx].sum(1) / counts[idx].sum(1)
+        lo, hi = np.percentile(means, [2.5, 97.5])
+        out.update(lo=float(lo), hi=float(hi))
+    return out

@@ -7,46 +7,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from eval import deploy_table as dt
+from eval.metrics import bootstrap_mean
+from eval.tables import cell
 from motiongen.errors import MotionGenError, run_script
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def test_wilson_interval_known_values():
-    m = dt.wilson(0, 10)
-    assert (m["mean"], m["lo"], m["k"], m["n"]) == (0.0, 0.0, 0, 10)
-    assert m["hi"] == pytest.approx(0.2775, abs=1e-4)
-    m = dt.wilson(5, 10)
-    assert m["mean"] == 0.5 and m["lo"] == pytest.approx(0.2366, abs=1e-4) and m["hi"] == pytest.approx(0.7634, abs=1e-4)
-    m = dt.wilson(10, 10)  # mirror image of 0/10
-    assert m["hi"] == 1.0 and m["lo"] == pytest.approx(1 - 0.2775, abs=1e-4)
-    m = dt.wilson(1, 1)
-    assert m["lo"] == pytest.approx(0.2065, abs=1e-4)
-    assert dt.wilson(0, 0) is None
-    with pytest.raises(MotionGenError):
-        dt.wilson(3, 2)
-
-
-def test_bootstrap_mean_over_sequences():
-    # pooled over the values (not a mean of per-sequence means), the interval from resampling whole sequences
-    m = dt.bootstrap_mean([[1.0, 3.0], [5.0], []])
-    assert m["mean"] == pytest.approx(3.0) and m["n"] == 3 and m["groups"] == 2
-    assert 1.0 <= m["lo"] <= m["mean"] <= m["hi"] <= 5.0
-    c = dt.bootstrap_mean([[2.0], [2.0, 2.0], [2.0]])
-    assert c["lo"] == c["hi"] == c["mean"] == 2.0
-    one = dt.bootstrap_mean([[4.0, 6.0]])  # computed once: no interval
-    assert one["mean"] == 5.0 and one["lo"] is None and one["hi"] is None
-    assert dt.bootstrap_mean([[], []]) is None
-    # many independent single values: about the normal interval mean ± 1.96 sd / sqrt(n)
-    x = np.random.default_rng(1).normal(size=400)
-    b = dt.bootstrap_mean([[v] for v in x])
-    half = 1.96 * x.std() / np.sqrt(len(x))
-    assert (b["hi"] - b["lo"]) / 2 == pytest.approx(half, rel=0.15)
-    assert dt.bootstrap_mean([[v] for v in x]) == b  # seeded
 
 
 def _step(k, fell=False, t=None, trans=None, track=0.05):
@@ -84,8 +52,8 @@ def test_transition_falls_are_counted_on_hand_made_records():
     assert m["transition_error_mm"]["n"] == 6 and m["transition_error_mm"]["groups"] == 4
     assert m["tracking_error_m"]["mean"] == pytest.approx((9 * 0.05 + 0.2 + 0.3) / 11)
     assert dt.row_metrics(recs[:4])["fall_sequences"] is None  # no sequences: no figure, printed "-"
-    assert dt._fmt(dt.row_metrics(recs)["fall_sequences"], 1, True) == "100.0% [20.7, 100.0] (1/1)"
-    assert dt._fmt(dt.bootstrap_mean([[4.0]]), 1, False) == "4.0 [–]"
+    assert cell(dt.row_metrics(recs)["fall_sequences"], 1, dt.MEASURES[1]) == "100.0% [20.7, 100.0] (1/1)"
+    assert cell(bootstrap_mean([[4.0]]), 1, dt.MEASURES[3]) == "4.0 [–]"
     # the example pair: base falls, r0 does not
     ok = {"kind": "pair", "fell": False, "steps": []}
     assert dt._example_pair({"base": recs[:4], "r0": [recs[0], ok, ok, ok]}) == 1
@@ -180,7 +148,7 @@ def test_tiny_run_writes_md_csv_json_png(tiny_corpus, tiny_lm, tmp_path, capsys)
     table = [ln for ln in main_md.splitlines() if ln.startswith("| ")]
     assert len(table) == 1 + len(names)
     header = [c.strip() for c in table[0].strip("|").split("|")]
-    assert header == ["model", "checkpoint", "tracked by"] + [h for _, h, _, _ in dt.MEASURES]
+    assert header == ["model", "checkpoint", "tracked by"] + [c.header for c in dt.MEASURES]
     assert [ln.split("|")[1].strip() for ln in table[1:]] == names
     assert all(len(ln.strip("|").split("|")) == len(header) for ln in table)
     assert "Wilson" in md and "bootstrap" in md

@@ -140,3 +140,36 @@ def test_bad_inputs_rejected():
     for fn, msg in cases:
         with pytest.raises(MotionGenError, match=msg):
             fn()
+
+
+def test_wilson_interval_known_values():
+    m = metrics.wilson(0, 10)
+    assert (m["mean"], m["lo"], m["k"], m["n"]) == (0.0, 0.0, 0, 10)
+    assert m["hi"] == pytest.approx(0.2775, abs=1e-4)
+    m = metrics.wilson(5, 10)
+    assert m["mean"] == 0.5 and m["lo"] == pytest.approx(0.2366, abs=1e-4) and m["hi"] == pytest.approx(0.7634, abs=1e-4)
+    m = metrics.wilson(10, 10)  # mirror image of 0/10
+    assert m["hi"] == 1.0 and m["lo"] == pytest.approx(1 - 0.2775, abs=1e-4)
+    m = metrics.wilson(1, 1)
+    assert m["lo"] == pytest.approx(0.2065, abs=1e-4)
+    assert metrics.wilson(0, 0) is None
+    with pytest.raises(MotionGenError):
+        metrics.wilson(3, 2)
+
+
+def test_bootstrap_mean_over_sequences():
+    # pooled over the values (not a mean of per-sequence means), the interval from resampling whole sequences
+    m = metrics.bootstrap_mean([[1.0, 3.0], [5.0], []])
+    assert m["mean"] == pytest.approx(3.0) and m["n"] == 3 and m["groups"] == 2
+    assert 1.0 <= m["lo"] <= m["mean"] <= m["hi"] <= 5.0
+    c = metrics.bootstrap_mean([[2.0], [2.0, 2.0], [2.0]])
+    assert c["lo"] == c["hi"] == c["mean"] == 2.0
+    one = metrics.bootstrap_mean([[4.0, 6.0]])  # computed once: no interval
+    assert one["mean"] == 5.0 and one["lo"] is None and one["hi"] is None
+    assert metrics.bootstrap_mean([[], []]) is None
+    # many independent single values: about the normal interval mean ± 1.96 sd / sqrt(n)
+    x = np.random.default_rng(1).normal(size=400)
+    b = metrics.bootstrap_mean([[v] for v in x])
+    half = 1.96 * x.std() / np.sqrt(len(x))
+    assert (b["hi"] - b["lo"]) / 2 == pytest.approx(half, rel=0.15)
+    assert metrics.bootstrap_mean([[v] for v in x]) == b  # seeded
