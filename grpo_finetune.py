@@ -8,7 +8,7 @@
 
 Config: one YAML (plus key=value overrides, YAML values) holding TRL's own `GRPOConfig` fields (learning_rate,
 num_generations, beta, loss_type, ...; TRL's defaults apply to those left out) and our keys (`MotionArgs` below:
-model, corpus, vqvae, prompts, LoRA; `rewards.config.RewardConfig`: reward weights and settings), parsed with
+model, corpus, vqvae, prompts, LoRA; `rewards.config.GRPORewardConfig`: reward weights and settings), parsed with
 transformers' HfArgumentParser; an unknown key is an error. `--help` lists our keys.
 
 Rewards (paper eq. 10): R = R_smooth (or R+) + R_skeleton + R_cons + w_SFT * R_SFT, one TRL reward function per
@@ -23,7 +23,7 @@ folder; checkpoints every `save_steps`; re-running the same command resumes from
 Kill-safe: a run killed at any moment (SIGKILL, OOM) and re-run with the same command ends with the same weights
 as an uninterrupted one (bitwise on CPU). Each `checkpoint-N` is written into `.checkpoint-N.partial/` and renamed
 into place when whole, so a checkpoint folder is either complete or absent; resume takes the last complete one
-(`rewards.training_logs.last_complete_checkpoint`). Optimizer, LR-scheduler and RNG states are stored as
+(`motiongen.grpo.training_logs.last_complete_checkpoint`). Optimizer, LR-scheduler and RNG states are stored as
 safetensors / JSON (not pickles; legacy `.pt`/`.pth` checkpoints still resume through transformers' loader with
 `weights_only=True`), together with our own counters (`motiongen_state.json`) and, for a checkpoint inside a
 generation block (num_iterations > 1), TRL's buffered completions (`generation_buffer.safetensors`). `log.jsonl`
@@ -55,7 +55,7 @@ import yaml  # noqa: E402
 from motiongen.errors import MotionGenError  # noqa: E402
 from motiongen.io import git_commit, write_atomic_dir, write_atomic_file  # noqa: E402
 
-# ---- config: one YAML for our keys (MotionArgs), the reward settings (RewardConfig) and TRL's GRPOConfig -------
+# ---- config: one YAML for our keys (MotionArgs), the reward settings (GRPORewardConfig) and TRL's GRPOConfig -------
 def _pose_sources() -> dict:
     return {"first_frame": 0.4, "other_last_frame": 0.4, "stand": 0.2}
 
@@ -66,7 +66,7 @@ ANY_FRAME_STREAM = 2029  # GRPO's own random stream for `motiongen.lm.start_pose
 
 @dataclass
 class MotionArgs:
-    """grpo_finetune.py's own config keys (the reward keys are `rewards.config.RewardConfig`'s, every other key
+    """grpo_finetune.py's own config keys (the reward keys are `rewards.config.GRPORewardConfig`'s, every other key
     is a field of TRL's `GRPOConfig`)."""
 
     model: str = field(metadata={"help": "the SFT LM folder GRPO starts from (`motiongen train-lm`)"})
@@ -114,9 +114,9 @@ class MotionArgs:
 def _config_types():
     from trl import GRPOConfig
 
-    from rewards.config import RewardConfig
+    from rewards.config import GRPORewardConfig
 
-    return MotionArgs, RewardConfig, GRPOConfig
+    return MotionArgs, GRPORewardConfig, GRPOConfig
 
 
 def _keys(dc) -> set[str]:
@@ -183,14 +183,14 @@ def _pick(cfg: dict, dc) -> dict:
 
 
 def _config_help() -> str:
-    from rewards.config import RewardConfig
+    from rewards.config import GRPORewardConfig
 
-    keys = [f"  {f.name}: {f.metadata['help']}" for t in (MotionArgs, RewardConfig) for f in fields(t)]
+    keys = [f"  {f.name}: {f.metadata['help']}" for t in (MotionArgs, GRPORewardConfig) for f in fields(t)]
     return "config keys besides the fields of TRL's GRPOConfig (YAML, or key=value overrides):\n" + "\n".join(keys)
 
 
 def parse_config(cfg: dict):
-    """(MotionArgs, RewardConfig, GRPOConfig) from a `load_config` dict; a value TRL refuses is a MotionGenError."""
+    """(MotionArgs, GRPORewardConfig, GRPOConfig) from a `load_config` dict; a value TRL refuses is a MotionGenError."""
     from rewards.functions import AGGREGATIONS
     from rewards.trl_adapters import reward_weights
 
@@ -763,7 +763,7 @@ def _close_process_group():
 
 
 def _run(cfg: dict, out: Path, args) -> int:
-    from rewards.training_logs import checkpoint_before, detect_surge, last_complete_checkpoint, plot_curves, read_jsonl
+    from motiongen.grpo.training_logs import checkpoint_before, detect_surge, last_complete_checkpoint, plot_curves, read_jsonl
 
     model_dir = Path(cfg["model"])
     # `accelerate launch` sets ACCELERATE_* variables (and WORLD_SIZE) for its workers

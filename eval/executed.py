@@ -1,5 +1,5 @@
 """Generated keypoint motions executed in physics, batched: mink IK (tracker.retarget) in worker processes, then one
-MotionLibrary of all the motions tracked by the policy in one tracker.evaluate.run_clips call (record=True), and the
+MotionLibrary of all the motions tracked by the policy in one tracker.rollouts.run_clips call (record=True), and the
 robot's simulated keypoints read back at the source frame times. Used by `python -m eval.t2m_table --executed`.
 
 What counts as executed (`executed_keypoints`): the simulated keypoint sites, linearly interpolated from the control
@@ -98,7 +98,7 @@ def execute_motions(motions: list[np.ndarray], policy, fps: float = FPS, categor
     retarget_error_m."""
     from motiongen.robot import G1Kinematics
     from tracker.env import build_sim_spec
-    from tracker.evaluate import run_clips
+    from tracker.rollouts import run_clips
     from tracker.motion_lib import Clip, MotionLibrary
 
     if not motions:

@@ -22,7 +22,7 @@ Protocol (Guo et al. 2022 / T2M-GPT, on this corpus's test split; every number i
 Physical block (--executed, issue 15): each model also gets a "<name> (executed)" row. The motions its kinematic
 row generated in the first --executed-repeats repetitions, for --executed-max-clips test clips (a seeded choice, the
 same for every model; default all), are retargeted by mink IK (--workers processes), tracked from their first frame
-by the policy --policy in MuJoCo (one batched tracker.evaluate.run_clips per repetition) and the robot's simulated
+by the policy --policy in MuJoCo (one batched tracker.rollouts.run_clips per repetition) and the robot's simulated
 keypoints at the 20 fps frame times are scored by the same functions (eval/executed.py says what counts as
 executed). After a fall only the frames before it are scored (nothing is filled in) and the fall rate stands beside
 the scores; the rows add "Fall rate" and "Track. err (m)" (mean keypoint distance executed vs generated) columns.
@@ -352,7 +352,7 @@ def _executed_notes(executed: dict, args, n_test: int, n_exec: int) -> list[str]
         f"Executed rows (physical block): the generated motions of {subset} test clips (the same clips for every "
         f"model) in the first {first['repeats']} repetition(s) -- the very motions the kinematic row scored -- "
         f"retargeted to G1 joints by mink IK (tracker.retarget) and tracked from their first frame by the policy "
-        f"{args.policy} in MuJoCo (tracker.evaluate.run_clips, all motions of a repetition in one batch); the robot's "
+        f"{args.policy} in MuJoCo (tracker.rollouts.run_clips, all motions of a repetition in one batch); the robot's "
         "simulated keypoints, interpolated to the 20 fps frame times, are scored with the same evaluator, FID "
         "reference and functions as the kinematic rows." + (" A single repetition: no interval ('–')."
                                                             if first["repeats"] == 1 else ""),

@@ -74,7 +74,7 @@ def main(argv=None) -> int:
     from motiongen.data.schema import load_corpus
     from motiongen.robot import G1Kinematics
     from tracker.env import build_sim_spec, merge_config
-    from tracker.evaluate import category_table, run_clips
+    from tracker.rollouts import category_table, run_clips
     from tracker.motion_lib import MotionLibrary, clips_from_split
     from tracker.policy import TrackerPolicy
     from tracker.train import load_config

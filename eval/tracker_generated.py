@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     from motiongen.skeleton import FPS
     from motiongen.robot import G1Kinematics
     from tracker.env import build_sim_spec
-    from tracker.evaluate import category_table, run_clips
+    from tracker.rollouts import category_table, run_clips
     from tracker.motion_lib import Clip, MotionLibrary
     from tracker.policy import TrackerPolicy
     from eval.executed import retarget_motions, retarget_pool

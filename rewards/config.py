@@ -1,12 +1,14 @@
-"""Weights and hyperparameters of the reward terms (paper eq. 10), as one small dataclass.
+"""Weights and hyperparameters of GRPO's motion reward terms (paper eq. 10), as one small dataclass
+(`GRPORewardConfig`; the tracker's PPO reward is tracker.env.TrackingRewardConfig).
 
 Its fields are config keys of grpo_finetune.py (parsed with TRL's GRPOConfig from the same YAML), so the help
 texts below are what `python grpo_finetune.py --help` prints for them."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from motiongen.errors import MotionGenError
+from motiongen.training import option
 
 SMOOTH_VARIANTS = ("plain", "normalized")
 
@@ -18,12 +20,8 @@ DEFAULT_SIGMA = 0.104177
 DEFAULT_SKELETON_K = 100.0
 
 
-def _help(text: str, default):
-    return field(default=default, metadata={"help": text})
-
-
 @dataclass
-class RewardConfig:
+class GRPORewardConfig:
     """R = w_smooth * (R_smooth or R+_smooth) + w_skeleton * R_skeleton + w_consistency * R_cons
     + w_sft * R_SFT; GRPO gets the weights as TRL's `reward_weights` (`rewards.functions.advantages` is how it
     combines the terms).
@@ -32,16 +30,16 @@ class RewardConfig:
     (Table 2), hence the defaults.
     """
 
-    smooth_variant: str = _help("plain: R_smooth = -s (eq. 5); normalized: R+ = exp(-|s - mu| / sigma) (eq. 6)",
-                                "plain")
-    mu: float = _help("target smoothness s of R+ (normalized variant), metres per frame", DEFAULT_MU)
-    sigma: float = _help("width of R+ (normalized variant), > 0", DEFAULT_SIGMA)
-    skeleton_profile: str = _help("bone-length band of R_skeleton: g1 or humanml3d", "g1")
-    k: float = _help("decay of R_skeleton outside the band, per metre (>= 0)", DEFAULT_SKELETON_K)
-    w_smooth: float = _help("weight of the smoothness reward", 1.0)
-    w_skeleton: float = _help("weight of the skeleton reward", 1.0)
-    w_consistency: float = _help("weight of the keyframe-consistency reward (eq. 8)", 1.0)
-    w_sft: float = _help("weight of the SFT reward (eq. 9), the paper's ablated w_SFT", 0.8)
+    smooth_variant: str = option("plain", "plain: R_smooth = -s (eq. 5); normalized: R+ = exp(-|s - mu| / sigma) "
+                                          "(eq. 6)")
+    mu: float = option(DEFAULT_MU, "target smoothness s of R+ (normalized variant), metres per frame")
+    sigma: float = option(DEFAULT_SIGMA, "width of R+ (normalized variant), > 0")
+    skeleton_profile: str = option("g1", "bone-length band of R_skeleton: g1 or humanml3d")
+    k: float = option(DEFAULT_SKELETON_K, "decay of R_skeleton outside the band, per metre (>= 0)")
+    w_smooth: float = option(1.0, "weight of the smoothness reward")
+    w_skeleton: float = option(1.0, "weight of the skeleton reward")
+    w_consistency: float = option(1.0, "weight of the keyframe-consistency reward (eq. 8)")
+    w_sft: float = option(0.8, "weight of the SFT reward (eq. 9), the paper's ablated w_SFT")
 
     def __post_init__(self):
         if self.smooth_variant not in SMOOTH_VARIANTS:

@@ -175,7 +175,7 @@ def advantages(rewards, weights, group_size: int, aggregation: str = "normalize_
 
     `rewards`: (N, K) terms of N completions (K = 4: smooth, skeleton, consistency, sft), in consecutive groups
     of `group_size` completions of one prompt, N covering every process's completions of one generation step;
-    `weights`: the K weights (TRL's `reward_weights`, `RewardConfig`'s w_*). Standard deviations are sample ones
+    `weights`: the K weights (TRL's `reward_weights`, `GRPORewardConfig`'s w_*). Standard deviations are sample ones
     (Bessel's correction), each plus 1e-4.
     - "normalize_then_sum" (configs/grpo.yaml): each term standardised within its group, so no term wins the
       ranking by its spread alone, weighted and summed; the sums are then standardised over the batch

@@ -20,7 +20,7 @@ import numpy as np
 
 from motiongen.errors import MotionGenError
 from rewards import functions as F
-from rewards.config import RewardConfig
+from rewards.config import GRPORewardConfig
 
 # Per-component reward given to a completion that cannot be parsed into motion.
 INVALID_PENALTY = {
@@ -34,7 +34,7 @@ MIN_FRAMES_FOR_REWARD = 4  # consistency needs 4 frames (one VQ step)
 REWARD_NAMES = ("smooth", "skeleton", "consistency", "sft")  # eq. 10's order: TRL's reward_funcs and reward_weights
 
 
-def reward_weights(config: RewardConfig) -> list[float]:
+def reward_weights(config: GRPORewardConfig) -> list[float]:
     """TRL's `reward_weights`: the config's w_* in REWARD_NAMES order."""
     return [float(getattr(config, f"w_{name}")) for name in REWARD_NAMES]
 
@@ -42,12 +42,12 @@ def reward_weights(config: RewardConfig) -> list[float]:
 class MotionRewardSuite:
     """Holds the decoder, the ground-truth motions and the reward settings; exposes TRL reward callables."""
 
-    def __init__(self, vqvae, vocab, gt_motions: list[np.ndarray], config: RewardConfig | None = None,
+    def __init__(self, vqvae, vocab, gt_motions: list[np.ndarray], config: GRPORewardConfig | None = None,
                  max_steps: int | None = None):
         self.vq = vqvae
         self.vocab = vocab
         self.gt = gt_motions
-        self.config = config or RewardConfig()
+        self.config = config or GRPORewardConfig()
         self.max_steps = max_steps
         self._cache_key = None
         self._cache: list[np.ndarray | None] = []

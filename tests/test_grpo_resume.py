@@ -107,7 +107,7 @@ def test_kill_right_after_a_checkpoint_then_resume_is_bitwise(grpo_args, baselin
 
 
 def test_kill_in_the_middle_of_a_checkpoint_write_then_resume_is_bitwise(grpo_args, baseline, tmp_path):
-    from rewards.training_logs import checkpoint_complete, last_complete_checkpoint
+    from motiongen.grpo.training_logs import checkpoint_complete, last_complete_checkpoint
 
     out = tmp_path / "run"
     # transformers writing checkpoint-4: weights, optimizer and RNG files written, trainer_state.json cut in half
@@ -143,7 +143,7 @@ def test_state_files_round_trip_without_pickle(tmp_path):
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))
     import grpo_finetune as g
-    from rewards.training_logs import checkpoint_complete
+    from motiongen.grpo.training_logs import checkpoint_complete
 
     torch.manual_seed(0)
     model = torch.nn.Linear(3, 2)

@@ -7,7 +7,7 @@ from motiongen.lm.prompt import completion_ids
 from motiongen.lm.vocab import MotionVocab, train_text_tokenizer
 from motiongen.robot import stand_keypoints
 from rewards import functions as F
-from rewards.config import RewardConfig
+from rewards.config import GRPORewardConfig
 from rewards.trl_adapters import INVALID_PENALTY, MotionRewardSuite, reward_weights
 
 CODE_NUM = 8
@@ -38,7 +38,7 @@ def suite():
     tok = train_text_tokenizer(["wave your hand", "squat down"], code_num=CODE_NUM)
     vocab = MotionVocab.from_tokenizer(tok)
     gt = [np.repeat(stand_keypoints()[None], 12, 0)]
-    return MotionRewardSuite(FakeVQ(), vocab, gt, RewardConfig(w_sft=0.5), max_steps=10), vocab
+    return MotionRewardSuite(FakeVQ(), vocab, gt, GRPORewardConfig(w_sft=0.5), max_steps=10), vocab
 
 
 def test_rewards_match_pure_functions(suite):
@@ -85,7 +85,7 @@ def test_invalid_completions_get_documented_penalty(suite):
 
 def test_normalized_variant(suite):
     s, vocab = suite
-    norm = MotionRewardSuite(s.vq, vocab, s.gt, RewardConfig(smooth_variant="normalized"))
+    norm = MotionRewardSuite(s.vq, vocab, s.gt, GRPORewardConfig(smooth_variant="normalized"))
     codes = np.array([[0, 1, 2, 3, 4], [5, 1, 2, 3, 4]])
     motion = FakeVQ().decode_batch([codes])[0]
     r = norm.smooth(completion_ids=[completion_ids(codes, vocab)])[0]
@@ -148,7 +148,7 @@ def trl_trainer(tmp_path_factory):
         f.__name__ = f"term{k}"
         return f
 
-    weights = reward_weights(RewardConfig(w_skeleton=0.5, w_consistency=2.0))
+    weights = reward_weights(GRPORewardConfig(w_skeleton=0.5, w_consistency=2.0))
     args = GRPOConfig(output_dir=str(tmp_path_factory.mktemp("trl")), use_cpu=True, bf16=False, report_to=[],
                       per_device_train_batch_size=12, num_generations=4, max_completion_length=3, beta=0.0,
                       reward_weights=weights, seed=0)

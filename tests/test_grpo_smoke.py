@@ -116,7 +116,7 @@ def test_grpo_accelerate_two_processes(tiny_corpus, tiny_models, tmp_path):
 
 def test_config_is_trls_grpoconfig_plus_ours(tmp_path):
     """One YAML: TRL's GRPOConfig fields go to TRL as given (a string such as 1e-4 typed as its field), our keys to
-    MotionArgs / RewardConfig with their defaults, reward_weights from the w_* keys."""
+    MotionArgs / GRPORewardConfig with their defaults, reward_weights from the w_* keys."""
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))
     import grpo_finetune as g

@@ -8,7 +8,7 @@ import rewards
 from motiongen.errors import MotionGenError
 from motiongen.profiles import SkeletonProfile, skeleton_profile
 from motiongen.skeleton import BONE_SEGMENTS, segment_lengths
-from rewards import RewardConfig
+from rewards import GRPORewardConfig
 
 
 def pose_with_lengths(lengths):
@@ -184,13 +184,13 @@ def test_batch_variants_match_singles():
 
 
 def test_reward_config_validation():
-    assert RewardConfig(w_sft=0.5).w_sft == 0.5
+    assert GRPORewardConfig(w_sft=0.5).w_sft == 0.5
     with pytest.raises(MotionGenError, match="smooth_variant"):
-        RewardConfig(smooth_variant="fancy")
+        GRPORewardConfig(smooth_variant="fancy")
     with pytest.raises(MotionGenError, match="sigma"):
-        RewardConfig(sigma=0.0)
+        GRPORewardConfig(sigma=0.0)
     with pytest.raises(MotionGenError, match="k must be"):
-        RewardConfig(k=-1.0)
+        GRPORewardConfig(k=-1.0)
 
 
 # ----------------------------------------------------------------------------- bad inputs

@@ -2,7 +2,7 @@ import json
 
 import numpy as np
 
-from rewards.training_logs import checkpoint_before, detect_surge, plot_curves, read_jsonl
+from motiongen.grpo.training_logs import checkpoint_before, detect_surge, plot_curves, read_jsonl
 
 
 def _rows(n=60, surge_at=None, kl_jump=True):

@@ -43,7 +43,7 @@ class TerminationConfig:
 
 
 @dataclass
-class RewardConfig:
+class TrackingRewardConfig:
     weights: dict = option({"joint_pos": 0.3, "joint_vel": 0.05, "keypoints": 0.3, "root_pos": 0.15,
                             "root_ori": 0.2, "stumble": -0.05, "slip": -0.1, "foot_orientation": -0.05,
                             "action_rate": -0.002, "torque": -1.0e-5, "power": -5.0e-5},
@@ -112,7 +112,7 @@ class EnvConfig:
     init_snap_height: float = option(0.03, "a reference foot this close to the floor is snapped to it at a reset")
     random_start: bool = option(True, "episodes start at a random phase of their clip")
     termination: TerminationConfig = option(TerminationConfig, "")
-    reward: RewardConfig = option(RewardConfig, "")
+    reward: TrackingRewardConfig = option(TrackingRewardConfig, "")
     randomization: RandomizationConfig = option(RandomizationConfig, "")
     sampling: SamplingConfig = option(SamplingConfig, "")
     obs_scales: ObsScalesConfig = option(ObsScalesConfig, "")

@@ -91,7 +91,7 @@ def track_motion(motion: dict, policy_dir=None, replay: bool = False, from_stand
     init_state/init_action: start from this MuJoCo state (e.g. where the previous motion left the robot)
     instead of the motion's first frame."""
     from tracker.env import DEFAULT_ENV_CONFIG, build_sim_spec
-    from tracker.evaluate import SUCCESS_ERROR, run_clips
+    from tracker.rollouts import SUCCESS_ERROR, run_clips
     from tracker.motion_lib import Clip, MotionLibrary
     from tracker.policy import TrackerPolicy
 

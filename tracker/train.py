@@ -197,7 +197,7 @@ class TrackerRunner(OnPolicyRunner):
         """Success of the current (deterministic) policy on the fixed validation clips, from their first frame."""
         from tensordict import TensorDict
 
-        from tracker.evaluate import category_table, run_clips
+        from tracker.rollouts import category_table, run_clips
 
         actor = self.alg.get_policy()
 

@@ -1,6 +1,7 @@
 """Run clips once each (from their first frame) with a policy or with plain PD replay, and measure them.
 
-Used by `motiongen track` (one clip) and eval/tracker_eval.py (a corpus split). Clips run batched, one environment
+The tracker's own rollout code, used by `motiongen track` (one clip), tracker/train.py's periodic evaluation and the
+evaluation scripts (eval/tracker_eval.py: the test-split table; eval/executed.py, eval/tracker_generated.py). Clips run batched, one environment
 per clip; keypoint-error termination is off during evaluation, so a clip ends only by a fall or at its last frame.
 Success = no fall over the whole clip and mean keypoint error <= `success_error` (0.1 m).
 """
