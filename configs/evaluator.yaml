@@ -10,8 +10,8 @@ model:
   init_temperature: 0.07 # InfoNCE temperature at the start (learned)
 train:
   corpus: data/corpus
-  output_dir: checkpoints/evaluator   # the shipped checkpoint (best val epoch)
-  work_dir: runs/evaluator            # MiniLM cache + resume state (not committed)
+  output_dir: runs/evaluator          # run folder: MiniLM cache, resume state, best/ (not committed)
+  export_dir: checkpoints/evaluator   # the shipped checkpoint (best val epoch)
   seed: 0
   batch_size: 128
   lr: 1.0e-3

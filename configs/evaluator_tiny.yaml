@@ -9,8 +9,8 @@ model:
   init_temperature: 0.07
 train:
   corpus: data/corpus
-  output_dir: runs/evaluator_tiny
-  work_dir: runs/evaluator_tiny_work
+  output_dir: runs/evaluator_tiny_work
+  export_dir: runs/evaluator_tiny
   seed: 0
   batch_size: 16
   lr: 3.0e-3

@@ -7,8 +7,9 @@ split: train
 #   motiongen references --max-train 1200 --max-val 100 --max-test 100 --out data/references
 extra_corpora: [data/references]
 max_clips: null
-run_dir: runs/tracker
-iterations: 8000           # ~5 h on 2 cores (~2.3 s/iteration); resumable, stop with Ctrl-C or --max-minutes
+output_dir: runs/tracker
+save_every: 25            # iterations between checkpoints, ~every minute
+max_steps: 8000            # ~5 h on 2 cores (~2.3 s/iteration); resumable, stop with Ctrl-C or --max-minutes
 keep_checkpoints: 3
 torch_threads: 1
 eval_interval: 50          # success on 100 fixed val clips every 50 iterations (progress.jsonl, TensorBoard Val/)
@@ -55,7 +56,6 @@ env:
   sampling: {alpha: 1.0, eps: 0.1, eta: 0.99, bin_s: 1.0, bin_eps: 0.1, bin_lambda: 0.8}
 ppo:
   num_steps_per_env: 24
-  save_interval: 25        # ~every minute
   # An update sized to 2 cores: 3 epochs x 2 mini-batches of a 256-128-64 network (5 x 4 with 512-256-128 made
   # the update the bottleneck: ~3 days for the configured budget).
   algorithm: {class_name: PPO, num_learning_epochs: 3, num_mini_batches: 2, clip_param: 0.2, gamma: 0.99,

@@ -27,6 +27,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from motiongen.errors import MotionGenError
+from motiongen.io import write_atomic_dir
 from motiongen.geometry import canonicalize, heading, rot_z
 from motiongen.io import read_json
 from motiongen.skeleton import FPS, KP, NUM_KEYPOINTS, check_keypoints
@@ -261,7 +262,6 @@ def check_texts(texts) -> list[str]:
 # Checkpoint folders
 
 
-from motiongen.io import write_atomic_dir  # noqa: E402,F401  (re-exported for eval.train_evaluator)
 
 
 def model_state(model: nn.Module) -> dict:

@@ -5,16 +5,18 @@ epoch (mean top-1 R-Precision over seeded text pairings, batches of 32, as the t
 early; the test split is used once at the end for the Real row (R-Precision, FID(test vs train), MMDist,
 Diversity over `final_repeats` repetitions), written into MANIFEST.json.
 
-MiniLM sentence embeddings of all corpus texts are computed once and cached in `work_dir`
+MiniLM sentence embeddings of all corpus texts are computed once and cached in the run folder `output_dir`
 (`minilm_cache.safetensors`); the last epoch's weights, optimizer, bookkeeping and RNG states are kept there
-too, so an interrupted (even killed) run resumes exactly where it stopped and ends with the same weights as an
-uninterrupted one (`--fresh` ignores them; the resume rule of motiongen.training). Config: `EvaluatorRunConfig`
-(model/train sections) from the YAML file plus `section.key=value` overrides.
+too (`last/`), so an interrupted (even killed) run resumes exactly where it stopped and ends with the same weights
+as an uninterrupted one (`--fresh` ignores them; the resume rule of motiongen.training). The evaluator (the best
+val epoch) is written to `<output_dir>/best` and, when set, to `export_dir` (configs/evaluator.yaml:
+checkpoints/evaluator). Config: `EvaluatorRunConfig` (model/train sections) from the YAML file plus
+`section.key=value` overrides; the old layout (output_dir = the checkpoint, work_dir = the run folder) is still read
+for one release.
 """
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -31,40 +33,32 @@ from eval.evaluator import (
     model_state,
     pad_features,
     sentence_embedder,
-    write_atomic_dir,
 )
+from eval.metrics import matching_stats, mean_ci
+from motiongen.io import atomic_path, git_commit, load_rng_state, save_rng_state, write_atomic_dir
 from motiongen.training import (
-    add_trainer_arguments,
-    command_line,
-    check_same_model,
-    config_to_dict,
-    load_config as load_run_config,
-    load_optimizer,
-    lr_at,
-    option,
-    trainer_config,
-    save_optimizer,
+    RunFolder, SupervisedConfig, TrainerCLI, deprecation_note, load_optimizer, lr_at, optimizer_step, option, save_optimizer,
+    with_defaults,
 )
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 @dataclass
-class EvaluatorTrainConfig:
-    corpus: str = option("data/corpus", "corpus folder (motiongen data build)")
-    output_dir: str = option("checkpoints/evaluator", "the checkpoint folder (best val epoch)")
-    work_dir: str = option("runs/evaluator", "MiniLM cache + resume state (last/)")
-    seed: int = option(0, "torch and data-order seed")
+class EvaluatorTrainConfig(with_defaults(
+        SupervisedConfig,
+        output_dir=("runs/evaluator", "run folder: MiniLM cache, last/ (resume state), best/ (the evaluator)"),
+        seed=(0, "torch and data-order seed"),
+        save_every=(1, "epochs between last/ checkpoints (an epoch is the unit a run resumes from)"),
+        weight_decay=(1.0e-4, "AdamW weight decay (matrices only)"),
+        max_minutes=(10.0, "wall-clock budget for the epochs; stops after the epoch that would overrun"))):
+    max_steps: int | None = option(None, "stop after the epoch in which this many optimizer steps are reached "
+                                         "(null: max_epochs, patience and max_minutes decide)")
+    export_dir: str | None = option(None, "where the evaluator is also written at the end (e.g. "
+                                          "checkpoints/evaluator)")
     batch_size: int = option(128, "clips per contrastive batch")
-    lr: float = option(1.0e-3, "peak AdamW learning rate")
-    min_lr_ratio: float = option(0.05, "final learning rate / lr")
-    weight_decay: float = option(1.0e-4, "AdamW weight decay (matrices only)")
-    warmup_steps: int = option(100, "linear warmup steps")
     max_epochs: int = option(40, "epochs (the cosine ends after the last)")
-    max_minutes: float = option(10.0, "wall-clock budget for the epochs; stops after the epoch that would overrun")
     patience: int = option(8, "epochs without a val top-1 gain before stopping")
-    grad_clip: float = option(1.0, "gradient-norm clip")
-    num_threads: int = option(1, "torch CPU threads")
     val_repeats: int = option(5, "text pairings averaged for the per-epoch val score")
     final_repeats: int = option(20, "repetitions for the final val and Real-row (test) metrics")
     max_clips: int | None = option(None, "cap per split (smoke runs)")
@@ -75,22 +69,42 @@ class EvaluatorRunConfig:
     model: EvaluatorConfig = option(EvaluatorConfig, "the evaluator (eval.evaluator.EvaluatorConfig)")
     train: EvaluatorTrainConfig = option(EvaluatorTrainConfig, "training")
 
+    @classmethod
+    def upgrade(cls, layers):
+        """The layout before the shared run config: train.output_dir was the checkpoint and train.work_dir the run
+        folder. Where any layer sets work_dir, every layer's output_dir becomes export_dir and work_dir
+        output_dir."""
+        old = any(isinstance(layer, dict) and "work_dir" in (layer.get("train") or {}) for layer, _ in layers)
+        if not old:
+            return layers
+        deprecation_note("train-evaluator config: train.work_dir is now train.output_dir (the run folder) and the "
+                         "old train.output_dir (the checkpoint) train.export_dir")
+        for layer, _ in layers:
+            t = layer.get("train") if isinstance(layer, dict) else None
+            if isinstance(t, dict):
+                if "output_dir" in t:
+                    t["export_dir"] = t.pop("output_dir")
+                if "work_dir" in t:
+                    t["output_dir"] = t.pop("work_dir")
+        return layers
 
-FLAGS = ("output_dir", "corpus", "max_minutes")
+
+def _run(cfg, command, progress, args):
+    manifest = train(cfg, command=command, progress=progress)
+    real = manifest["metrics"]["real_test"]
+    t = cfg["train"]
+    summary = {"output_dir": t["export_dir"] or str(Path(t["output_dir"]) / "best"), "best_epoch": manifest["best_epoch"],
+               "stop_reason": manifest["stop_reason"], "timing_s": manifest["timing_s"],
+               "val_top1": round(manifest["metrics"]["val"]["top1"], 4),
+               "real_test": {k: (round(v, 4) if isinstance(v, float) else v) for k, v in real.items()}}
+    print(json.dumps(summary, indent=2))
 
 
-def add_arguments(parser):
-    add_trainer_arguments(parser, EvaluatorRunConfig, FLAGS, "train.lr=5e-4 model.dropout=0.2",
-                          "Re-running the same command resumes from <work_dir>/last (a different model config "
-                          "there is an error); --fresh starts over.", config_default="configs/evaluator.yaml")
-    parser.add_argument("--fresh", action="store_true", help="start over: ignore the resume state in work_dir")
-
-
-def load_config(path, overrides=(), extra: dict | None = None) -> dict:
-    return config_to_dict(load_run_config(EvaluatorRunConfig, path, overrides, extra))  # configs/evaluator*.yaml -> dicts
-
-
-from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state  # noqa: E402
+CLI = TrainerCLI("train-evaluator", EvaluatorRunConfig, ("export_dir", "corpus", "max_minutes"),
+                 "train.lr=5e-4 model.dropout=0.2", _run, config_default="configs/evaluator.yaml",
+                 resume="Re-running the same command resumes from <output_dir>/last (a different model config "
+                        "there is an error); --fresh starts over.")
+add_arguments, run, load_config = CLI.add_arguments, CLI.run, CLI.load_config  # the motiongen CLI's entry points
 
 
 def _resolve(p) -> Path:
@@ -122,11 +136,9 @@ def cached_sentence_embeddings(texts: list[str], cache_file: Path, progress: boo
         emb = sentence_embedder().encode(missing, progress=progress)
         table.update(zip(missing, emb))
         keys = sorted(table)
-        cache_file.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cache_file.with_name(f".{cache_file.name}.tmp-{os.getpid()}")
-        save_file({"embeddings": np.stack([table[k] for k in keys]).astype(np.float32)}, str(tmp),
-                  metadata={"texts": json.dumps(keys)})
-        os.replace(tmp, cache_file)
+        with atomic_path(cache_file) as tmp:
+            save_file({"embeddings": np.stack([table[k] for k in keys]).astype(np.float32)}, str(tmp),
+                      metadata={"texts": json.dumps(keys)})
     sentence_embedder().add_to_cache(list(table), list(table.values()))
     return table
 
@@ -139,7 +151,6 @@ def retrieval_scores(evaluator: Evaluator, data: dict, text_table: dict, repeats
                      motion_emb: np.ndarray | None = None, batch_size: int = 32) -> dict:
     """R-Precision top1..3 and MMDist of real motions against their own texts: each repetition pairs
     every clip with one of its texts (seeded), shuffles and scores consecutive batches of `batch_size`."""
-    from eval.metrics import matching_stats, mean_ci
 
     if motion_emb is None:
         motion_emb = evaluator.embed_features(data["features"])
@@ -176,15 +187,13 @@ def _save_resume(work_dir: Path, model, optimizer, state: dict, best_state: dict
     write_atomic_dir(work_dir / "last", write)
 
 
-def _load_resume(work_dir: Path, model, optimizer, cfg: dict, rng):
+def _load_resume(run_folder: RunFolder, model, optimizer, cfg: dict, rng):
     from safetensors.torch import load_file
 
-    folder = work_dir / "last"
-    if not (folder / "state.json").is_file():
+    state = run_folder.resume_state(cfg["model"], EvaluatorConfig, state_file="state.json")
+    if state is None:
         return None
-    state = json.loads((folder / "state.json").read_text())
-    check_same_model(folder, state.get("config", {}).get("model"), cfg["model"], EvaluatorConfig,
-                     remedy="--fresh starts over (or use another train.work_dir)")
+    folder = run_folder.last
     model.load_state_dict(load_file(str(folder / "model.safetensors")))
     # (a state from before optimizer.json kept the optimizer's param groups and scalars in state.json)
     old = None if (folder / "optimizer.json").is_file() else {"param_groups": state.get("param_groups"),
@@ -196,8 +205,8 @@ def _load_resume(work_dir: Path, model, optimizer, cfg: dict, rng):
 
 
 def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = False) -> dict:
-    """Train per `cfg` (from load_config); writes the best model to train.output_dir and returns its
-    MANIFEST (with the val and Real-row test metrics)."""
+    """Train per `cfg` (from load_config); writes the best model to <train.output_dir>/best (and train.export_dir)
+    and returns its MANIFEST (with the val and Real-row test metrics). `fresh`: as train.resume false."""
     from tqdm import tqdm
 
     from motiongen.data.schema import load_corpus
@@ -206,9 +215,10 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
     torch.set_num_threads(int(t["num_threads"]))
     torch.manual_seed(int(t["seed"]))
     rng = np.random.default_rng(int(t["seed"]))
-    out_dir, work_dir = _resolve(t["output_dir"]), _resolve(t["work_dir"])
-    for d in (work_dir / "last", out_dir, work_dir / "minilm_cache.safetensors"):
-        recover_atomic_dir(d)  # what a kill in the middle of a save left behind (never read)
+    work_dir = _resolve(t["output_dir"])
+    export_dir = _resolve(t["export_dir"]) if t["export_dir"] else None
+    folder = RunFolder(work_dir, t["resume"] and not fresh,
+                       also_recover=(export_dir, work_dir / "minilm_cache.safetensors"))
     t0 = time.time()
 
     corpus = load_corpus(t["corpus"])
@@ -241,7 +251,7 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
 
     start_epoch, step, best, best_epoch, bad_epochs, history = 0, 0, -1.0, -1, 0, []
     best_state = model_state(model)
-    resumed = None if fresh else _load_resume(work_dir, model, optimizer, cfg, rng)
+    resumed = _load_resume(folder, model, optimizer, cfg, rng)
     stop_reason = "max_epochs"
     if resumed is not None:
         start_epoch, step = resumed["epoch"], resumed["step"]
@@ -252,6 +262,8 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
             torch.manual_seed(int(t["seed"]) + start_epoch)
         if bad_epochs >= int(t["patience"]):  # the saved epoch had already stopped the run early
             stop_reason, start_epoch = f"early stop (no val gain for {t['patience']} epochs)", int(t["max_epochs"])
+        elif t["max_steps"] is not None and step >= int(t["max_steps"]):  # ... or reached max_steps
+            stop_reason, start_epoch = f"max_steps ({t['max_steps']} optimizer steps)", int(t["max_epochs"])
         print(f"train-evaluator: resuming after epoch {resumed['epoch']} (best val top1 {best:.3f})", file=sys.stderr)
 
     budget_s = float(t["max_minutes"]) * 60.0
@@ -267,14 +279,10 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
             e = torch.from_numpy(np.stack([text_table[c] for c in chosen]))
             x, lengths = pad_features([train_d["features"][i] for i in idx])
             same = torch.tensor([[a == c for c in chosen] for a in chosen])
-            for g in optimizer.param_groups:
-                g["lr"] = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=total_steps,
-                                min_lr_ratio=t["min_lr_ratio"])
+            lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=total_steps,
+                       min_lr_ratio=t["min_lr_ratio"])
             loss = model.contrastive_loss(model.encode_text(e), model.encode_motion(x, lengths), same)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), t["grad_clip"])
-            optimizer.step()
+            optimizer_step(optimizer, loss, lr, model, t["grad_clip"])
             step += 1
             losses.append(loss.item())
             bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
@@ -292,11 +300,17 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
             bad_epochs += 1
         print(f"train-evaluator: epoch {epoch + 1} loss {rec['loss']:.3f} val top1 {val['top1']:.3f} "
               f"top3 {val['top3']:.3f} (best {best:.3f} @ {best_epoch}) {rec['elapsed_s']:.0f}s", file=sys.stderr)
-        _save_resume(work_dir, model, optimizer,
-                     {"epoch": epoch + 1, "step": step, "best": best, "best_epoch": best_epoch,
-                      "bad_epochs": bad_epochs, "history": history, "config": cfg}, best_state, rng)
+        reached_steps = t["max_steps"] is not None and step >= int(t["max_steps"])
+        if (epoch + 1) % max(1, int(t["save_every"])) == 0 or bad_epochs >= int(t["patience"]) or reached_steps \
+                or epoch + 1 == int(t["max_epochs"]):
+            _save_resume(work_dir, model, optimizer,
+                         {"epoch": epoch + 1, "step": step, "best": best, "best_epoch": best_epoch,
+                          "bad_epochs": bad_epochs, "history": history, "config": cfg}, best_state, rng)
         if bad_epochs >= int(t["patience"]):
             stop_reason = f"early stop (no val gain for {t['patience']} epochs)"
+            break
+        if reached_steps:
+            stop_reason = f"max_steps ({t['max_steps']} optimizer steps)"
             break
         epoch_s = (time.time() - t_train) / max(1, epoch + 1 - start_epoch)
         if time.time() - t_train + epoch_s > budget_s:
@@ -328,18 +342,7 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
         "torch_threads": int(t["num_threads"]),
         "metrics": {"val": val, "real_test": real},
     }
-    ev.save_pretrained(out_dir, manifest)
+    for d in (folder.best, export_dir):
+        if d is not None:
+            ev.save_pretrained(d, manifest)
     return manifest
-
-
-def run(args):
-    cfg = trainer_config(EvaluatorRunConfig, args, FLAGS)
-    command = command_line("train-evaluator")
-    manifest = train(cfg, command=command, progress=not args.no_progress, fresh=args.fresh)
-    real = manifest["metrics"]["real_test"]
-    summary = {"output_dir": cfg["train"]["output_dir"], "best_epoch": manifest["best_epoch"],
-               "stop_reason": manifest["stop_reason"], "timing_s": manifest["timing_s"],
-               "val_top1": round(manifest["metrics"]["val"]["top1"], 4),
-               "real_test": {k: (round(v, 4) if isinstance(v, float) else v) for k, v in real.items()}}
-    print(json.dumps(summary, indent=2))
-    return 0

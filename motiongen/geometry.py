@@ -21,14 +21,6 @@ class Placement:
     y: float = 0.0
     yaw: float = 0.0
 
-    def to_array(self) -> np.ndarray:
-        return np.array([self.x, self.y, self.yaw], dtype=np.float64)
-
-    @classmethod
-    def from_array(cls, a) -> "Placement":
-        a = np.asarray(a, dtype=np.float64).reshape(3)
-        return cls(float(a[0]), float(a[1]), float(a[2]))
-
 
 def heading(keypoints: np.ndarray) -> np.ndarray:
     """Yaw (rad) of the body's forward direction per frame, from the hip axis: (..., 15, 3) -> (...)."""

@@ -103,7 +103,7 @@ def keypoint_site_ids(model: mujoco.MjModel) -> np.ndarray:
     return np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, SITE_PREFIX + n) for n in KEYPOINT_NAMES])
 
 
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
     """(..., 4) wxyz -> (..., 3, 3)."""
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     w, x, y, z = np.moveaxis(q, -1, 0)
@@ -163,7 +163,7 @@ class G1Kinematics:
             self._body_joint[m.jnt_bodyid[j]] = a
             if np.any(m.jnt_pos[j] != 0):
                 raise MotionGenError("joint anchors off the body origin are not supported by G1Kinematics")
-        self._body_R0 = _quat_to_mat(m.body_quat.copy())
+        self._body_R0 = quat_to_mat(m.body_quat.copy())
         self.foot_body_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in FOOT_BODIES])
 
     def joint_index(self, name: str) -> int:
@@ -181,7 +181,7 @@ class G1Kinematics:
         for b in range(1, m.nbody):
             if b == self.root_body:
                 pos[:, b] = np.asarray(root_pos, dtype=np.float64).reshape(n, 3)
-                rot[:, b] = _quat_to_mat(np.asarray(root_quat, dtype=np.float64).reshape(n, 4))
+                rot[:, b] = quat_to_mat(np.asarray(root_quat, dtype=np.float64).reshape(n, 4))
                 continue
             p = m.body_parentid[b]
             pos[:, b] = pos[:, p] + rot[:, p] @ m.body_pos[b]

@@ -32,18 +32,11 @@ import numpy as np
 import torch
 
 from motiongen.errors import MotionGenError
+from motiongen.io import git_commit, load_rng_state, save_rng_state
 from motiongen.lm.model import DEFAULT_MODEL
+from motiongen.robot import stand_keypoints
 from motiongen.training import (
-    add_trainer_arguments,
-    command_line,
-    check_same_model,
-    config_to_dict,
-    load_config as load_run_config,
-    load_optimizer,
-    lr_at,
-    option,
-    trainer_config,
-    save_optimizer,
+    RunFolder, SupervisedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, save_optimizer, with_defaults,
 )
 
 
@@ -67,11 +60,13 @@ class LMModelConfig:
 
 
 @dataclass
-class LMTrainConfig:
-    corpus: str = option("data/corpus", "corpus folder (motiongen data build)")
+class LMTrainConfig(with_defaults(
+        SupervisedConfig, output_dir=("runs/lm-base", "run folder: last/ (resume state), best/ (by val loss), log.jsonl"),
+        seed=(0, "torch seed and the epochs' order / text picks"),
+        max_steps=(2000, "total optimizer steps (the cosine ends here)"), save_every=(100, "steps between last/ checkpoints"),
+        weight_decay=(0.01, "AdamW weight decay (matrices only)"))):
     vqvae_dir: str = option("checkpoints/vqvae", "the VQ-VAE checkpoint that tokenizes the motions")
     cache_dir: str = option("runs/lm_cache", "cache of the corpus's VQ codes")
-    output_dir: str = option("runs/lm-base", "run folder: last/ (resume state), best/ (by val loss), log.jsonl")
     export_dir: str | None = option(None, "where best/ is copied at the end (e.g. checkpoints/lm-base)")
     export_fp16: bool = option(False, "export the weights in float16")
     pose_conditioning: bool = option(False, "pose slot = each clip's first pose (else the stand pose)")
@@ -82,23 +77,13 @@ class LMTrainConfig:
                                         "another clip's frame")
     any_frame_variants: int = option(2, "start_pose any_frame: precomputed (source frame, transition) pairs per clip")
     cond_drop: float = option(0.0, "fraction of training texts replaced by the content-free text (for guidance)")
-    seed: int = option(0, "torch seed and the epochs' order / text picks")
     batch_size: int = option(32, "examples per step (length-bucketed)")
-    lr: float = option(1.0e-3, "peak AdamW learning rate")
-    weight_decay: float = option(0.01, "AdamW weight decay (matrices only)")
-    warmup_steps: int = option(100, "linear warmup steps")
-    max_steps: int = option(2000, "total optimizer steps (the cosine ends here)")
-    min_lr_ratio: float = option(0.05, "final learning rate / lr")
-    grad_clip: float = option(1.0, "gradient-norm clip (0: off)")
     log_every: int = option(20, "steps between log.jsonl records")
     eval_every: int = option(250, "steps between validations (and best/ checks)")
-    save_every: int = option(100, "steps between last/ checkpoints")
     val_clips: int | None = option(None, "val clips scored (null: all)")
     train_clips: int | None = option(None, "limit the train clips (smoke runs)")
     max_steps_per_motion: int = option(50, "motion steps kept per clip (50 = 200 frames); longer clips are cut")
-    num_threads: int = option(1, "torch CPU threads")
     bf16: bool = option(False, "autocast matmuls to bfloat16 (CPUs with AMX/AVX512-BF16)")
-    max_minutes: float | None = option(None, "stop (and save) after this much wall time in this invocation")
     # The cosine schedule follows whichever of step / max_steps and time / budget is further along, and training
     # ends when either reaches 1, so a slow or shared CPU still gets a fully decayed learning rate.
     time_budget_minutes: float | None = option(None, "wall-clock budget of the whole run (all invocations): "
@@ -111,30 +96,13 @@ class LMRunConfig:
     train: LMTrainConfig = option(LMTrainConfig, "training")
 
 
-# command-line option -> train key (the options apply after the YAML file and the key=value overrides)
-FLAGS = ("corpus", "vqvae", "output_dir", "export_dir", "max_steps", "threads", "max_minutes")
-
-
-def add_arguments(parser):
-    add_trainer_arguments(parser, LMRunConfig, FLAGS, "train.lr=5e-4 train.cache_dir=/tmp/lm_cache")
-
-
-def load_config(path, overrides=(), extra: dict | None = None) -> dict:
-    return config_to_dict(load_run_config(LMRunConfig, path, overrides, extra))  # configs/lm*.yaml -> dicts
-
-
-from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state, trim_jsonl  # noqa: E402
-
-
-def run(args):
-    cfg = trainer_config(LMRunConfig, args, FLAGS)
-    train(cfg, command=command_line("train-lm"), progress=not args.no_progress)
-    return 0
+CLI = TrainerCLI("train-lm", LMRunConfig, ("corpus", "vqvae", "export_dir", "threads", "max_minutes"),
+                 "train.lr=5e-4 train.cache_dir=/tmp/lm_cache",
+                 lambda cfg, command, progress, args: train(cfg, command=command, progress=progress))
+add_arguments, run, load_config = CLI.add_arguments, CLI.run, CLI.load_config  # the motiongen CLI's entry points
 
 
 def stand_pose():
-    from motiongen.robot import stand_keypoints
-
     return np.asarray(stand_keypoints(), dtype=np.float32)
 
 
@@ -179,9 +147,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     from motiongen.lm.data import PromptEncoder, encode_corpus, length_batches, pad_batch
     from motiongen.lm.model import motion_loss
     from motiongen.lm.vocab import MotionVocab
-    from tokenizer_vqvae import MotionVQVAE
-
     from motiongen.lm.checkpoint import quiet_transformers
+    from tokenizer_vqvae import MotionVQVAE
 
     t = cfg["train"]
     if t["start_pose"] not in ("first_frame", "any_frame"):
@@ -195,12 +162,9 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     torch.set_num_threads(int(t["num_threads"]))
     quiet_transformers()
     accelerator = Accelerator(cpu=not torch.cuda.is_available())
-    out = Path(t["output_dir"])
-    last, best = out / "last", out / "best"
-    if accelerator.is_main_process:
-        for d in (last, best, t["export_dir"], out / "log.jsonl"):  # what a kill in the middle of a save left
-            if d:
-                recover_atomic_dir(d)
+    folder = RunFolder(t["output_dir"], t["resume"], also_recover=(t["export_dir"],),
+                       main_process=accelerator.is_main_process)
+    last, best = folder.last, folder.best
     accelerator.wait_for_everyone()
     torch.manual_seed(t["seed"])
     vqvae_dir = Path(t["vqvae_dir"])
@@ -213,11 +177,9 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     stand = stand_pose()
     stand_tokens = vq.pose_tokens(stand)[0]
 
-    step, epoch, batch_in_epoch, best_val, history, prior_s, state = 0, 0, 0, float("inf"), [], 0.0, None
-    if (last / "trainer_state.json").is_file():
-        state = json.loads((last / "trainer_state.json").read_text())
-        check_same_model(last, state.get("config", {}).get("model"), cfg["model"], LMModelConfig,
-                         remedy=f"use another output_dir or delete {out}")
+    step, epoch, batch_in_epoch, best_val, history, prior_s = 0, 0, 0, float("inf"), [], 0.0
+    state = folder.resume_state(cfg["model"], LMModelConfig)
+    if state is not None:
         tok = AutoTokenizer.from_pretrained(str(last))
         vocab = MotionVocab.from_tokenizer(tok)
         model = AutoModelForCausalLM.from_pretrained(str(last), dtype=torch.float32, use_safetensors=True)
@@ -289,7 +251,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
                 "stand_pose": stand.round(6).tolist(),
                 "stand_pose_tokens": [int(c) for c in stand_tokens], "fps": 20, "frames_per_step": 4,
                 "prompt_format": "<text> <|pose|> <to_a> <ll_b> <rl_c> <la_d> <ra_e> <|motion|>",
-                # plain sampling until `python eval/select_sampling.py --model DIR --write` picks top-k and
+                # plain sampling until `python -m eval.select_sampling --model DIR --write` picks top-k and
                 # guidance on the val split
                 "generation": {"temperature": 1.0, "top_k": None, "top_p": None, "guidance": 1.0}}
 
@@ -343,10 +305,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         raw.train()
         return {"val_loss": tot / max(n, 1), "val_token_acc": correct / max(n, 1), "val_tokens": n}
 
-    log_path = out / "log.jsonl"
-    out.mkdir(parents=True, exist_ok=True)
-    if accelerator.is_main_process:
-        trim_jsonl(log_path, lambda r: r.get("step", 0) <= step)  # records past the checkpoint are logged again
+    folder.trim_log(step)  # records past the checkpoint are logged again
     started = time.time()
     deadline = started + 60 * float(t["max_minutes"]) if t["max_minutes"] else None
     budget_s = 60 * float(t["time_budget_minutes"]) if t["time_budget_minutes"] else None
@@ -387,15 +346,9 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
             ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
             lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
                        min_lr_ratio=t["min_lr_ratio"], time_progress=time_progress())
-            for group in optimizer.param_groups:
-                group["lr"] = lr
             with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])):
                 loss, total, n = motion_loss(model, ids, labels)
-            optimizer.zero_grad(set_to_none=True)
-            accelerator.backward(loss)
-            if t["grad_clip"]:
-                accelerator.clip_grad_norm_(model.parameters(), t["grad_clip"])
-            optimizer.step()
+            optimizer_step(optimizer, loss, lr, model, t["grad_clip"], accelerator)
             step += 1
             run_loss, run_n, tok_count = run_loss + float(total), run_n + int(n), tok_count + ids.numel()
             bar.update(1)
@@ -406,16 +359,13 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
                        "elapsed_s": round(time.time() - started, 1)}
                 run_loss, run_n = 0.0, 0
                 bar.set_postfix(loss=f"{rec['loss']:.3f}", ep=epoch)
-                if accelerator.is_main_process:
-                    with log_path.open("a") as f:
-                        f.write(json.dumps(rec) + "\n")
+                folder.log(rec)
             out_of_time = deadline is not None and time.time() > deadline
             if step % t["eval_every"] == 0 or done_now or out_of_time:
                 metrics = validate()
                 metrics["epoch"] = epoch + batch_in_epoch / len(batches)
                 if accelerator.is_main_process:
-                    with log_path.open("a") as f:
-                        f.write(json.dumps({"step": step, "val": metrics}) + "\n")
+                    folder.log({"step": step, "val": metrics})
                     history.append({"step": step, **metrics})
                     bar.write(f"step {step} (epoch {metrics['epoch']:.2f}): val loss {metrics['val_loss']:.4f}, "
                               f"token acc {100 * metrics['val_token_acc']:.1f}%"

@@ -1,7 +1,8 @@
 """The trainers' small shared toolkit: one learning-rate schedule, one optimizer-state <-> safetensors pair, one
 config mechanism and one resume rule, used by train-vqvae, train-lm, train-evaluator and train-tracker (and the
-config loading of eval/ablation.py). A base-layer module: it imports only the standard library, `motiongen.errors`
-and (inside functions) yaml, torch and safetensors.
+config loading of eval/ablation.py), and the run config, run flags and checkpoint/resume skeleton they all share.
+A base-layer module: it imports only the standard library, `motiongen.errors`, `motiongen.io` and (inside
+functions, so that a config can be read without them) yaml, torch and safetensors.
 
 Schedule
     `lr_at(step, lr=..., warmup_steps=..., total_steps=..., min_lr_ratio=..., time_progress=0.0)`: linear warmup
@@ -27,30 +28,41 @@ Config
     trainers keep the result as a plain nested dict (`config_to_dict`), which is what their checkpoints and
     MANIFEST.json record.
 
+Run config and run flags (every trainer: train-vqvae, train-lm, train-evaluator, train-tracker, grpo_finetune.py)
+    `RunConfig` holds the keys every run has: output_dir (the run folder), seed, max_steps, save_every, resume;
+    a trainer's config extends it (its `train:` section, or the top level for the tracker and GRPO).
+    `add_trainer_arguments` gives every trainer the same flags for them (--output-dir --max-steps --seed
+    --save-every --fresh), and `DEPRECATED_FLAGS` still reads the old names (--run-dir, --iterations,
+    --no-resume) with a note on stderr, for one release. A schema's `upgrade(layers)` classmethod reads a config
+    written with the old key names the same way (e.g. the tracker's run_dir / iterations).
+
 Resume rule (every trainer)
-    - Re-running the same command resumes from the run's last complete checkpoint (`<output_dir>/last`,
-      `<work_dir>/last`, or the tracker's newest `checkpoints/ckpt_*`) and continues exactly as an uninterrupted
-      run would (model, optimizer, RNG states and bookkeeping are restored; what a kill in the middle of a write
-      left behind is cleaned up first, `motiongen.io.recover_atomic_dir`). Training settings (steps, time
-      budget, paths) may change between invocations.
+    - Re-running the same command resumes from the run's last complete checkpoint (`<output_dir>/last`, the
+      tracker's newest `checkpoints/ckpt_*`, GRPO's newest complete `checkpoint-N`) and continues exactly as an
+      uninterrupted run would (model, optimizer, RNG states and bookkeeping are restored; what a kill in the
+      middle of a write left behind is cleaned up first, `RunFolder`, `motiongen.io.recover_atomic_dir`).
+      Training settings (steps, time budget, paths) may change between invocations.
     - A checkpoint written with a different model config is an error naming its folder (`check_same_model`),
       never a silent fresh start.
-    - Starting over: `--fresh` (train-evaluator) ignores the saved state; `--no-resume` (train-tracker) starts a
-      new run and refuses a run folder that already has checkpoints; train-vqvae and train-lm start over in a
-      new (or deleted) output folder.
+    - Starting over: `--fresh` (config key resume: false) ignores the saved state, which the new run's
+      checkpoints then replace (train-tracker refuses a run folder that already has checkpoints instead, since
+      rsl_rl's numbered checkpoints would mix two runs).
 """
 from __future__ import annotations
 
+import argparse
 import copy
 import dataclasses
 import json
 import math
 import re
+import sys
 import types
 import typing
 from pathlib import Path
 
 from motiongen.errors import MotionGenError
+from motiongen.io import recover_atomic_dir, trim_jsonl
 
 # --------------------------------------------------------------------------------------------------
 # Learning-rate schedule
@@ -65,6 +77,24 @@ def lr_at(step: int, *, lr: float, warmup_steps: int, total_steps: int, min_lr_r
         return lr * (step + 1) / warmup_steps
     progress = max((step - warmup_steps) / max(1, total_steps - warmup_steps), time_progress)
     return lr * (min_lr_ratio + (1 - min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * min(1.0, progress))))
+
+
+def optimizer_step(optimizer, loss, lr: float, model, grad_clip: float = 0.0, accelerator=None) -> None:
+    """One update of the supervised trainers: the scheduled learning rate, the gradients of `loss` (through
+    `accelerator` when given), the gradient-norm clip (0: off), the step."""
+    import torch
+
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    optimizer.zero_grad(set_to_none=True)
+    if accelerator is not None:
+        accelerator.backward(loss)
+    else:
+        loss.backward()
+    if grad_clip:
+        clip = accelerator.clip_grad_norm_ if accelerator is not None else torch.nn.utils.clip_grad_norm_
+        clip(model.parameters(), grad_clip)
+    optimizer.step()
 
 
 # --------------------------------------------------------------------------------------------------
@@ -238,11 +268,42 @@ def build_config(schema, *layers, source: str = "config"):
     order, every key checked -> a `schema` instance. A layer may be a (dict, source) pair, `source` naming it in
     error messages (a file, "command line")."""
     data = config_to_dict(schema())
-    for layer in layers:
-        layer, where = layer if isinstance(layer, tuple) else (layer, source)
+    layers = [layer if isinstance(layer, tuple) else (layer, source) for layer in layers]
+    upgrade = getattr(schema, "upgrade", None)
+    if upgrade is not None:  # a config written with the old key names, read for one release
+        layers = upgrade([(copy.deepcopy(layer), where) for layer, where in layers])
+    for layer, where in layers:
         if layer is not None:
             data = _merge(schema, data, layer, where)
     return _build(schema, data)
+
+
+_NOTED: set[str] = set()
+
+
+def deprecation_note(text: str) -> None:
+    """One line on stderr, once per process: an old flag or key name that is still read."""
+    if text not in _NOTED:
+        _NOTED.add(text)
+        print(f"note: {text} (the old name is read until the next release)", file=sys.stderr)
+
+
+def rename_keys(layers, renames: dict[str, str], section: str | None = None):
+    """The `upgrade` of a schema whose keys were renamed: in every layer (`section`: in that sub-mapping), each
+    old key of `renames` becomes its new one, with a deprecation note; old and new together are an error."""
+    out = []
+    for layer, where in layers:
+        node = layer.get(section) if section and isinstance(layer, dict) else layer
+        if isinstance(node, dict):
+            for old, new in renames.items():
+                if old in node:
+                    if new in node:
+                        raise MotionGenError(f"{where}: {old} and {new} are the same key (old and new name): "
+                                             f"give {new} only")
+                    node[new] = node.pop(old)
+                    deprecation_note(f"{where}: config key {(section + '.') if section else ''}{old} is now {new}")
+        out.append((layer, where))
+    return out
 
 
 def parse_overrides(items) -> dict:
@@ -332,8 +393,6 @@ OVERRIDE_HELP = ("Overrides: KEY=VALUE arguments, all together after the options
 
 def add_config_arguments(parser, schema, example: str) -> None:
     """The `overrides` positional (KEY=VALUE ...) and an epilog listing every config key with its default."""
-    import argparse
-
     parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
                         help=f"config overrides, e.g. {example} (values parsed as YAML)")
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
@@ -341,37 +400,118 @@ def add_config_arguments(parser, schema, example: str) -> None:
                      "its own):\n" + config_help(schema))
 
 
-# The trainers' shared command-line options: flag -> (train key, type, help). They apply after the YAML file and
-# the key=value overrides.
+@dataclasses.dataclass
+class RunConfig:
+    """The run keys of every trainer (each trainer's config extends it and sets its own defaults and help)."""
+
+    output_dir: str = option("runs/run", "run folder: the resume state (last/), logs and outputs")
+    seed: int = option(0, "random seed")
+    max_steps: int = option(1000, "total optimizer steps")
+    save_every: int = option(100, "steps between resume checkpoints")
+    resume: bool = option(True, "re-running resumes from the run folder's last checkpoint; false (--fresh): start "
+                                "over")
+
+
+@dataclasses.dataclass
+class SupervisedConfig(RunConfig):
+    """RunConfig plus the corpus, optimizer schedule and budget keys of the three supervised trainers (VQ-VAE, LM,
+    evaluator): AdamW with warmup and cosine decay (`lr_at`)."""
+
+    corpus: str = option("data/corpus", "corpus folder (motiongen data build)")
+    lr: float = option(1.0e-3, "peak AdamW learning rate")
+    min_lr_ratio: float = option(0.05, "final learning rate / lr")
+    weight_decay: float = option(0.0, "AdamW weight decay")
+    warmup_steps: int = option(100, "linear warmup steps")
+    grad_clip: float = option(1.0, "gradient-norm clip (0: off)")
+    num_threads: int = option(1, "torch CPU threads")
+    max_minutes: float | None = option(None, "stop (and save) after this much wall time in this invocation")
+
+
+def with_defaults(base, **defaults):
+    """`base` (a config dataclass) with other defaults for some of its keys, each `value` or `(value, help)`: a
+    trainer's config states only what differs, every key is declared once."""
+    fields = []
+    for f in dataclasses.fields(base):
+        if f.name in defaults:
+            value, help_ = defaults.pop(f.name) if isinstance(defaults[f.name], tuple) else \
+                (defaults.pop(f.name), f.metadata.get("help", ""))
+            fields.append((f.name, f.type, option(value, help_)))
+    if defaults:
+        raise TypeError(f"with_defaults: {base.__name__} has no keys {', '.join(defaults)}")
+    return dataclasses.make_dataclass(base.__name__, fields, bases=(base,))
+
+
+# The run flags every trainer has, for RunConfig's keys: flag -> (config key, type, help).
+RUN_FLAGS = {
+    "output_dir": ("output_dir", str, "run folder (config key output_dir)"),
+    "max_steps": ("max_steps", int, "total optimizer steps (config key max_steps)"),
+    "seed": ("seed", int, "random seed (config key seed)"),
+    "save_every": ("save_every", int, "steps between resume checkpoints (config key save_every)"),
+}
+# Old flag names still read, for one release: old flag -> the flag it is now.
+DEPRECATED_FLAGS = {"--run-dir": "--output-dir", "--iterations": "--max-steps", "--no-resume": "--fresh"}
+
+# Other shared command-line options a trainer may choose: flag -> (config key, type, help).
 TRAINER_FLAGS = {
-    "corpus": ("corpus", str, "override train.corpus"),
-    "vqvae": ("vqvae_dir", str, "override train.vqvae_dir"),
-    "output_dir": ("output_dir", str, "override train.output_dir"),
-    "export_dir": ("export_dir", str, "override train.export_dir"),
-    "max_steps": ("max_steps", int, "override train.max_steps"),
-    "threads": ("num_threads", int, "override train.num_threads (torch CPU threads)"),
-    "max_minutes": ("max_minutes", float, "stop and save after this many minutes"),
+    "corpus": ("corpus", str, "corpus folder (config key corpus)"),
+    "vqvae": ("vqvae_dir", str, "VQ-VAE checkpoint (config key vqvae_dir)"),
+    "export_dir": ("export_dir", str, "where the result is also written at the end (config key export_dir)"),
+    "threads": ("num_threads", int, "torch CPU threads (config key num_threads)"),
+    "max_minutes": ("max_minutes", float, "stop and save after this many minutes (config key max_minutes)"),
 }
 
 
 RESUME_FROM_LAST = ("Re-running the same command resumes from <output_dir>/last (a different model config there "
-                    "is an error); start over with another --output-dir.")
+                    "is an error); --fresh starts over.")
 
 
 def command_line(name: str) -> str:
     """The command as the user typed it, for manifests ("motiongen train-lm --config ...")."""
-    import sys
-
     args = sys.argv[2:] if sys.argv[1:2] == [name] else sys.argv[1:]
     return " ".join(["motiongen", name, *args])
 
 
+class _DeprecatedFlag(argparse.Action):
+    """An old flag name: stores like the new one and says so on stderr."""
+
+    def __init__(self, option_strings, dest, new_flag: str, **kw):
+        self.new_flag = new_flag
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        deprecation_note(f"{option_string} is now {self.new_flag}")
+        setattr(namespace, self.dest, True if self.nargs == 0 else values)
+
+
+def add_run_arguments(parser) -> None:
+    """--output-dir --max-steps --seed --save-every --fresh (and the old names of DEPRECATED_FLAGS, hidden)."""
+    g = parser.add_argument_group("run (the same flags on every trainer)")
+    for name, (_, typ, help_) in RUN_FLAGS.items():
+        g.add_argument("--" + name.replace("_", "-"), dest=name, type=typ, help=help_)
+    g.add_argument("--fresh", action="store_true", help="start over: ignore the run folder's saved state "
+                   "(config key resume: false)")
+    for old, new in DEPRECATED_FLAGS.items():
+        dest = new.lstrip("-").replace("-", "_")
+        nargs = 0 if new == "--fresh" else None
+        g.add_argument(old, dest=dest, action=_DeprecatedFlag, new_flag=new, nargs=nargs, help=argparse.SUPPRESS,
+                       **({} if nargs == 0 else {"type": RUN_FLAGS[dest][1]}))
+
+
+def run_arguments(args) -> dict:
+    """The RunConfig keys the run flags gave (only those given)."""
+    out = {RUN_FLAGS[f][0]: getattr(args, f) for f in RUN_FLAGS if getattr(args, f, None) is not None}
+    if getattr(args, "fresh", False):
+        out["resume"] = False
+    return out
+
+
 def add_trainer_arguments(parser, schema, flags: tuple[str, ...], example: str, resume: str = RESUME_FROM_LAST,
                           config_default: str | None = None) -> None:
-    """--config, the chosen TRAINER_FLAGS, --no-progress and the KEY=VALUE overrides; `resume` (how a re-run
-    resumes, how to start over) goes into the description."""
+    """--config, the run flags (add_run_arguments), the chosen TRAINER_FLAGS, --no-progress and the KEY=VALUE
+    overrides; `resume` (how a re-run resumes, how to start over) goes into the description."""
     parser.add_argument("--config", required=config_default is None, default=config_default,
                         help="YAML config" + (" (default %(default)s)" if config_default else ""))
+    add_run_arguments(parser)
     for name in flags:
         _, typ, help_ = TRAINER_FLAGS[name]
         parser.add_argument("--" + name.replace("_", "-"), type=typ, help=help_)
@@ -380,10 +520,38 @@ def add_trainer_arguments(parser, schema, flags: tuple[str, ...], example: str, 
     parser.description = (parser.description or "") + ". " + resume
 
 
-def trainer_config(schema, args, flags: tuple[str, ...]) -> dict:
-    """The config a trainer's CLI asked for (YAML, then overrides, then flags), as plain dicts."""
-    extra = {"train": {TRAINER_FLAGS[f][0]: getattr(args, f) for f in flags if getattr(args, f, None) is not None}}
+def trainer_config(schema, args, flags: tuple[str, ...], section: str | None = "train") -> dict:
+    """The config a trainer's CLI asked for (YAML, then overrides, then flags), as plain dicts; the run flags and
+    `flags` set keys of `section` (None: the top level)."""
+    keys = {**run_arguments(args),
+            **{TRAINER_FLAGS[f][0]: getattr(args, f) for f in flags if getattr(args, f, None) is not None}}
+    extra = {section: keys} if section else keys
     return config_to_dict(load_config(schema, args.config, getattr(args, "overrides", None), extra))
+
+
+class TrainerCLI:
+    """A trainer's command (`motiongen train-...`): `add_arguments(parser)` (add_trainer_arguments), `run(args)`
+    (the config from the YAML file, the overrides and the flags; the run folder checked before any work; then
+    `train_fn(cfg, command, progress, args)`) and `load_config(path, overrides, extra)` -> the config dict."""
+
+    def __init__(self, name: str, schema, flags: tuple[str, ...], example: str, train_fn,
+                 resume: str = RESUME_FROM_LAST, config_default: str | None = None, section: str | None = "train"):
+        self.name, self.schema, self.flags, self.example, self.train_fn = name, schema, flags, example, train_fn
+        self.resume, self.config_default, self.section = resume, config_default, section
+
+    def add_arguments(self, parser) -> None:
+        add_trainer_arguments(parser, self.schema, self.flags, self.example, self.resume, self.config_default)
+
+    def load_config(self, path=None, overrides=(), extra: dict | None = None) -> dict:
+        return config_to_dict(load_config(self.schema, path, overrides, extra))
+
+    def run(self, args) -> int:
+        from motiongen.io import check_output_dir
+
+        cfg = trainer_config(self.schema, args, self.flags, self.section)
+        check_output_dir((cfg[self.section] if self.section else cfg)["output_dir"], "run folder")
+        rc = self.train_fn(cfg, command_line(self.name), not args.no_progress, args)
+        return rc if isinstance(rc, int) else 0
 
 
 # --------------------------------------------------------------------------------------------------
@@ -417,3 +585,43 @@ def check_same_model(folder, saved, current, schema=None, remedy: str = "") -> N
         diff = [f"{a!r} -> {b!r}"]
     raise MotionGenError(f"{folder}: checkpoint was trained with a different model config "
                          f"({'; '.join(diff)[:300]}); {remedy or 'use another output folder or delete this one'}")
+
+
+class RunFolder:
+    """The checkpoint/resume skeleton of a trainer's run folder `output_dir`: `last/` (the resume state, written
+    atomically), `best/`, `log.jsonl`.
+
+    Opening it removes what a kill in the middle of a write left (`recover_atomic_dir`, main process only);
+    `resume_state` reads `last/<state_file>` (None with resume=False or without one) and checks that its model
+    config is the configured one; `trim_log(step)` drops the log records a resumed run will write again;
+    `log(record)` appends one."""
+
+    def __init__(self, output_dir, resume: bool = True, also_recover=(), main_process: bool = True):
+        self.path = Path(output_dir)
+        self.last, self.best, self.log_path = self.path / "last", self.path / "best", self.path / "log.jsonl"
+        self.resume, self.main_process = bool(resume), main_process
+        if main_process:
+            for d in (self.last, self.best, self.log_path, *also_recover):
+                if d:
+                    recover_atomic_dir(d)
+
+    def resume_state(self, model_config, schema=None, state_file: str = "trainer_state.json") -> dict | None:
+        """The saved trainer state of `last/` (its "config"."model" must equal `model_config`), or None."""
+        f = self.last / state_file
+        if not self.resume or not f.is_file():
+            return None
+        state = json.loads(f.read_text())
+        check_same_model(self.last, (state.get("config") or {}).get("model"), model_config, schema,
+                         remedy=f"--fresh starts over (or use another --output-dir than {self.path})")
+        return state
+
+    def trim_log(self, step: int, key: str = "step") -> None:
+        """Keep the log records up to `step` (a resumed run logs the steps after its checkpoint again)."""
+        if self.main_process:
+            self.path.mkdir(parents=True, exist_ok=True)
+            trim_jsonl(self.log_path, lambda r: r.get(key, 0) <= step)
+
+    def log(self, record: dict) -> None:
+        if self.main_process:
+            with self.log_path.open("a") as f:
+                f.write(json.dumps(record) + "\n")

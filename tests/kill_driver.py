@@ -14,7 +14,7 @@ wrapped before anything else is imported, so modules that import it by name get 
   `transformers.trainer:Trainer._save_checkpoint`), the first `trainer_state.json` written (the file transformers
   writes last, after the weights, optimizer, scheduler and RNG files) is cut to half its size, then the process dies.
 
-Targets may live in the repository's top-level modules (e.g. `grpo_finetune:_publish_checkpoint`).
+Targets may live in the repository's top-level modules (e.g. `motiongen.grpo.trainer:publish_checkpoint`, where the caller looks it up).
 """
 from __future__ import annotations
 

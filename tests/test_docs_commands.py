@@ -223,7 +223,7 @@ def _grpo(args: list[str], whole: bool) -> list[str]:
         return err
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))
-    return [p for p in [_check_config(importlib.import_module("grpo_finetune"), ns)] if p]
+    return [p for p in [_check_config(importlib.import_module("motiongen.grpo.config"), ns)] if p]
 
 
 def check_command(cmd: DocCommand) -> list[str]:

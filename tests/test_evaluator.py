@@ -129,8 +129,8 @@ def trained(tiny_corpus, tmp_path_factory):
 
     root = tmp_path_factory.mktemp("evaluator")
     cfg = load_config(REPO / "configs/evaluator_tiny.yaml",
-                      [f"train.corpus={tiny_corpus}", f"train.output_dir={root / 'ckpt'}",
-                       f"train.work_dir={root / 'work'}", "train.max_epochs=4", "train.patience=10"])
+                      [f"train.corpus={tiny_corpus}", f"train.export_dir={root / 'ckpt'}",
+                       f"train.output_dir={root / 'work'}", "train.max_epochs=4", "train.patience=10"])
     manifest = train(cfg, command="test", progress=False)
     return root, cfg, manifest
 
@@ -233,7 +233,7 @@ def test_config_errors(tmp_path):
     with pytest.raises(MotionGenError, match="unknown keys"):
         load_config(REPO / "configs/evaluator_tiny.yaml", ["model.width=3"])
     cfg = load_config(REPO / "configs/evaluator.yaml")
-    assert cfg["model"]["embed_dim"] == 512 and cfg["train"]["output_dir"] == "checkpoints/evaluator"
+    assert cfg["model"]["embed_dim"] == 512 and cfg["train"]["export_dir"] == "checkpoints/evaluator"
 
 
 def test_cli_help():

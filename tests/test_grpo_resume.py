@@ -99,7 +99,7 @@ def assert_same_run(out: Path, base: Path):
 def test_kill_right_after_a_checkpoint_then_resume_is_bitwise(grpo_args, baseline, tmp_path):
     out = tmp_path / "run"
     # the first checkpoint (checkpoint-2) has just been renamed into place
-    _killed(["--at", "1", "--when", "after", "--target", "grpo_finetune:_publish_checkpoint"], grpo_args(out))
+    _killed(["--at", "1", "--when", "after", "--target", "motiongen.grpo.trainer:publish_checkpoint"], grpo_args(out))
     assert (out / "checkpoint-2" / "trainer_state.json").exists() and not (out / "checkpoint-4").exists()
     assert not (out / "final").exists()
     _grpo(grpo_args(out))
@@ -142,24 +142,31 @@ def test_state_files_round_trip_without_pickle(tmp_path):
 
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))
-    import grpo_finetune as g
+    from motiongen.grpo import checkpoints as g
     from motiongen.grpo.training_logs import checkpoint_complete
+    from motiongen.training import load_optimizer, save_optimizer
 
     torch.manual_seed(0)
     model = torch.nn.Linear(3, 2)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-3, betas=(0.9, 0.99))
     model(torch.randn(4, 3)).sum().backward()
     opt.step()
-    tensors, meta = g.optimizer_state_to_safetensors(opt.state_dict())
-    save_file(tensors, str(tmp_path / "opt.safetensors"), metadata=meta)
-    back = g.optimizer_state_from_safetensors(tmp_path / "opt.safetensors")
+    save_optimizer(tmp_path, opt)  # the format every trainer's checkpoints use (GRPO's included)
+    back = load_optimizer(tmp_path)
     sd = opt.state_dict()
-    assert back["param_groups"] == sd["param_groups"] and isinstance(back["param_groups"][0]["betas"], tuple)
+    assert json.loads(json.dumps(sd["param_groups"])) == back["param_groups"]
     for pid, st in sd["state"].items():
         assert st.keys() == back["state"][pid].keys()
-        assert all(torch.equal(st[k], back["state"][pid][k]) for k in st)
-    opt2 = torch.optim.AdamW(model.parameters(), lr=1e-3)
+        assert all(torch.equal(torch.as_tensor(st[k]), torch.as_tensor(back["state"][pid][k])) for k in st)
+    model2 = torch.nn.Linear(3, 2)
+    model2.load_state_dict(model.state_dict())
+    opt2 = torch.optim.AdamW(model2.parameters(), lr=1e-3)
     opt2.load_state_dict(back)
+    for m, o in ((model, opt), (model2, opt2)):  # the restored optimizer steps exactly like the original
+        o.zero_grad()
+        m(torch.ones(4, 3)).sum().backward()
+        o.step()
+    assert all(torch.equal(a, b) for a, b in zip(model.parameters(), model2.parameters()))
 
     big = torch.arange(24.0).reshape(4, 6)
     buf = [{"completion_ids": big[:2, :4], "advantages": big[2:, 0], "num_items_in_batch": 7, "x": None}]

@@ -119,7 +119,7 @@ def test_config_is_trls_grpoconfig_plus_ours(tmp_path):
     MotionArgs / GRPORewardConfig with their defaults, reward_weights from the w_* keys."""
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))
-    import grpo_finetune as g
+    from motiongen.grpo import config as g, trainer as gt
     from motiongen.errors import MotionGenError
 
     cfg = g.load_config(str(REPO / "configs/grpo.yaml"), [
@@ -134,9 +134,23 @@ def test_config_is_trls_grpoconfig_plus_ours(tmp_path):
         g.load_config(str(REPO / "configs/grpo.yaml"), ["learnin_rate=1"])
     with pytest.raises(MotionGenError, match="reward_weights"):
         g.load_config(str(REPO / "configs/grpo.yaml"), ["reward_weights=[1, 1, 1, 1]"])
-    # the motion grammar cannot reach vLLM's sampler: refused rather than silently sampling without it
-    with pytest.raises(MotionGenError, match="use_vllm"):
-        g.build_trainer(g.load_config(str(REPO / "configs/grpo.yaml"), ["use_vllm=true"]), tmp_path)
+    # the motion grammar reaches vLLM as its structured-outputs regex; a sampler it cannot reach is refused
+    import re
+
+    from motiongen.lm.vocab import MotionVocab
+    from transformers import AutoTokenizer
+
+    vocab = MotionVocab.from_tokenizer(AutoTokenizer.from_pretrained(str(REPO / "checkpoints/lm-r0")))
+    margs, _, vllm = g.parse_config(g.load_config(str(REPO / "configs/grpo.yaml"), ["use_vllm=true"]))
+    regex = gt.with_vllm_grammar(vllm, vocab, 3).vllm_structured_outputs_regex
+    step = "".join(f"<{p}_{c}>" for p, c in zip(("to", "ll", "rl", "la", "ra"), (0, 5, vocab.code_num - 1, 2, 3)))
+    assert re.fullmatch(regex, step * 2 + "<|endmotion|>") and not re.fullmatch(regex, step * 4 + "<|endmotion|>")
+    assert not re.fullmatch(regex, step[:-6] + "<|endmotion|>")  # a step cut short
+    assert gt.with_vllm_grammar(args, vocab, 3) is args  # TRL's own generate: the model's logits processor
+    margs, _, batching = g.parse_config(g.load_config(str(REPO / "configs/grpo.yaml"),
+                                                      ["use_transformers_continuous_batching=true"]))
+    with pytest.raises(MotionGenError, match="use_transformers_continuous_batching"):
+        gt.check_sampler(margs, batching)
 
 
 def test_bad_config_is_one_line(tmp_path):

@@ -28,10 +28,10 @@ def vq():
 
 
 def _prompts(split, vq, seed=0, n=40, **kw):
-    import grpo_finetune as g
+    from motiongen.grpo import config as g, prompts as gp
 
     margs = g.MotionArgs(model="unused", corpus="unused", n_prompts=n, **kw)
-    return g.build_prompts(margs, vq, split, np.random.default_rng(seed), seed=seed)
+    return gp.build_prompts(margs, vq, split, np.random.default_rng(seed), seed=seed)
 
 
 ANY = {"start_pose": "any_frame",
@@ -46,14 +46,14 @@ def _same_up_to_a_turn(a, b, atol=1e-4):
 
 
 def test_any_frame_prompts_start_from_the_drawn_frame(split, vq):
-    import grpo_finetune as g
+    from motiongen.grpo import config as g, prompts as gp, trainer as gt
     from motiongen.lm.start_poses import source_frame
 
     rows, gts = _prompts(split, vq, **ANY)
     kps = [np.asarray(k, np.float32) for k in split["keypoints"]]
     lengths = [len(k) for k in kps]
     anyf = [r for r in rows if r["pose_source"] == "any_frame"]
-    assert len(anyf) >= 20 and {r["pose_source"] for r in rows} <= set(g.POSE_SOURCES)
+    assert len(anyf) >= 20 and {r["pose_source"] for r in rows} <= set(gp.POSE_SOURCES)
     interior = [r for r in anyf if 0 < r["source_frame"] < lengths[r["source_clip"]] - 1]
     assert len(interior) >= 0.8 * len(anyf)  # not only first and last frames
     assert len({r["source_frame"] for r in anyf}) >= 0.8 * len(anyf)
@@ -117,7 +117,7 @@ def test_the_sft_draws_its_start_frames_with_the_same_function(tiny_corpus, tmp_
 
 
 def test_start_pose_config_is_checked():
-    import grpo_finetune as g
+    from motiongen.grpo import config as g
     from motiongen.errors import MotionGenError
 
     with pytest.raises(MotionGenError, match="start_pose must be one of"):
@@ -133,7 +133,7 @@ def test_start_pose_config_is_checked():
 def test_grpo_lm2_config(tmp_path):
     """configs/grpo_lm2.yaml loads, starts from the round-2 pose-aware SFT with any-frame starts, and its R+ mu and
     sigma are the ones measured on the corpus (eval/results/smooth_stats.json)."""
-    import grpo_finetune as g
+    from motiongen.grpo import config as g
 
     margs, reward_cfg, args = g.parse_config(g.load_config(str(REPO / "configs/grpo_lm2.yaml"),
                                                            [f"output_dir={tmp_path}"]))

@@ -144,7 +144,7 @@ def test_evaluator_kill_resume_is_exact(tiny_corpus, tmp_path):
 
     def cmd(root):
         return ["motiongen", "train-evaluator", "--config", str(cfg), "--corpus", str(tiny_corpus), "--output-dir",
-                str(root / "out"), "--no-progress", f"train.work_dir={root / 'work'}"]
+                str(root / "work"), "--export-dir", str(root / "out"), "--no-progress"]
 
     ref, run = tmp_path / "ref", tmp_path / "killed"
     _completes(cmd(ref))

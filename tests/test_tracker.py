@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-torch.set_num_threads(1)
+from motiongen.errors import MotionGenError
 
-from motiongen.errors import MotionGenError  # noqa: E402
+torch.set_num_threads(1)
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "tracker_tiny.yaml"
@@ -62,7 +62,8 @@ def test_env_reset_step_shapes(env):
 def test_observation_goal_is_each_future_frame_in_the_pelvis_frame(env):
     """The batched goal (all future frames in one gather) equals the per-frame formula, bit for bit in float32,
     the actor's observation is the critic's prefix, and a non-finite state still gives finite observations."""
-    from tracker.env import quat_to_mat, yaw_of
+    from motiongen.robot import quat_to_mat
+    from tracker.env import yaw_of
 
     env.reset()
     rng = np.random.default_rng(3)
@@ -220,8 +221,8 @@ def _tiny_run_cmd(tiny_cfg, tmp_path, run, iterations):
     import yaml
 
     cfg_file = tmp_path / "tracker.yaml"
-    cfg_file.write_text(yaml.safe_dump({**tiny_cfg, "iterations": iterations}))
-    return ["motiongen", "train-tracker", "--config", str(cfg_file), "--run-dir", str(run)]
+    cfg_file.write_text(yaml.safe_dump({**tiny_cfg, "max_steps": iterations}))
+    return ["motiongen", "train-tracker", "--config", str(cfg_file), "--output-dir", str(run)]
 
 
 def _final_weights(run):
@@ -288,7 +289,7 @@ def test_policy_from_checkpoint_acts_like_the_trained_actor_and_replay_falls(tin
     from tracker.train import train
 
     run = tmp_path / "run"
-    train({**tiny_cfg, "iterations": 2}, run)
+    train({**tiny_cfg, "max_steps": 2}, run)
     ck = resolve_checkpoint(run)
     pol = TrackerPolicy.from_pretrained(run)
     # The loaded policy is the deterministic mean of the trained actor, normaliser included.
@@ -346,7 +347,7 @@ def test_export_and_video(tiny_cfg, tiny_corpus, tmp_path):
     from tracker.train import train
 
     run = tmp_path / "run"
-    train({**tiny_cfg, "iterations": 1}, run)
+    train({**tiny_cfg, "max_steps": 1}, run)
     out = export_policy(run, tmp_path / "release", {"note": "test"})
     man = json.loads((out / "MANIFEST.json").read_text())
     assert man["metrics"] == {"note": "test"} and "config" in man
@@ -424,15 +425,15 @@ def test_saved_run_state_resumes_exactly_in_a_new_run_folder(tiny_cfg, tmp_path)
     from tracker.policy import list_checkpoints
     from tracker.train import train
 
-    train({**tiny_cfg, "iterations": 3}, tmp_path / "ref")
-    train({**tiny_cfg, "iterations": 2}, tmp_path / "first")
+    train({**tiny_cfg, "max_steps": 3}, tmp_path / "ref")
+    train({**tiny_cfg, "max_steps": 2}, tmp_path / "first")
     cfg_file = tmp_path / "t.yaml"
-    cfg_file.write_text(yaml.safe_dump({**tiny_cfg, "iterations": 3}))
+    cfg_file.write_text(yaml.safe_dump({**tiny_cfg, "max_steps": 3}))
     base = ["train-tracker", "--config", str(cfg_file)]
-    assert main(base + ["--run-dir", str(tmp_path / "first"), "--save-state", str(tmp_path / "state")]) == 0
+    assert main(base + ["--output-dir", str(tmp_path / "first"), "--save-state", str(tmp_path / "state")]) == 0
     assert [c.name for c in list_checkpoints(tmp_path / "state")] == ["ckpt_000001"]
     assert (tmp_path / "state" / "progress.jsonl").exists()
-    assert main(base + ["--run-dir", str(tmp_path / "next"), "--resume-from", str(tmp_path / "state")]) == 0
+    assert main(base + ["--output-dir", str(tmp_path / "next"), "--resume-from", str(tmp_path / "state")]) == 0
     _, w_ref, o_ref = _final_weights(tmp_path / "ref")
     name, w, o = _final_weights(tmp_path / "next")
     assert name == "ckpt_000002" and all(torch.equal(w[k], w_ref[k]) for k in w_ref)
@@ -441,7 +442,7 @@ def test_saved_run_state_resumes_exactly_in_a_new_run_folder(tiny_cfg, tmp_path)
     from tracker.policy import export_policy
 
     rel = export_policy(tmp_path / "ref", tmp_path / "release", {})
-    assert main(base + ["--run-dir", str(tmp_path / "other"), "--resume-from", str(rel)]) == 2
+    assert main(base + ["--output-dir", str(tmp_path / "other"), "--resume-from", str(rel)]) == 2
 
 
 def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_corpus, tmp_path):
@@ -465,8 +466,8 @@ def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_c
     with pytest.raises(MotionGenError, match="unknown keys rewards "):
         merge_config(cfg["env"], {"rewards": {}})
     # the resume rule: a run folder whose checkpoint has other networks is an error naming the checkpoint
-    train({**tiny_cfg, "iterations": 1}, tmp_path / "run")
-    other = load_config(None, {**tiny_cfg, "iterations": 2, "ppo": {"actor": {"hidden_dims": [16, 16]}}})
+    train({**tiny_cfg, "max_steps": 1}, tmp_path / "run")
+    other = load_config(None, {**tiny_cfg, "max_steps": 2, "ppo": {"actor": {"hidden_dims": [16, 16]}}})
     with pytest.raises(MotionGenError, match="ckpt_000000: checkpoint was trained with a different model config"):
         train(other, tmp_path / "run")
     # ...but a tighter std bound (exploration, not weights) resumes, and the next rollouts sample within it
@@ -474,7 +475,7 @@ def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_c
 
     from tracker.policy import TrackerPolicy
 
-    tight = copy.deepcopy({**tiny_cfg, "iterations": 2})
+    tight = copy.deepcopy({**tiny_cfg, "max_steps": 2})
     tight["ppo"]["actor"]["distribution_cfg"]["std_range"] = [1e-6, 0.05]
     tight = load_config(None, tight)
     train(tight, tmp_path / "run")
@@ -491,8 +492,8 @@ def test_config_keys_are_checked_and_overrides_merge_key_by_key(tiny_cfg, tiny_c
     np.testing.assert_allclose(noise.std(axis=0), pol.action_std(), rtol=0.1)
     np.testing.assert_array_equal(pol.sampling(seed=1)(obs), pol.sampling(seed=1)(obs))
     # std_schedule: the bound applies from its iteration on, and each checkpoint records the bound it resumes with
-    sched = load_config(None, {**tiny_cfg, "iterations": 3, "std_schedule": [[2, 0.05]],
-                               "ppo": {**tiny_cfg["ppo"], "save_interval": 1}, "keep_checkpoints": 5})
+    sched = load_config(None, {**tiny_cfg, "max_steps": 3, "std_schedule": [[2, 0.05]],
+                               "save_every": 1, "keep_checkpoints": 5})
     train(sched, tmp_path / "sched")
     bounds = {int(c.name[-6:]): json.loads((c / "config.json").read_text())["ppo"]["actor"]["distribution_cfg"]
               ["std_range"][1] for c in sorted((tmp_path / "sched" / "checkpoints").iterdir())}
@@ -526,8 +527,8 @@ def test_references_are_ik_retargeted_and_extend_a_saved_run(tiny_cfg, tiny_corp
     base = build_motions(tiny_cfg)
     grown = build_motions({**tiny_cfg, "extra_corpora": [str(out)]})
     assert grown.num_clips == base.num_clips + 2 and grown.ids[:base.num_clips] == base.ids
-    train({**tiny_cfg, "iterations": 2}, tmp_path / "run")
-    train({**tiny_cfg, "iterations": 3, "extra_corpora": [str(out)]}, tmp_path / "run")  # resumes, 1 more iteration
+    train({**tiny_cfg, "max_steps": 2}, tmp_path / "run")
+    train({**tiny_cfg, "max_steps": 3, "extra_corpora": [str(out)]}, tmp_path / "run")  # resumes, 1 more iteration
     assert [json.loads(line)["iteration"] for line in (tmp_path / "run" / "progress.jsonl").read_text().splitlines()][-1] == 2
 
 
@@ -611,10 +612,10 @@ def test_tiny_ppo_run_with_batch_stepper_resumes_bit_for_bit(tiny_cfg, tmp_path)
         return _final_weights(run), json.loads((last / "trainer_state.json").read_text())
 
     batch, roll = _stepper_cfg(tiny_cfg, "batch"), _stepper_cfg(tiny_cfg, "rollout")
-    train({**batch, "iterations": 3}, tmp_path / "ref")
+    train({**batch, "max_steps": 3}, tmp_path / "ref")
     for name, first in (("stopped", batch), ("switched", roll)):
-        train({**first, "iterations": 2}, tmp_path / name)
-        train({**batch, "iterations": 3}, tmp_path / name)
+        train({**first, "max_steps": 2}, tmp_path / name)
+        train({**batch, "max_steps": 3}, tmp_path / name)
         ((n_ref, w_ref, o_ref), s_ref), ((n, w, o), s) = final(tmp_path / "ref"), final(tmp_path / name)
         assert n == n_ref == "ckpt_000002" and w.keys() == w_ref.keys() and o.keys() == o_ref.keys()
         assert all(torch.equal(w[k], w_ref[k]) for k in w) and all(torch.equal(o[k], o_ref[k]) for k in o), name

@@ -313,3 +313,84 @@ def test_base_layer_imports_no_stage_package():
             "'grpo_finetune') or m.startswith('motiongen.lm') or m in ('torch', 'safetensors', 'yaml')])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+# --------------------------------------------------------------------------------------------------
+# One shape for every trainer: the run config, the run flags and their old names
+
+TRAINERS = {"train-vqvae": "tokenizer_vqvae.train", "train-lm": "motiongen.train_lm",
+            "train-evaluator": "eval.train_evaluator", "train-tracker": "tracker.train"}
+
+
+def _help(module: str) -> str:
+    import argparse
+    import importlib
+
+    p = argparse.ArgumentParser(prog="x")
+    importlib.import_module(module).add_arguments(p)
+    return p.format_help()
+
+
+def test_every_trainer_has_the_same_run_flags():
+    from motiongen.training import RunConfig
+
+    for name, module in TRAINERS.items():
+        text = _help(module)
+        for flag in ("--output-dir", "--max-steps", "--seed", "--save-every", "--fresh", "--config"):
+            assert flag in text, (name, flag)
+        for old in ("--run-dir", "--iterations", "--no-resume"):  # read, but not advertised
+            assert old not in text, (name, old)
+    grpo = subprocess.run([sys.executable, "grpo_finetune.py", "--help"], capture_output=True, text=True, cwd=REPO,
+                          timeout=300)
+    assert grpo.returncode == 0, grpo.stderr
+    for flag in ("--output-dir", "--max-steps", "--seed", "--save-every", "--fresh"):
+        assert flag in grpo.stdout, ("grpo_finetune.py", flag)
+    # every trainer's config has RunConfig's keys (at the top for the tracker and GRPO, in train: otherwise)
+    keys = {f for f in RunConfig.__dataclass_fields__}
+    from eval.train_evaluator import EvaluatorTrainConfig
+    from motiongen.train_lm import LMTrainConfig
+    from tokenizer_vqvae.train import VQVAETrainConfig
+    from tracker.train import TrackerConfig
+
+    for schema in (VQVAETrainConfig, LMTrainConfig, EvaluatorTrainConfig, TrackerConfig):
+        assert issubclass(schema, RunConfig) and keys <= set(schema.__dataclass_fields__)
+
+
+def test_old_flag_and_key_names_are_read_with_a_note(tmp_path, capsys):
+    import argparse
+
+    import yaml
+
+    from tracker.train import load_config as tracker_config
+
+    p = argparse.ArgumentParser()
+    from motiongen.training import add_run_arguments, run_arguments
+
+    add_run_arguments(p)
+    args = p.parse_args(["--run-dir", "r", "--iterations", "7", "--no-resume", "--seed", "3"])
+    assert run_arguments(args) == {"output_dir": "r", "max_steps": 7, "seed": 3, "resume": False}
+    err = capsys.readouterr().err
+    assert "--run-dir is now --output-dir" in err and "--no-resume is now --fresh" in err
+    old = tmp_path / "tracker.yaml"
+    old.write_text(yaml.safe_dump({"run_dir": "runs/x", "iterations": 5, "ppo": {"save_interval": 2}}))
+    cfg = tracker_config(old)
+    assert (cfg["output_dir"], cfg["max_steps"], cfg["save_every"]) == ("runs/x", 5, 2)
+    assert "config key run_dir is now output_dir" in capsys.readouterr().err
+    both = tmp_path / "both.yaml"
+    both.write_text(yaml.safe_dump({"run_dir": "a", "output_dir": "b"}))
+    with pytest.raises(MotionGenError, match="same key"):
+        tracker_config(both)
+    from eval.train_evaluator import load_config as evaluator_config
+
+    cfg = evaluator_config(None, ["train.output_dir=ckpt", "train.work_dir=work"])  # the layout before the run config
+    assert (cfg["train"]["output_dir"], cfg["train"]["export_dir"]) == ("work", "ckpt")
+
+
+def test_run_folder_checked_before_any_work(tmp_path, capsys):
+    from motiongen.cli import main
+
+    (tmp_path / "file").write_text("x")
+    for name in TRAINERS:
+        assert main([name, "--config", str(REPO / "configs" / f"{name.split('-')[1]}_tiny.yaml"),
+                     "--output-dir", str(tmp_path / "file" / "run")]) == 2
+        assert "not a writable folder" in capsys.readouterr().err

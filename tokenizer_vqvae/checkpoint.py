@@ -9,11 +9,9 @@ from pathlib import Path
 import torch
 
 from motiongen.errors import MotionGenError
+from motiongen.io import write_atomic_dir
 
 MODEL_TYPE = "motiongen-vqvae"
-
-
-from motiongen.io import write_atomic_dir as _write_atomic_dir  # noqa: E402  (shared atomic folder write)
 
 
 # Quantizer buffers needed only to continue EMA training; an inference checkpoint may leave them out.
@@ -60,7 +58,7 @@ def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, t
         if extra is not None:
             extra(tmp)
 
-    return _write_atomic_dir(Path(path), write)
+    return write_atomic_dir(Path(path), write)
 
 
 def load_model_weights(model, folder: Path):

@@ -10,7 +10,6 @@ The same script runs unchanged on several GPUs under `accelerate launch`.
 """
 from __future__ import annotations
 
-import json
 import os
 import time
 from dataclasses import dataclass
@@ -22,43 +21,27 @@ import numpy as np
 # spin on cores the scheduler has given to someone else); passive waiting keeps it near the ideal. Must be
 # set before torch initialises OpenMP.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-import torch  # noqa: E402
+import torch  # noqa: E402  (after the OpenMP setting above)
 
+from motiongen.io import git_commit, load_rng_state, save_rng_state  # noqa: E402
 from motiongen.skeleton import PART_NAMES  # noqa: E402
 from motiongen.training import (  # noqa: E402
-    add_trainer_arguments,
-    command_line,
-    check_same_model,
-    config_to_dict,
-    load_config as load_run_config,
-    load_optimizer,
-    lr_at,
-    option,
-    trainer_config,
+    RunFolder, SupervisedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, with_defaults,
 )
 from tokenizer_vqvae.model import LossWeights, VQVAEConfig  # noqa: E402
 
 
 @dataclass
-class VQVAETrainConfig:
-    corpus: str = option("data/corpus", "corpus folder (motiongen data build)")
-    output_dir: str = option("runs/vqvae", "run folder: last/ (resume state), best/ (by val MPJPE), log.jsonl")
-    seed: int = option(0, "torch and window-sampler seed")
+class VQVAETrainConfig(with_defaults(
+        SupervisedConfig, output_dir=("runs/vqvae", "run folder: last/ (resume state), best/ (by val MPJPE), log.jsonl"),
+        seed=(0, "torch and window-sampler seed"), max_steps=(4000, "total optimizer steps (the cosine ends here)"),
+        save_every=(250, "steps between last/ checkpoints"), warmup_steps=200)):
     window: int = option(64, "frames per training window")
     batch_size: int = option(64, "windows per step")
-    lr: float = option(1.0e-3, "peak AdamW learning rate")
-    weight_decay: float = option(0.0, "AdamW weight decay")
-    warmup_steps: int = option(200, "linear warmup steps")
-    max_steps: int = option(4000, "total optimizer steps (the cosine ends here)")
-    min_lr_ratio: float = option(0.05, "final learning rate / lr")
-    grad_clip: float = option(1.0, "gradient-norm clip (0: off)")
     log_every: int = option(20, "steps between log.jsonl records")
     eval_every: int = option(500, "steps between validations (and best/ checks)")
-    save_every: int = option(250, "steps between last/ checkpoints")
     val_clips: int | None = option(300, "val clips scored (null: all)")
     train_clips: int | None = option(None, "limit the train clips (smoke runs)")
-    num_threads: int = option(1, "torch CPU threads")
-    max_minutes: float | None = option(None, "stop (and save) after this much wall time in this invocation")
 
 
 @dataclass
@@ -68,25 +51,9 @@ class VQVAERunConfig:
     train: VQVAETrainConfig = option(VQVAETrainConfig, "training")
 
 
-# command-line option -> config key (the options apply after the YAML file and the key=value overrides)
-FLAGS = ("corpus", "output_dir", "max_steps", "threads", "max_minutes")
-
-
-def add_arguments(parser):
-    add_trainer_arguments(parser, VQVAERunConfig, FLAGS, "train.lr=5e-4 model.code_num=256")
-
-
-def load_config(path, overrides=(), extra: dict | None = None) -> dict:
-    return config_to_dict(load_run_config(VQVAERunConfig, path, overrides, extra))  # configs/vqvae*.yaml -> dicts
-
-
-from motiongen.io import git_commit, load_rng_state, recover_atomic_dir, save_rng_state, trim_jsonl  # noqa: E402
-
-
-def run(args):
-    cfg = trainer_config(VQVAERunConfig, args, FLAGS)
-    train(cfg, command=command_line("train-vqvae"), progress=not args.no_progress)
-    return 0
+CLI = TrainerCLI("train-vqvae", VQVAERunConfig, ("corpus", "threads", "max_minutes"), "train.lr=5e-4 model.code_num=256",
+                 lambda cfg, command, progress, args: train(cfg, command=command, progress=progress))
+add_arguments, run, load_config = CLI.add_arguments, CLI.run, CLI.load_config  # the motiongen CLI's entry points
 
 
 def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
@@ -105,11 +72,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     torch.set_num_threads(int(t["num_threads"]))
     torch.set_flush_denormal(True)  # tiny Adam moments/activations as denormals slow CPU math 10-100x
     accelerator = Accelerator()
-    out = Path(t["output_dir"])
-    last, best = out / "last", out / "best"
-    if accelerator.is_main_process:
-        for d in (last, best, out / "log.jsonl"):  # what a kill in the middle of a save left (never read)
-            recover_atomic_dir(d)
+    folder = RunFolder(t["output_dir"], t["resume"], main_process=accelerator.is_main_process)
+    last, best = folder.last, folder.best
     accelerator.wait_for_everyone()
     torch.manual_seed(t["seed"] + accelerator.process_index)
 
@@ -125,11 +89,9 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     model.feat_std.copy_(torch.from_numpy(std))
     optimizer = torch.optim.AdamW(model.parameters(), lr=t["lr"], weight_decay=t["weight_decay"])
 
-    step, best_mpjpe, history, state = 0, float("inf"), [], None
-    if (last / "trainer_state.json").is_file():
-        state = json.loads((last / "trainer_state.json").read_text())
-        check_same_model(last, state.get("config", {}).get("model"), cfg["model"], VQVAEConfig,
-                         remedy=f"use another output_dir or delete {out}")
+    step, best_mpjpe, history = 0, float("inf"), []
+    state = folder.resume_state(cfg["model"], VQVAEConfig)
+    if state is not None:
         load_model_weights(model, last)
         load_optimizer(last, optimizer)
         step, best_mpjpe = int(state["step"]), float(state.get("best_mpjpe_mm", float("inf")))
@@ -175,10 +137,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         raw.train()
         return m
 
-    log_path = out / "log.jsonl"
-    if accelerator.is_main_process:
-        out.mkdir(parents=True, exist_ok=True)
-        trim_jsonl(log_path, lambda r: r.get("step", 0) <= step)  # records past the checkpoint are logged again
+    folder.trim_log(step)
     started = time.time()
     deadline = started + 60 * float(t["max_minutes"]) if t["max_minutes"] else None
     bar = tqdm(total=t["max_steps"], initial=step, desc="train-vqvae", disable=not progress or not accelerator.is_main_process)
@@ -188,16 +147,10 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         feat, mask = feat.to(accelerator.device), mask.to(accelerator.device)
         lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
                    min_lr_ratio=t["min_lr_ratio"])
-        for group in optimizer.param_groups:
-            group["lr"] = lr
         pred, tokens, commit, ppl = model(feat)
         losses = reconstruction_loss(raw, pred, feat, mask, weights)
         loss = losses["recon"] + model_cfg.beta * commit
-        optimizer.zero_grad(set_to_none=True)
-        accelerator.backward(loss)
-        if t["grad_clip"]:
-            accelerator.clip_grad_norm_(model.parameters(), t["grad_clip"])
-        optimizer.step()
+        optimizer_step(optimizer, loss, lr, model, t["grad_clip"], accelerator)
         step += 1
         tok = tokens.detach().cpu().numpy().reshape(-1, len(PART_NAMES))
         for p in range(len(PART_NAMES)):
@@ -208,9 +161,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
                    **{k: float(v.detach()) for k, v in losses.items()}, "perplexity": [round(float(x), 1) for x in ppl],
                    "elapsed_s": round(time.time() - started, 1)}
             bar.set_postfix(loss=f"{rec['loss']:.3f}", mpjpe_mm=f"{1000 * rec['mpjpe_m']:.1f}")
-            if accelerator.is_main_process:
-                with log_path.open("a") as f:
-                    f.write(json.dumps(rec) + "\n")
+            folder.log(rec)
         out_of_time = deadline is not None and time.time() > deadline
         if step % t["eval_every"] == 0 or step == t["max_steps"] or out_of_time:
             if accelerator.is_main_process:
@@ -218,8 +169,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
                 metrics["train_window_usage"] = {n: float((counts[p] > 0).mean()) for p, n in enumerate(PART_NAMES)}
                 counts[:] = 0
                 rec = {"step": step, "val": metrics}
-                with log_path.open("a") as f:
-                    f.write(json.dumps(rec) + "\n")
+                folder.log(rec)
                 history.append(rec)
                 bar.write(f"step {step}: val mpjpe {metrics['mpjpe_mm']:.1f} mm (p95 {metrics['mpjpe_p95_mm']:.1f}), "
                           f"bones ok {100 * metrics['bone_frames_within_1cm']:.1f}%, usage "

@@ -27,7 +27,7 @@ from mujoco import batch as mj_batch
 from mujoco import rollout as mj_rollout
 
 from motiongen.errors import MotionGenError
-from motiongen.robot import G1Kinematics, NUM_JOINTS, SITE_PREFIX, load_g1_spec
+from motiongen.robot import G1Kinematics, NUM_JOINTS, SITE_PREFIX, load_g1_spec, quat_to_mat
 from motiongen.skeleton import KEYPOINT_NAMES, NUM_KEYPOINTS
 from motiongen.training import build_config, config_to_dict, option
 from tracker import rewards as R
@@ -178,9 +178,6 @@ def apply_gains(m: mujoco.MjModel, gains: str) -> None:
         kp, kd = STIFF_GAINS["support" if any(k in joint for k in _SUPPORT_JOINTS) else "other"]
         m.actuator_gainprm[i, 0], m.actuator_biasprm[i, 1], m.actuator_biasprm[i, 2] = kp, -kp, -kd
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # damping in the actuators: Euler goes unstable
-
-
-from motiongen.robot import _quat_to_mat as quat_to_mat  # noqa: E402  (one implementation, in the robot module)
 
 
 def yaw_of(q):

@@ -17,12 +17,10 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from motiongen.errors import MotionGenError
+from motiongen.io import git_commit, write_atomic_dir
+from motiongen.training import load_optimizer, save_optimizer
 
 CKPT_PREFIX = "ckpt_"
-
-
-from motiongen.io import git_commit, write_atomic_dir  # noqa: E402  (shared)
-from motiongen.training import load_optimizer, save_optimizer  # noqa: E402  (optimizer state <-> safetensors)
 
 
 def save_checkpoint(path, config: dict, actor_state: dict, critic_state: dict | None = None,

@@ -1,18 +1,18 @@
 """`motiongen train-tracker`: PPO (rsl_rl's OnPolicyRunner) on the batched G1 tracking environment.
 
-Writes TensorBoard logs to the run folder, a safetensors checkpoint every `save_interval` iterations under
-run_dir/checkpoints/ckpt_<iteration>/ (the last few kept), and resumes from the latest one when restarted with
-the same run folder (the resume rule of motiongen.training: a checkpoint of other networks or observation sizes is
-an error). `--max-minutes` stops at the first checkpoint after that much wall time. Config: `TrackerConfig` (env:
-tracker.env.EnvConfig, ppo: rsl_rl's runner config) from the YAML file plus `key=value` / `section.key=value`
-overrides.
+Writes TensorBoard logs to the run folder `output_dir`, a safetensors checkpoint every `save_every` iterations
+under <output_dir>/checkpoints/ckpt_<iteration>/ (the last few kept), and resumes from the latest one when
+restarted with the same run folder (the resume rule of motiongen.training: a checkpoint of other networks or
+observation sizes is an error). `max_steps` is the total number of PPO iterations; `--max-minutes` stops at the
+first checkpoint after that much wall time. Config: `TrackerConfig` (the run keys of motiongen.training.RunConfig,
+env: tracker.env.EnvConfig, ppo: rsl_rl's runner config) from the YAML file plus `key=value` /
+`section.key=value` overrides; the old key names run_dir, iterations and ppo.save_interval are still read.
 """
 from __future__ import annotations
 
 import copy
 import json
 import shutil
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +24,9 @@ from rsl_rl.runners import OnPolicyRunner
 
 from motiongen.errors import MotionGenError
 from motiongen.io import trim_jsonl, write_atomic_dir, write_atomic_file
-from motiongen.training import add_config_arguments, check_same_model, config_to_dict, option
+from motiongen.training import (
+    RunConfig, TrainerCLI, check_same_model, deprecation_note, option, rename_keys, with_defaults,
+)
 from tracker.env import EnvConfig, TrackingEnv, build_sim_spec
 from tracker.motion_lib import MotionLibrary, clips_from_split
 from tracker.policy import (CKPT_PREFIX, list_checkpoints, load_optimizer_state, load_run_state, load_tensors,
@@ -37,7 +39,6 @@ class PPOConfig:
     arguments (checked against its signature when the config is loaded); sub-keys merge key by key."""
 
     num_steps_per_env: int = option(24, "environment steps per PPO iteration")
-    save_interval: int = option(50, "iterations between checkpoints")
     obs_groups: dict = option({"actor": ["actor"], "critic": ["critic"]}, "observation sets of each model")
     logger: str = option("tensorboard", "rsl_rl logger")
     algorithm: dict = option({"class_name": "PPO", "num_learning_epochs": 5, "num_mini_batches": 4,
@@ -53,15 +54,17 @@ class PPOConfig:
 
 
 @dataclass
-class TrackerConfig:
-    seed: int = option(0, "environment, sampling and torch seed")
+class TrackerConfig(with_defaults(
+        RunConfig, output_dir=("runs/tracker", "run folder: checkpoints/, progress.jsonl, TensorBoard logs"),
+        seed=(0, "environment, sampling and torch seed"), max_steps=(20000, "total PPO iterations"),
+        save_every=(50, "iterations between checkpoints (rsl_rl's save_interval)"),
+        resume=(True, "re-running resumes from the newest checkpoint; false (--fresh): a new run, refused when the "
+                      "run folder already has checkpoints"))):
     corpus: str | None = option("data/corpus", "corpus folder (motiongen data build)")
     split: str = option("train", "corpus split the policy trains on")
     extra_corpora: list = option([], "more corpus folders whose `split` clips are added to the training clips "
                                      "(e.g. data/references from `motiongen references`: IK-retargeted references)")
     max_clips: int | None = option(None, "limit the clips (smoke runs)")
-    run_dir: str = option("runs/tracker", "run folder: checkpoints/, progress.jsonl, TensorBoard logs")
-    iterations: int = option(20000, "total PPO iterations")
     keep_checkpoints: int = option(3, "newest checkpoints kept")
     torch_threads: int = option(1, "torch CPU threads")
     # Success on a fixed subset of val clips (from their first frame, no randomisation) at every eval_interval-th
@@ -75,6 +78,20 @@ class TrackerConfig:
                                     "bounded by max_std (the upper end of its distribution's std_range)")
     env: EnvConfig = option(EnvConfig, "the batched MuJoCo environment (tracker.env.EnvConfig)")
     ppo: PPOConfig = option(PPOConfig, "PPO (rsl_rl)")
+
+    @classmethod
+    def upgrade(cls, layers):
+        """The key names before the shared run config: run_dir, iterations, ppo.save_interval."""
+        layers = rename_keys(layers, {"run_dir": "output_dir", "iterations": "max_steps"})
+        for layer, where in layers:
+            ppo = layer.get("ppo") if isinstance(layer, dict) else None
+            if isinstance(ppo, dict) and "save_interval" in ppo:
+                if "save_every" in layer:
+                    raise MotionGenError(f"{where}: ppo.save_interval and save_every are the same key: give "
+                                         "save_every only")
+                layer["save_every"] = ppo.pop("save_interval")
+                deprecation_note(f"{where}: config key ppo.save_interval is now save_every")
+        return layers
 
 
 def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
@@ -96,16 +113,6 @@ def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
         if bad:
             raise MotionGenError(f"{source}: ppo.{name}: unknown keys {', '.join(bad)} "
                                  f"(allowed: {', '.join(allowed)})")
-
-
-def load_config(path=None, overrides=None, extra: dict | None = None) -> dict:
-    """configs/tracker*.yaml (optional) + `overrides` (["env.num_envs=64", ...] or a nested dict) + `extra` -> the
-    full config dict (TrackerConfig's defaults filled in)."""
-    from motiongen.training import load_config as load
-
-    cfg = config_to_dict(load(TrackerConfig, path, overrides, extra))
-    _check_rsl_rl_arguments(cfg, str(path) if path is not None else "tracker config")
-    return cfg
 
 
 def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = None) -> MotionLibrary:
@@ -164,7 +171,8 @@ class TrackerRunner(OnPolicyRunner):
     def __init__(self, vec: RslVecEnv, cfg: dict, run_dir: Path, command: str, max_seconds: float | None = None):
         self.full_cfg, self.vec, self.run_dir, self.command = cfg, vec, run_dir, command
         self.max_seconds, self.t_start = max_seconds, time.time()
-        super().__init__(vec, copy.deepcopy(cfg["ppo"]), log_dir=str(run_dir), device="cpu")
+        super().__init__(vec, {**copy.deepcopy(cfg["ppo"]), "save_interval": int(cfg["save_every"])},
+                         log_dir=str(run_dir), device="cpu")
         self.val_motions = None
         if int(cfg.get("eval_interval") or 0) > 0:
             self.val_motions = build_motions(cfg, split=cfg["eval_split"], max_clips=int(cfg["eval_clips"]))
@@ -221,7 +229,7 @@ class TrackerRunner(OnPolicyRunner):
                    "mean_episode_length": float(np.mean(lb)) if lb else None,
                    "mean_reward": float(np.mean(rb)) if rb else None, **self.vec.last_sampling_log}
         every = int(self.full_cfg.get("eval_interval") or 0)
-        if self.val_motions is not None and (it % every == 0 or it == int(self.full_cfg["iterations"]) - 1):
+        if self.val_motions is not None and (it % every == 0 or it == int(self.full_cfg["max_steps"]) - 1):
             val = self.validate()
             metrics.update(val)
             if self.logger.writer is not None:
@@ -258,7 +266,7 @@ class TrackerRunner(OnPolicyRunner):
         last = ck[-1]
         saved = json.loads((last / "config.json").read_text())
         check_same_model(last, _model_config(saved), _model_config(self.checkpoint_config()),
-                         remedy="use another --run-dir, or delete its checkpoints/ to start over")
+                         remedy="use another --output-dir, or delete its checkpoints/ to start over")
         tensors = load_tensors(last)
         loaded = {"actor_state_dict": sub_state(tensors, "actor"), "critic_state_dict": sub_state(tensors, "critic")}
         opt = load_optimizer_state(last)
@@ -284,10 +292,14 @@ class TrackerRunner(OnPolicyRunner):
         return int(st["iteration"])
 
 
-def train(cfg: dict, run_dir, resume: bool = True, max_minutes: float | None = None, command: str = "") -> Path:
+def train(cfg: dict, run_dir=None, resume: bool | None = None, max_minutes: float | None = None,
+          command: str = "") -> Path:
+    """Train (or resume) per `cfg` (from load_config) in `run_dir` (default cfg output_dir); resume: default
+    cfg's."""
     torch.set_num_threads(int(cfg["torch_threads"]))
     torch.manual_seed(cfg["seed"])
-    run_dir = Path(run_dir)
+    run_dir = Path(cfg["output_dir"] if run_dir is None else run_dir)
+    resume = cfg["resume"] if resume is None else resume
     run_dir.mkdir(parents=True, exist_ok=True)
     write_atomic_file(run_dir / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
     env = build_env(cfg)
@@ -297,7 +309,7 @@ def train(cfg: dict, run_dir, resume: bool = True, max_minutes: float | None = N
     if start is not None:
         print(f"resuming from iteration {start} ({run_dir})", flush=True)
     done = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
-    remaining = int(cfg["iterations"]) - done
+    remaining = int(cfg["max_steps"]) - done
     try:
         if remaining > 0:
             runner.learn(remaining)
@@ -326,35 +338,8 @@ def copy_run_state(src, dst) -> Path:
     return dst
 
 
-def add_arguments(p):
-    p.add_argument("--config", default="configs/tracker.yaml", help="tracker YAML config (default %(default)s)")
-    p.add_argument("--run-dir", default=None, help="output/resume folder (default: run_dir from the config)")
-    p.add_argument("--corpus", default=None, help="corpus folder (default: from the config)")
-    p.add_argument("--iterations", type=int, default=None, help="total PPO iterations (default: from the config)")
-    p.add_argument("--num-envs", type=int, default=None, help="parallel environments (default: from the config)")
-    p.add_argument("--max-minutes", type=float, default=None, help="stop at the first checkpoint after this long")
-    p.add_argument("--no-resume", action="store_true",
-                   help="start a new run (refused when the run folder already has checkpoints)")
-    p.add_argument("--resume-from", metavar="DIR", help="when the run folder has no checkpoint yet, start it from "
-                   "this saved run state (e.g. state/tracker, committed at the end of a session) and go on exactly")
-    p.add_argument("--save-state", metavar="DIR", help="copy the run's latest checkpoint (the whole run state, "
-                   "~5 MB) and its progress log to DIR, then exit (no training)")
-    add_config_arguments(p, TrackerConfig, "env.num_envs=64 ppo.algorithm.learning_rate=5e-4")
-    p.description = (p.description or "") + (
-        ". Re-running the same command resumes from the run folder's newest checkpoint (a different network or "
-        "observation config there is an error).")
-
-
-def run(args) -> int:
-    over: dict = {}
-    if args.corpus:
-        over["corpus"] = args.corpus
-    if args.iterations is not None:
-        over["iterations"] = args.iterations
-    if args.num_envs is not None:
-        over["env"] = {"num_envs": args.num_envs}
-    cfg = load_config(args.config, getattr(args, "overrides", None), over)
-    run_dir = args.run_dir or cfg["run_dir"]
+def _run(cfg: dict, command: str, progress: bool, args) -> int:
+    run_dir = cfg["output_dir"]
     if args.save_state:
         out = copy_run_state(run_dir, args.save_state)
         print(f"run state of {run_dir} copied to {out}")
@@ -362,8 +347,40 @@ def run(args) -> int:
     if args.resume_from and not list_checkpoints(run_dir):
         copy_run_state(args.resume_from, run_dir)
         print(f"run folder {run_dir} started from the saved run state {args.resume_from}", flush=True)
-    if args.no_resume and Path(run_dir).exists() and list_checkpoints(run_dir):
-        raise MotionGenError(f"{run_dir} already has checkpoints; pick another --run-dir or drop --no-resume")
-    train(cfg, run_dir, resume=not args.no_resume, max_minutes=args.max_minutes,
-          command="motiongen train-tracker " + " ".join(sys.argv[2:]))
+    if not cfg["resume"] and Path(run_dir).exists() and list_checkpoints(run_dir):
+        raise MotionGenError(f"{run_dir} already has checkpoints; pick another --output-dir or drop --fresh")
+    train(cfg, run_dir, max_minutes=args.max_minutes, command=command)
     return 0
+
+
+class _TrackerCLI(TrainerCLI):
+    """train-tracker: the shared trainer arguments (the run keys are top-level keys here) plus its own."""
+
+    def add_arguments(self, p) -> None:
+        super().add_arguments(p)
+        p.add_argument("--num-envs", type=int, default=None, help="parallel environments (config key env.num_envs)")
+        p.add_argument("--max-minutes", type=float, default=None, help="stop at the first checkpoint after this long")
+        p.add_argument("--resume-from", metavar="DIR", help="when the run folder has no checkpoint yet, start it "
+                       "from this saved run state (e.g. state/tracker, committed at the end of a session) and go "
+                       "on exactly")
+        p.add_argument("--save-state", metavar="DIR", help="copy the run's latest checkpoint (the whole run state, "
+                       "~5 MB) and its progress log to DIR, then exit (no training)")
+
+    def load_config(self, path=None, overrides=None, extra: dict | None = None) -> dict:
+        """configs/tracker*.yaml (optional) + `overrides` (["env.num_envs=64", ...] or a nested dict) + `extra` ->
+        the full config dict (TrackerConfig's defaults filled in), rsl_rl's class arguments checked."""
+        cfg = super().load_config(path, overrides, extra)
+        _check_rsl_rl_arguments(cfg, str(path) if path is not None else "tracker config")
+        return cfg
+
+    def run(self, args) -> int:
+        if args.num_envs is not None:
+            args.overrides = [*(args.overrides or []), f"env.num_envs={args.num_envs}"]
+        return super().run(args)
+
+
+CLI = _TrackerCLI("train-tracker", TrackerConfig, ("corpus",), "env.num_envs=64 ppo.algorithm.learning_rate=5e-4",
+                  _run, config_default="configs/tracker.yaml", section=None,
+                  resume="Re-running the same command resumes from the run folder's newest checkpoint (a different "
+                         "network or observation config there is an error).")
+add_arguments, run, load_config = CLI.add_arguments, CLI.run, CLI.load_config  # the motiongen CLI's entry points

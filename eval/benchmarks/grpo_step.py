@@ -17,7 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import grpo_finetune
+from motiongen.grpo.config import load_config
+from motiongen.grpo.trainer import build_trainer
 
 
 def main() -> int:
@@ -28,9 +29,9 @@ def main() -> int:
     ap.add_argument("overrides", nargs="*")
     a = ap.parse_args()
     out = Path(tempfile.mkdtemp(prefix="grpo_bench_"))
-    cfg = grpo_finetune.load_config(a.config, a.overrides + [f"output_dir={out}", f"max_steps={a.steps}",
+    cfg = load_config(a.config, a.overrides + [f"output_dir={out}", f"max_steps={a.steps}",
                                                             f"save_steps={a.steps + 100}", "report_to=[]"])
-    trainer, suite, tok, timer = grpo_finetune.build_trainer(cfg, out)
+    trainer, suite, tok, timer = build_trainer(cfg, out)
     spent = {"generation": [], "decode": [], "reward": []}
 
     def timed(fn, key):

@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 
 from motiongen.errors import MotionGenError
-from motiongen.io import read_json
+from motiongen.io import read_json, write_atomic_dir
 
 META_FILE = "motiongen.json"
 FORMAT = "motiongen-lm"
@@ -28,9 +28,6 @@ def quiet_transformers():
 
     logging.set_verbosity_error()
     logging.disable_progress_bar()
-
-
-from motiongen.io import write_atomic_dir  # noqa: E402,F401  (shared; re-exported for callers)
 
 
 def portable_path(p) -> str:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.errors import MotionGenError
-from motiongen.lm.checkpoint import write_atomic_dir
+from motiongen.io import write_atomic_dir
 from motiongen.lm.prompt import completion_ids
 from motiongen.lm.vocab import MotionVocab, normalize_text
 from motiongen.skeleton import NUM_PARTS

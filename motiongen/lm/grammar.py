@@ -1,6 +1,7 @@
 """The motion-token grammar as a `transformers` logits processor, for sampling through HF `generate`
 (`generate(..., logits_processor=LogitsProcessorList([MotionGrammarLogitsProcessor(vocab)]))`; TRL's
-GRPOTrainer samples this way, see grpo_finetune.py).
+GRPOTrainer samples this way, see motiongen.grpo.trainer), and as a regular expression over the token strings
+(`motion_regex`, for samplers that take one: vLLM's structured outputs).
 
 After the prompt's `<|motion|>` marker a completion is: steps of five motion tokens, one per part in PART order,
 then `<|endmotion|>`. The processor masks every other token, so sampled completions are always well formed
@@ -15,8 +16,17 @@ import torch
 from transformers import LogitsProcessor
 
 from motiongen.errors import MotionGenError
-from motiongen.lm.vocab import MotionVocab
-from motiongen.skeleton import NUM_PARTS
+from motiongen.lm.vocab import END_MOTION, MotionVocab
+from motiongen.skeleton import NUM_PARTS, PART_NAMES, PART_PREFIX
+
+
+def motion_regex(vocab: MotionVocab, min_steps: int = 1, max_steps: int | None = None) -> str:
+    """The grammar of `MotionGrammarLogitsProcessor` as a regex over the completion's text: min..max steps of one
+    token per part in PART order (codes 0..code_num-1), then `<|endmotion|>`."""
+    code = "(?:" + "|".join(str(c) for c in range(vocab.code_num)) + ")"  # exactly the codes that have a token
+    step = "".join(f"<{PART_PREFIX[p]}_{code}>" for p in PART_NAMES)
+    return f"(?:{step}){{{int(min_steps)},{'' if max_steps is None else int(max_steps)}}}" + \
+        END_MOTION.replace("|", r"\|")
 
 
 class MotionGrammarLogitsProcessor(LogitsProcessor):

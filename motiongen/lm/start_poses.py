@@ -124,7 +124,7 @@ def transition_set(corpus, vqvae_dir, cache_dir, split: str = "train", n_clips: 
     from tqdm.auto import tqdm
 
     from motiongen.data.schema import load_corpus
-    from motiongen.lm.checkpoint import write_atomic_dir
+    from motiongen.io import write_atomic_dir
     from motiongen.robot import g1_kinematics
     from tokenizer_vqvae import MotionVQVAE
 
