@@ -639,3 +639,28 @@ def test_stiff_gain_set_sets_kp_kd_and_implicitfast():
     assert sum("knee" in n for n in names) == 2 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     with pytest.raises(MotionGenError, match="unknown gains"):
         apply_gains(m, "soft")
+
+
+def test_observation_terms_have_names_and_the_checkpoint_records_them(env, tiny_cfg, tmp_path):
+    from tracker.env import OBSERVATION_TERMS
+    from tracker.policy import TrackerPolicy
+    from tracker.train import train
+
+    obs = env.observations()
+    layout = env.observation_layout()
+    assert [d["name"] for d in layout] == [t.name for t in OBSERVATION_TERMS]
+    actor = [d for d in layout if d["group"] == "actor"]
+    assert layout[:len(actor)] == actor  # the actor's parts are the critic's prefix
+    assert sum(d["size"] for d in actor) == obs["actor"].shape[1]
+    assert sum(d["size"] for d in layout) == obs["critic"].shape[1]
+    gravity = next(d for d in layout if d["name"] == "gravity")
+    assert gravity["size"] == 3 and np.allclose(np.linalg.norm(obs["actor"][:, :3], axis=1), 1.0, atol=1e-5)
+    run = tmp_path / "run"
+    train({**tiny_cfg, "max_steps": 1}, run)
+    ckpt = sorted((run / "checkpoints").iterdir())[-1]
+    assert json.loads((ckpt / "config.json").read_text())["obs_layout"] == layout
+    pol = TrackerPolicy.from_pretrained(ckpt)
+    pol.check_layout(layout)
+    with pytest.raises(MotionGenError, match="another observation layout"):
+        pol.check_layout(layout[:-1] + [{**layout[-1], "name": "renamed"}])
+    TrackerPolicy.from_pretrained(REPO / "checkpoints" / "tracker").check_layout(layout)  # shipped: not recorded

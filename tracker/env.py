@@ -185,6 +185,56 @@ def yaw_of(q):
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+# ---------------------------------------------------------------------------------------------- observation terms
+@dataclass(frozen=True)
+class ObservationTerm:
+    """One named part of the tracker's observation: `build(env, frame)` -> (N, size) float64, where `frame` holds
+    what the terms share (TrackingEnv._observation_frame). Adding an observation is one entry of
+    OBSERVATION_TERMS; a policy checkpoint records the layout it was trained with (obs_layout)."""
+
+    name: str
+    group: str  # "actor": seen by the actor (and the critic); "critic": privileged, the critic's only
+    build: object
+
+
+def _goal(env, f) -> np.ndarray:
+    """Per future frame (env.future): reference joints - stand, its keypoints in the pelvis frame, its root height,
+    sin/cos of its heading relative to the robot's."""
+    ml, fidx, N = f["ml"], f["future_idx"], f["N"]
+    dyaw = yaw_of(ml.root_quat[fidx]) - yaw_of(f["state"][:, 4:8])
+    ref_q, ref_z = ml.joint_pos[fidx] - f["stand"], ml.root_pos[fidx, 2:3]
+    goal = []
+    for k in range(len(env.future)):
+        goal += [ref_q[k], f["future_kp_local"][k].reshape(N, -1), ref_z[k], np.sin(dyaw[k])[:, None],
+                 np.cos(dyaw[k])[:, None]]
+    return np.concatenate(goal, axis=1)
+
+
+def _lin_vel(env, f) -> np.ndarray:
+    v0 = f["v0"]
+    return np.einsum("nij,nj->ni", f["R"].transpose(0, 2, 1), f["state"][:, v0:v0 + 3]) * f["scales"]["lin_vel"]
+
+
+OBSERVATION_TERMS: tuple[ObservationTerm, ...] = (
+    # the actor's: proprioception and the goal
+    ObservationTerm("gravity", "actor", lambda env, f: -f["R"][:, 2, :]),  # R^T (0, 0, -1)
+    ObservationTerm("ang_vel", "actor",  # free-joint angular velocity, pelvis frame (= gyro)
+                    lambda env, f: f["state"][:, f["v0"] + 3:f["v0"] + 6] * f["scales"]["ang_vel"]),
+    ObservationTerm("joint_pos", "actor", lambda env, f: f["state"][:, env.qadr] - f["stand"]),
+    ObservationTerm("joint_vel", "actor", lambda env, f: f["state"][:, env.vadr] * f["scales"]["joint_vel"]),
+    ObservationTerm("last_action", "actor", lambda env, f: env.action),
+    ObservationTerm("goal", "actor", _goal),
+    # the critic's privileged state
+    ObservationTerm("lin_vel", "critic", _lin_vel),
+    ObservationTerm("foot_force", "critic", lambda env, f: env.foot_force.reshape(f["N"], 6) * f["scales"]["force"]),
+    ObservationTerm("randomization", "critic", lambda env, f: env.pool_params[env.model_idx]),
+    ObservationTerm("phase", "critic",
+                    lambda env, f: (f["steps"] / np.maximum(f["ml"].length[env.clip] - 1, 1))[:, None]),
+    ObservationTerm("ref_joint_vel", "critic", lambda env, f: f["ml"].joint_vel[f["idx"]] * f["scales"]["joint_vel"]),
+    ObservationTerm("height_error", "critic", lambda env, f: f["root_pos"][:, 2:3] - f["ml"].root_pos[f["idx"], 2:3]),
+)
+
+
 class TrackingEnv:
     """N G1 environments tracking clips of a MotionLibrary. NumPy in, NumPy out."""
 
@@ -588,19 +638,12 @@ class TrackingEnv:
         return fell, kp_fail
 
     # ------------------------------------------------------------------------------------------ observations
-    def observations(self) -> dict:
+    def _observation_frame(self) -> dict:
+        """What the observation terms share for the current state (rotations, future reference frames)."""
         ml, sc = self.motions, self.cfg["obs_scales"]
         st = self.state
-        N = self.num_envs
         root_p = st[:, 1:4]
         Rm = quat_to_mat(st[:, 4:8])
-        RT = Rm.transpose(0, 2, 1)
-        gravity = -Rm[:, 2, :]  # R^T (0, 0, -1)
-        v0 = 1 + self.model.nq
-        gyro = st[:, v0 + 3:v0 + 6] * sc["ang_vel"]  # free-joint angular velocity, pelvis frame (= gyro)
-        q = st[:, self.qadr]
-        qd = st[:, self.vadr] * sc["joint_vel"]
-        stand = self.kin.stand_joint_pos
         steps = self.t0 + self.episode_length_buf
         # all future frames in one gather (per-element arithmetic as one frame at a time: the same bits)
         fidx = ml.index(self.clip[None], steps[None] + self.future[:, None])  # (F, N)
@@ -608,23 +651,29 @@ class TrackingEnv:
         # R^T rel written out: einsum's own sum order (bit for bit), in under half its time on strided operands
         Rr = Rm[None, :, None]
         kp_local = rel[..., 0:1] * Rr[..., 0, :] + rel[..., 1:2] * Rr[..., 1, :] + rel[..., 2:3] * Rr[..., 2, :]
-        dyaw = yaw_of(ml.root_quat[fidx]) - yaw_of(st[:, 4:8])
-        ref_q, ref_z = ml.joint_pos[fidx] - stand, ml.root_pos[fidx, 2:3]
-        goal = []
-        for f in range(len(self.future)):
-            goal += [ref_q[f], kp_local[f].reshape(N, -1), ref_z[f], np.sin(dyaw[f])[:, None], np.cos(dyaw[f])[:, None]]
-        idx = ml.index(self.clip, steps)
-        lin_vel = np.einsum("nij,nj->ni", RT, st[:, v0:v0 + 3]) * sc["lin_vel"]
-        phase = (steps / np.maximum(ml.length[self.clip] - 1, 1))[:, None]
-        # the actor's observation is the critic's prefix: build, cast and clean one array
-        parts = [gravity, gyro, q - stand, qd, self.action] + goal
-        n_actor = sum(x.shape[1] for x in parts)
-        parts += [lin_vel, self.foot_force.reshape(N, 6) * sc["force"], self.pool_params[self.model_idx], phase,
-                  ml.joint_vel[idx] * sc["joint_vel"], root_p[:, 2:3] - ml.root_pos[idx, 2:3]]
-        critic = np.concatenate(parts, axis=1).astype(np.float32)
+        return {"ml": ml, "scales": sc, "state": st, "N": self.num_envs, "root_pos": root_p, "R": Rm,
+                "v0": 1 + self.model.nq, "stand": self.kin.stand_joint_pos, "steps": steps, "future_idx": fidx,
+                "future_kp_local": kp_local, "idx": ml.index(self.clip, steps)}
+
+    def observations(self) -> dict:
+        """{"actor", "critic"}: the terms of OBSERVATION_TERMS concatenated in order (the actor's are the critic's
+        prefix), as float32 with NaN/inf zeroed. `observation_layout()` names the columns."""
+        f = self._observation_frame()
+        parts = [(term, term.build(self, f)) for term in OBSERVATION_TERMS]
+        self._obs_layout = [{"name": t.name, "group": t.group, "size": int(x.shape[1])} for t, x in parts]
+        n_actor = sum(x.shape[1] for t, x in parts if t.group == "actor")
+        # build, cast and clean one array: the actor's observation is its prefix
+        critic = np.concatenate([x for _, x in parts], axis=1).astype(np.float32)
         if not np.isfinite(critic).all():
             np.nan_to_num(critic, copy=False)
         return {"actor": np.ascontiguousarray(critic[:, :n_actor]), "critic": critic}
+
+    def observation_layout(self) -> list[dict]:
+        """The observation's parts in column order: [{"name", "group" (actor: also the critic's; critic: the
+        critic's only), "size"}] (what a policy checkpoint records as obs_layout)."""
+        if getattr(self, "_obs_layout", None) is None:
+            self.observations()
+        return [dict(d) for d in self._obs_layout]
 
     def close(self):
         if self._roll is not None:

@@ -131,6 +131,21 @@ class TrackerPolicy:
             raise MotionGenError(f"{ckpt}: weights do not match the config ({str(exc).splitlines()[0]})") from None
         return cls(config, actor, ckpt)
 
+    def check_layout(self, layout: list[dict]) -> None:
+        """The environment's observation layout (TrackingEnv.observation_layout) must be the one this policy was
+        trained with (its config's obs_layout; a checkpoint from before layouts were recorded is not checked)."""
+        trained = self.config.get("obs_layout")
+        if trained is None:
+            return
+
+        def named(lay):
+            return [(d["name"], d["group"], int(d["size"])) for d in lay]
+
+        if named(trained) != named(layout):
+            diff = next(f"{a} -> {b}" for a, b in zip(named(trained) + [None] * len(layout),
+                                                       named(layout) + [None] * len(trained)) if a != b)
+            raise MotionGenError(f"{self.path}: trained on another observation layout (first difference: {diff})")
+
     @torch.inference_mode()
     def __call__(self, obs: dict) -> np.ndarray:
         from tensordict import TensorDict

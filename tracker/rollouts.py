@@ -42,6 +42,8 @@ def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: boo
         env = TrackingEnv(cfg, motions, num_envs=len(ids), seed=seed + ci, randomize=randomize)
         env.set_fixed_clips(ids)
         obs = env.reset()
+        if hasattr(policy, "check_layout"):
+            policy.check_layout(env.observation_layout())
         n = len(ids)
         if init_states is not None:
             env.set_physics_state(np.arange(n), init_states[ids], None if init_actions is None else init_actions[ids])

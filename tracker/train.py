@@ -146,8 +146,11 @@ def _model_config(config: dict) -> dict:
     if isinstance(actor, dict) and isinstance(actor.get("distribution_cfg"), dict):
         # the std bounds shape exploration, not the weights: a resumed run may tighten them
         actor["distribution_cfg"].pop("std_range", None)
-    return {"actor": actor, "critic": ppo.get("critic"), "obs_sizes": config.get("obs_sizes"),
-            "num_actions": config.get("num_actions")}
+    out = {"actor": actor, "critic": ppo.get("critic"), "obs_sizes": config.get("obs_sizes"),
+           "num_actions": config.get("num_actions")}
+    if config.get("obs_layout") is not None:  # recorded since the observation terms have names
+        out["obs_layout"] = config["obs_layout"]
+    return out
 
 
 class _StopTraining(Exception):
@@ -199,7 +202,8 @@ class TrackerRunner(OnPolicyRunner):
         if isinstance(cfg["ppo"]["actor"].get("distribution_cfg"), dict):
             cfg["ppo"]["actor"]["distribution_cfg"]["std_range"] = [float(x) for x in
                                                                      self.alg.actor.distribution.std_range]
-        return {**cfg, "obs_sizes": {k: int(v.shape[1]) for k, v in obs.items()}, "num_actions": self.vec.num_actions}
+        return {**cfg, "obs_sizes": {k: int(v.shape[1]) for k, v in obs.items()},
+                "obs_layout": self.vec.env.observation_layout(), "num_actions": self.vec.num_actions}
 
     def validate(self) -> dict:
         """Success of the current (deterministic) policy on the fixed validation clips, from their first frame."""
@@ -265,7 +269,10 @@ class TrackerRunner(OnPolicyRunner):
             return None
         last = ck[-1]
         saved = json.loads((last / "config.json").read_text())
-        check_same_model(last, _model_config(saved), _model_config(self.checkpoint_config()),
+        current = self.checkpoint_config()
+        if saved.get("obs_layout") is None:  # a checkpoint from before the layout was recorded: sizes only
+            current.pop("obs_layout")
+        check_same_model(last, _model_config(saved), _model_config(current),
                          remedy="use another --output-dir, or delete its checkpoints/ to start over")
         tensors = load_tensors(last)
         loaded = {"actor_state_dict": sub_state(tensors, "actor"), "critic_state_dict": sub_state(tensors, "critic")}
