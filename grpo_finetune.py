@@ -11,7 +11,7 @@ The entry point `accelerate launch` runs; the stage itself is the package motion
   `GRPOConfig` fields (learning_rate, num_generations, beta, loss_type, ...; TRL's defaults apply to those left
   out), our keys (`MotionArgs`: model, corpus, vqvae, prompts, LoRA, resume) and the reward keys
   (`rewards.config.GRPORewardConfig`); an unknown key is an error. The run flags --output-dir --max-steps --seed
-  --save-every --fresh are every trainer's (motiongen.training). `--help` lists our keys.
+  --save-every --fresh are every trainer's (motiongen.core.training). `--help` lists our keys.
 - rewards (paper eq. 10): R = R_smooth (or R+) + R_skeleton + R_cons + w_SFT * R_SFT, one TRL reward function per
   term (`rewards.trl_adapters`), weighted by TRL's `reward_weights` and combined into advantages as
   `rewards.functions.advantages` states (configs/grpo.yaml: normalize_then_sum).

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from eval.tables import Column, print_written, scatter_plot, write_table
-from motiongen.errors import MotionGenError
-from motiongen.io import write_atomic_file
-from motiongen.training import add_config_arguments, config_to_dict, option
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import write_atomic_file
+from motiongen.core.training import add_config_arguments, config_to_dict, option
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -84,7 +84,7 @@ class AblationConfig:
 
 def load_config(path, overrides=()) -> dict:
     """configs/ablation.yaml + `overrides` (["eval.repeats=3", ...]) -> a dict (AblationConfig's defaults filled in)."""
-    from motiongen.training import load_config as load, read_yaml
+    from motiongen.core.training import load_config as load, read_yaml
 
     path = Path(path)
     if not path.is_file():
@@ -203,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     cfg = load_config(_resolve(args.config), args.overrides)
-    from motiongen.io import check_output_path
+    from motiongen.core.io import check_output_path
 
     # fails now, not after the trainings
     check_output_path(_resolve(args.out or cfg.get("out", "eval/results/table2")).with_suffix(".json"), what="table")
@@ -286,6 +286,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.ablation")

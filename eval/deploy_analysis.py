@@ -12,7 +12,7 @@ import json
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 DEFAULT_EDGES_MM = (40.0, 80.0, 120.0)
 
@@ -83,7 +83,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     from pathlib import Path
 
-    from motiongen.io import read_json
+    from motiongen.core.io import read_json
 
     if not Path(args.deploy_json).is_file():
         raise MotionGenError(f"{args.deploy_json}: no such file (write it with python -m eval.deploy_table)")
@@ -93,6 +93,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.deploy_analysis")

@@ -7,7 +7,7 @@
 Sequences: `--pairs` random pairs and `--sequences` random seven-command sequences of commands drawn from the
 test split's texts (single-category clips, texts that are one step; distinct clips within a sequence; seeded by
 `--seed`), the same sequences and the same per-sequence seeds for every model. Each sequence is run by
-`motiongen.simulate.simulate_command`, exactly as `motiongen generate "A then B" --simulate --seed S` runs it:
+`motiongen.apps.simulate.simulate_command`, exactly as `motiongen generate "A then B" --simulate --seed S` runs it:
 the robot starts standing, each next command is generated with the robot's *simulated* pose in its pose slot,
 retargeted, tracked by the policy from the state the robot is in; a fall ends the sequence (it counts as fallen).
 Rows: each `--models` entry tracked by the policy (`--policy`), plus "replay": the R0 model's motions executed by
@@ -16,7 +16,7 @@ generated from the replay robot's poses).
 
 Measures per row, each with a 95% interval:
 - fall rate over whole pairs, and over whole seven-command sequences (Wilson score interval);
-- fall rate at transitions: falls within 1 s (motiongen.simulate.TRANSITION_WINDOW_S) after a command other than
+- fall rate at transitions: falls within 1 s (motiongen.apps.simulate.TRANSITION_WINDOW_S) after a command other than
   the first starts, over the transitions reached, pairs and sequences pooled (Wilson);
 - transition error (mm): first-four-frame error of each new motion to the robot's simulated pose
   (rewards.consistency_error_mm, as simulate reports it), mean over the transitions reached;
@@ -42,7 +42,7 @@ import numpy as np
 
 from eval.metrics import BOOTSTRAP_RESAMPLES, bootstrap_mean, wilson
 from eval.tables import Column, bar_plot, write_table
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MODELS = {"base": "checkpoints/lm-base", "pose-sft": "checkpoints/lm-pose-sft", "r0": "checkpoints/lm-r0"}
@@ -66,14 +66,14 @@ MEASURES = [
 
 def _window(window_s: float | None) -> float:
     if window_s is None:
-        from motiongen.simulate import TRANSITION_WINDOW_S
+        from motiongen.apps.simulate import TRANSITION_WINDOW_S
 
         return TRANSITION_WINDOW_S
     return window_s
 
 
 def fell_at_transition(step: dict, window_s: float | None = None) -> bool:
-    """Whether a step record is a fall within `window_s` (default motiongen.simulate.TRANSITION_WINDOW_S) after a
+    """Whether a step record is a fall within `window_s` (default motiongen.apps.simulate.TRANSITION_WINDOW_S) after a
     command other than the first started."""
     t = step.get("fall_time_s")
     return bool(step["step"] > 0 and step["fell"] and t is not None and t <= _window(window_s))
@@ -82,7 +82,7 @@ def fell_at_transition(step: dict, window_s: float | None = None) -> bool:
 def transition_counts(records: list[dict], window_s: float | None = None) -> tuple[int, int]:
     """(falls at transitions, transitions reached): a transition is reached when a command other than the first
     starts executing; it is a fall at the transition when the robot falls within `window_s` (default
-    motiongen.simulate.TRANSITION_WINDOW_S) after that command starts."""
+    motiongen.apps.simulate.TRANSITION_WINDOW_S) after that command starts."""
     falls = reached = 0
     for rec in records:
         for st in rec["steps"]:
@@ -182,7 +182,7 @@ def _init_worker(threads: int) -> None:
 
 def _generator(path: str):
     if path not in _GENERATORS:
-        from motiongen.generate import MotionGenerator
+        from motiongen.apps.generate import MotionGenerator
 
         _GENERATORS[path] = MotionGenerator.from_pretrained(path, threads=_THREADS, sampler_threads=_THREADS)
     return _GENERATORS[path]
@@ -190,7 +190,7 @@ def _generator(path: str):
 
 def run_sequence(task: dict) -> dict:
     """One sequence of one row through simulate_command -> its record (the sequence, the outcome, the steps)."""
-    from motiongen.simulate import simulate_command
+    from motiongen.apps.simulate import simulate_command
 
     gen = _generator(task["model"])
     t0 = time.time()
@@ -277,8 +277,8 @@ def render_example(path, seq: dict, rows: dict[str, dict], policy: str, threads:
                    sampling: dict | None = None) -> dict:
     """Re-run the pair for the base and R0 rows (same seed: the same run) and render both with the video code of
     `motiongen track` (simulated G1 beside the reference stick figure, the current command as caption)."""
-    from motiongen.simulate import simulate_command
-    from motiongen.skeleton import FPS
+    from motiongen.apps.simulate import simulate_command
+    from motiongen.core.skeleton import FPS
     from tracker.track import render_video
 
     out = {"pair": seq["index"], "command": seq["command"], "seed": seq["seed"], "videos": {}}
@@ -360,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from motiongen.io import check_output_path, git_commit
+    from motiongen.core.io import check_output_path, git_commit
 
     if args.pairs < 1:
         raise MotionGenError(f"--pairs must be >= 1, got {args.pairs}")
@@ -385,7 +385,7 @@ def main(argv=None) -> int:
     if not policy.exists():
         raise MotionGenError(f"no tracker policy at {args.policy}")
     if args.example_video:
-        from motiongen.render import check_animation_path
+        from motiongen.core.render import check_animation_path
 
         if "base" not in models or "r0" not in models:
             raise MotionGenError("--example-video needs rows named base and r0")
@@ -419,7 +419,7 @@ def main(argv=None) -> int:
     notes = [
         f"{args.pairs} random pairs and {n_seq} random {SEQUENCE_LENGTH}-command sequences of test-split texts "
         f"(seed {args.seed}), the same sequences and seeds for every row; the robot starts standing, each command is "
-        "generated from its simulated pose (motiongen.simulate.simulate_command); a fall ends the sequence.",
+        "generated from its simulated pose (motiongen.apps.simulate.simulate_command); a fall ends the sequence.",
         "Intervals (95%): Wilson score for the fall rates (k/n in brackets); percentile bootstrap over sequences "
         f"({BOOTSTRAP_RESAMPLES} resamples) for the two means; \"[–]\" where only one sequence holds a value.",
         "Fall rate at transitions: a fall within 1 s after a command other than the first starts, over the "
@@ -474,6 +474,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.deploy_table")

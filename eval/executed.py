@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS, NUM_KEYPOINTS
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import FPS, NUM_KEYPOINTS
 
 
 def executed_keypoints(sim_keypoints: np.ndarray, rate: float, n_frames: int, fps: float = FPS,
@@ -59,7 +59,7 @@ def retarget_pool(workers: int):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    from motiongen.references import init_retarget_worker
+    from motiongen.apps.references import init_retarget_worker
 
     return ProcessPoolExecutor(int(workers), mp_context=mp.get_context("spawn"), initializer=init_retarget_worker)
 
@@ -72,7 +72,7 @@ def retarget_motions(motions: list[np.ndarray], fps: float = FPS, pool=None, pro
 
     jobs = [(np.asarray(m, dtype=np.float32), float(fps)) for m in motions]
     if pool is not None:
-        from motiongen.references import retarget_job
+        from motiongen.apps.references import retarget_job
 
         it = pool.map(retarget_job, jobs)  # one motion per task: their lengths differ, so this balances
     else:
@@ -96,7 +96,7 @@ def execute_motions(motions: list[np.ndarray], policy, fps: float = FPS, categor
     executed (K, 15, 3) float32 (executed_keypoints), executed_frames, tracking_error_m (executed vs generated, over
     the executed frames), reference_error_m (run_clips' error to the retargeted reference, 50 Hz, up to the fall),
     retarget_error_m."""
-    from motiongen.robot import G1Kinematics
+    from motiongen.core.robot import G1Kinematics
     from tracker.env import build_sim_spec
     from tracker.rollouts import run_clips
     from tracker.motion_lib import Clip, MotionLibrary

@@ -44,6 +44,6 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.fid_floor")

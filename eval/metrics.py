@@ -27,7 +27,7 @@ import math
 import numpy as np
 from scipy import linalg
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 DEFAULT_BATCH_SIZE = 32
 DIVERSITY_TIMES = 300

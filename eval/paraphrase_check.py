@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from eval.lm_category_check import add_check_arguments, match_breakdown, parse_check_arguments
-from motiongen.generate import sampling_kwargs
+from motiongen.apps.generate import sampling_kwargs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -141,13 +141,13 @@ def main(argv=None):
         "judge": "1-NN over VQ-decoded single-category train motions (eval/lm_category_check.py)",
         "generation_s": round(time.time() - t_gen, 1), "total_s": round(time.time() - t0, 1),
     }
-    from motiongen.io import print_json
+    from motiongen.core.io import print_json
 
     print_json(result, args.out)
     return result
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.paraphrase_check")

@@ -45,12 +45,12 @@ def main(argv=None):
     p.add_argument("--out", help="also write the JSON here")
     args = p.parse_args(argv)
     if args.out:
-        from motiongen.io import check_output_path
+        from motiongen.core.io import check_output_path
 
         check_output_path(args.out, what="result")  # fails now, not after the work
 
     from eval.lm_category_check import main as category_check
-    from motiongen.io import write_atomic_file
+    from motiongen.core.io import write_atomic_file
 
     def check(model, sampling):
         return category_check(["--model", model, "--corpus", args.corpus, "--cache-dir", args.cache_dir, "--split", "val",
@@ -91,13 +91,13 @@ def main(argv=None):
         meta["generation"] = result["chosen"]
         meta["generation_selected_by"] = f"python -m eval.select_sampling (val split, {rule})"
         write_atomic_file(meta_path, json.dumps(meta, indent=2) + "\n")
-    from motiongen.io import print_json
+    from motiongen.core.io import print_json
 
     print_json(result, args.out)
     return result
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.select_sampling")

@@ -46,9 +46,9 @@ import numpy as np
 
 from eval.metrics import diversity, fid, matching_stats, mean_ci, multimodality
 from eval.tables import Column, bar_plot, print_written, write_table
-from motiongen.geometry import canonicalize
-from motiongen.errors import MotionGenError
-from motiongen.generate import SAMPLING_FLAGS, add_sampling_arguments, sampling_kwargs
+from motiongen.core.geometry import canonicalize
+from motiongen.core.errors import MotionGenError
+from motiongen.apps.generate import SAMPLING_FLAGS, add_sampling_arguments, sampling_kwargs
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -165,7 +165,7 @@ def _flat_to_metrics(flat: dict) -> dict:
 
 
 def _generate(generator, texts, seed: int, batch_size: int, gen_kwargs: dict, start_poses=None, bar=None):
-    from motiongen.skeleton import check_keypoints
+    from motiongen.core.skeleton import check_keypoints
 
     out = []
     for b, s in enumerate(range(0, len(texts), batch_size)):
@@ -322,9 +322,9 @@ def evaluate_executed(kept: list[dict], evaluator, reference_emb: np.ndarray, po
 
 def load_generator(path):
     try:
-        from motiongen.generate import MotionGenerator
+        from motiongen.apps.generate import MotionGenerator
     except ImportError as exc:
-        raise MotionGenError(f"cannot load generators: motiongen.generate is not available ({exc})") from None
+        raise MotionGenError(f"cannot load generators: motiongen.apps.generate is not available ({exc})") from None
     return MotionGenerator.from_pretrained(path)
 
 
@@ -432,7 +432,7 @@ def main(argv=None) -> int:
     from eval.evaluator import Evaluator
 
     args = build_parser().parse_args(argv)
-    from motiongen.io import check_output_path
+    from motiongen.core.io import check_output_path
 
     check_output_path(Path(args.out).with_suffix(".json"), what="table")  # fails now, not after the evaluation
     if args.names and len(args.names) != len(args.models):
@@ -470,7 +470,7 @@ def main(argv=None) -> int:
     n_test = len(data["test"]["texts"])
     exec_clips = None
     if args.executed:
-        from motiongen.references import select_rows
+        from motiongen.apps.references import select_rows
 
         exec_clips = select_rows(n_test, args.executed_max_clips, args.seed)
     with contextlib.ExitStack() as stack:
@@ -558,6 +558,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.t2m_table")

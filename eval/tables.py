@@ -18,8 +18,8 @@ import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from motiongen.errors import MotionGenError
-from motiongen.io import atomic_path, write_atomic_file
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import atomic_path, write_atomic_file
 
 ARROWS = {"higher": "↑", "lower": "↓", "real": "→", None: ""}
 

@@ -9,7 +9,7 @@ import argparse
 import json
 from pathlib import Path
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 
 def read_progress(run) -> list[dict]:
@@ -30,7 +30,7 @@ def read_progress(run) -> list[dict]:
 
 
 def plot_curve(rows: list[dict], out, title: str = "") -> Path:
-    from motiongen.io import check_output_path
+    from motiongen.core.io import check_output_path
     from eval.tables import _figure, _save_png
 
     out = check_output_path(out, (".png",), "plot")
@@ -69,6 +69,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.tracker_curve")

@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     p.add_argument("--sampled-actions", action="store_true", help="also run the policy with actions sampled at "
                    "its training std (a diagnostic of how much success depends on exploration noise)")
     args = p.parse_args(argv)
-    from motiongen.io import check_output_path, write_atomic_file
+    from motiongen.core.io import check_output_path, write_atomic_file
 
     if args.out:
         check_output_path(args.out, what="result")  # fails now, not after the evaluation
@@ -72,7 +72,7 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     from motiongen.data.schema import load_corpus
-    from motiongen.robot import G1Kinematics
+    from motiongen.core.robot import G1Kinematics
     from tracker.env import build_sim_spec, merge_config
     from tracker.rollouts import category_table, run_clips
     from tracker.motion_lib import MotionLibrary, clips_from_split
@@ -133,6 +133,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.tracker_eval")

@@ -55,11 +55,11 @@ def main(argv=None) -> int:
     from tqdm import tqdm
 
     from motiongen.data.schema import load_corpus
-    from motiongen.errors import MotionGenError
-    from motiongen.generate import MotionGenerator
-    from motiongen.io import check_output_path, git_commit, write_atomic_file
-    from motiongen.skeleton import FPS
-    from motiongen.robot import G1Kinematics
+    from motiongen.core.errors import MotionGenError
+    from motiongen.apps.generate import MotionGenerator
+    from motiongen.core.io import check_output_path, git_commit, write_atomic_file
+    from motiongen.core.skeleton import FPS
+    from motiongen.core.robot import G1Kinematics
     from tracker.env import build_sim_spec
     from tracker.rollouts import category_table, run_clips
     from tracker.motion_lib import Clip, MotionLibrary
@@ -107,6 +107,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.tracker_generated")

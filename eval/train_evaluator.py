@@ -8,7 +8,7 @@ Diversity over `final_repeats` repetitions), written into MANIFEST.json.
 MiniLM sentence embeddings of all corpus texts are computed once and cached in the run folder `output_dir`
 (`minilm_cache.safetensors`); the last epoch's weights, optimizer, bookkeeping and RNG states are kept there
 too (`last/`), so an interrupted (even killed) run resumes exactly where it stopped and ends with the same weights
-as an uninterrupted one (`--fresh` ignores them; the resume rule of motiongen.training). The evaluator (the best
+as an uninterrupted one (`--fresh` ignores them; the resume rule of motiongen.core.training). The evaluator (the best
 val epoch) is written to `<output_dir>/best` and, when set, to `export_dir` (configs/evaluator.yaml:
 checkpoints/evaluator). Config: `EvaluatorRunConfig` (model/train sections) from the YAML file plus
 `section.key=value` overrides; the old layout (output_dir = the checkpoint, work_dir = the run folder) is still read
@@ -35,8 +35,8 @@ from eval.evaluator import (
     sentence_embedder,
 )
 from eval.metrics import matching_stats, mean_ci
-from motiongen.io import atomic_path, git_commit, load_rng_state, save_rng_state, write_atomic_dir
-from motiongen.training import (
+from motiongen.core.io import atomic_path, git_commit, load_rng_state, save_rng_state, write_atomic_dir
+from motiongen.core.training import (
     RunFolder, SupervisedConfig, TrainerCLI, deprecation_note, load_optimizer, lr_at, optimizer_step, option, save_optimizer,
     with_defaults,
 )

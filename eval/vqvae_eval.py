@@ -23,7 +23,7 @@ def invariance(vq, clips, dx=3.0, dy=-2.0, yaw=np.pi / 2) -> dict:
     """Tokens of each clip vs. the clip moved by (dx, dy) and turned by yaw about z. Reported twice: with the
     moved clip kept in float64 (the tokenizer's own invariance) and rounded to float32 (adds ~1e-7 m of input
     rounding, which can tip a rare near-tie between two codes)."""
-    from motiongen.geometry import rot_z
+    from motiongen.core.geometry import rot_z
 
     R = rot_z(yaw)
     base = vq.encode_batch(clips)
@@ -79,10 +79,10 @@ def main(argv=None) -> int:
     p.add_argument("--manifest", action="store_true", help="store the metrics in the checkpoint's MANIFEST.json")
     args = p.parse_args(argv)
     if args.out:
-        from motiongen.io import check_output_path
+        from motiongen.core.io import check_output_path
 
         check_output_path(args.out, what="result")  # fails now, not after the work
-    from motiongen.errors import MotionGenError
+    from motiongen.core.errors import MotionGenError
 
     try:
         res = evaluate(args.checkpoint, args.corpus, args.split, args.train_limit, args.threads,
@@ -90,7 +90,7 @@ def main(argv=None) -> int:
     except MotionGenError as exc:
         print(f"vqvae_eval: error: {exc}", file=sys.stderr)
         return 2
-    from motiongen.io import print_json
+    from motiongen.core.io import print_json
 
     print_json(res, args.out)
     if args.manifest:
@@ -105,6 +105,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.vqvae_eval")

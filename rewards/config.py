@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from motiongen.errors import MotionGenError
-from motiongen.training import option
+from motiongen.core.errors import MotionGenError
+from motiongen.core.training import option
 
 SMOOTH_VARIANTS = ("plain", "normalized")
 

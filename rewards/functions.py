@@ -1,6 +1,6 @@
 """Motion rewards of Humanoid-R0 (paper section 3.2, eqs. 5-10) as pure functions of decoded keypoints.
 
-Every function takes keypoints P of shape (T, 15, 3) in metres (the layout of `motiongen.skeleton`) and
+Every function takes keypoints P of shape (T, 15, 3) in metres (the layout of `motiongen.core.skeleton`) and
 returns one Python float; the `*_batch` variants of the table metrics take lists (motions differ in length)
 and return lists of floats. Inputs are validated by `check_keypoints` (bad shape, NaN/inf -> MotionGenError)
 and computed in float64, vectorised over frames. The terms reach GRPO through `rewards.trl_adapters`;
@@ -20,9 +20,9 @@ from typing import Sequence
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.profiles import SkeletonProfile, skeleton_profile
-from motiongen.skeleton import NUM_KEYPOINTS, check_keypoints, segment_lengths
+from motiongen.core.errors import MotionGenError
+from motiongen.core.profiles import SkeletonProfile, skeleton_profile
+from motiongen.core.skeleton import NUM_KEYPOINTS, check_keypoints, segment_lengths
 from rewards.config import DEFAULT_MU, DEFAULT_SIGMA, DEFAULT_SKELETON_K
 
 # Eq. 8 looks at the first four frames (one VQ token's worth at temporal downsampling 4).

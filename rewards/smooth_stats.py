@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 from rewards.functions import smoothness
 
 
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="train", help="split measured (default train: the split GRPO prompts use)")
     ap.add_argument("--out", required=True, help="JSON file written")
     args = ap.parse_args(argv)
-    from motiongen.io import git_commit, write_atomic_file
+    from motiongen.core.io import git_commit, write_atomic_file
 
     try:
         stats = corpus_smooth_stats(args.corpus, args.split)

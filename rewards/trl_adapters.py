@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 from rewards import functions as F
 from rewards.config import GRPORewardConfig
 

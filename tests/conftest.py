@@ -25,7 +25,7 @@ def rejects_config_edits(tmp_path):
     """`check(load, ckpt, edits)`: copies the checkpoint folder `ckpt`, then for each (edit, match) in turn changes
     the copy's parsed config.json in place with `edit` and expects `load(copy)` to raise a MotionGenError matching
     `match` (the edits add up)."""
-    from motiongen.errors import MotionGenError
+    from motiongen.core.errors import MotionGenError
 
     def check(load, ckpt, edits):
         bad = tmp_path / "bad"

@@ -4,7 +4,7 @@
     python tests/kill_driver.py --at N --when after|during [--target MODULE:ATTR] -- grpo ARGS...
     python tests/kill_driver.py --at N --when torn [--target MODULE:ATTR] -- grpo ARGS...
 
-The target (default `motiongen.io:write_atomic_dir`, the atomic folder writer every checkpoint goes through) is
+The target (default `motiongen.core.io:write_atomic_dir`, the atomic folder writer every checkpoint goes through) is
 wrapped before anything else is imported, so modules that import it by name get the wrapper. On its N-th call
 (1-based) the process kills itself with SIGKILL, as `kill -9` or an out-of-memory kill would:
 - after:  right after the call returned (the checkpoint is complete);
@@ -74,7 +74,7 @@ def install(target: str, at: int, when: str) -> None:
         owner = getattr(owner, p)
     original = getattr(owner, name)
     calls = {"n": 0}
-    atomic = target == "motiongen.io:write_atomic_dir"
+    atomic = target == "motiongen.core.io:write_atomic_dir"
 
     def wrapper(*args, **kwargs):
         calls["n"] += 1
@@ -101,7 +101,7 @@ def main(argv: list[str]) -> int:
     when = opts[opts.index("--when") + 1]
     if when not in ("after", "during", "torn"):
         raise SystemExit("--when must be after, during or torn")
-    default = "transformers.trainer:Trainer._save_checkpoint" if when == "torn" else "motiongen.io:write_atomic_dir"
+    default = "transformers.trainer:Trainer._save_checkpoint" if when == "torn" else "motiongen.core.io:write_atomic_dir"
     target = opts[opts.index("--target") + 1] if "--target" in opts else default
     repo = Path(__file__).resolve().parents[1]
     if str(repo) not in sys.path:
@@ -115,7 +115,7 @@ def main(argv: list[str]) -> int:
     if cmd[0] == "motiongen":
         cmd = cmd[1:]
     sys.argv = ["motiongen", *cmd]  # the trainers record their command line from sys.argv in manifests
-    from motiongen.cli import main as cli_main
+    from motiongen.apps.cli import main as cli_main
 
     return cli_main(cmd)
 

@@ -11,7 +11,7 @@ def train_tiny(root, corpus, lm_steps: int = 30, pose_conditioning: bool = False
                vq_dir=None, init_from=None, **overrides) -> tuple[Path, Path]:
     """Train configs/vqvae_tiny.yaml (unless `vq_dir` is given) and configs/lm_tiny.yaml on `corpus` under `root`;
     `overrides` sets more train keys. Returns (vqvae checkpoint dir, exported LM dir)."""
-    from motiongen.train_lm import load_config, train
+    from motiongen.lm.train import load_config, train
     from tokenizer_vqvae.train import load_config as vq_config
     from tokenizer_vqvae.train import train as vq_train
 

@@ -9,10 +9,10 @@ from motiongen.data import motions as M
 from motiongen.data.corpus import Solver, build_corpus, make_clip, make_clips
 from motiongen.data.schema import COLUMNS, load_corpus
 from motiongen.data.stats import clip_physics, corpus_stats
-from motiongen.errors import MotionGenError
-from motiongen.robot import g1_kinematics
-from motiongen.profiles import skeleton_profile
-from motiongen.skeleton import segment_lengths
+from motiongen.core.errors import MotionGenError
+from motiongen.core.robot import g1_kinematics
+from motiongen.core.profiles import skeleton_profile
+from motiongen.core.skeleton import segment_lengths
 
 
 def test_at_least_24_categories_each_makes_a_valid_clip():
@@ -51,7 +51,7 @@ def test_motion_semantics_on_keypoints():
     squat, _ = kp("squat")
     assert squat[:, 0, 2].max() - squat[:, 0, 2].min() > 0.1  # pelvis goes down and up
     walk, _ = kp("walk_forward")
-    from motiongen.geometry import canonicalize
+    from motiongen.core.geometry import canonicalize
     cw, _ = canonicalize(walk)
     assert cw[-1, 0, 0] > 0.3  # travels forward along its initial heading
     back, _ = kp("walk_backward")
@@ -60,7 +60,7 @@ def test_motion_semantics_on_keypoints():
     soles = g1_kinematics().sole_points(c.joint_pos, c.root_pos, c.root_quat)[..., 2].min(axis=(1, 2))
     assert soles.max() > 0.03  # both feet leave the floor
     left, _ = kp("turn_left")
-    from motiongen.geometry import heading
+    from motiongen.core.geometry import heading
     dyaw = np.angle(np.exp(1j * (heading(left[-1]) - heading(left[0]))))
     assert dyaw > np.deg2rad(30)
 
@@ -144,7 +144,7 @@ def test_bad_inputs(tmp_path):
 
 
 def _cli(*args, check=True):
-    r = subprocess.run([sys.executable, "-m", "motiongen.cli", *args], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "motiongen.apps.cli", *args], capture_output=True, text=True)
     if check:
         assert r.returncode == 0, r.stderr
     return r
@@ -165,7 +165,7 @@ def test_cli_build_stats_preview(tmp_path):
 
 
 def test_every_command_has_help():
-    from motiongen.cli import COMMANDS
+    from motiongen.apps.cli import COMMANDS
     r = _cli("--help")
     for name in COMMANDS:
         assert name in r.stdout

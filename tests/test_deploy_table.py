@@ -1,5 +1,5 @@
 """Deploy table (`python -m eval.deploy_table`): intervals, transition-fall counting, sequences, bad input, and a
-small run on tiny models through the real closed loop (motiongen.simulate) and the shipped tracker policy."""
+small run on tiny models through the real closed loop (motiongen.apps.simulate) and the shipped tracker policy."""
 import csv
 import json
 import os
@@ -12,7 +12,7 @@ import pytest
 from eval import deploy_table as dt
 from eval.metrics import bootstrap_mean
 from eval.tables import cell
-from motiongen.errors import MotionGenError, run_script
+from motiongen.core.errors import MotionGenError, run_script
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -3,7 +3,7 @@
 The commands are taken from the fenced code blocks (one a line, `&&` chains split, `# comments` dropped) and the
 inline `backtick` spans of the two files, where they start with `motiongen `, `python -m <one of our packages>.`,
 `python eval/...`, `python grpo_finetune.py` or `accelerate launch`. Each is run through the very entry point the
-shell would run (`motiongen.cli.main`, the module or script as `__main__`, accelerate's launch parser and then the
+shell would run (`motiongen.apps.cli.main`, the module or script as `__main__`, accelerate's launch parser and then the
 script it launches) and stopped at its `parse_args`: nothing executes. Then
 
 - the parser must accept exactly the arguments written (argparse's own errors: unknown options, bad values);
@@ -183,7 +183,7 @@ def _parse(call, argv: list[str], whole: bool):
 
 def _check_config(module, ns) -> str | None:
     """The command's --config and key=value overrides, loaded by its own loader (nothing else runs)."""
-    from motiongen.errors import MotionGenError
+    from motiongen.core.errors import MotionGenError
 
     config = getattr(ns, "config", None)
     if not config or not hasattr(module, "load_config") or not hasattr(ns, "overrides"):
@@ -231,7 +231,7 @@ def check_command(cmd: DocCommand) -> list[str]:
     tokens = [re.sub(r"<[^>]*>", "X", t) for t in cmd.tokens]  # placeholders take any value
     problems = _check_paths(cmd.tokens)
     if tokens[0] == "motiongen":
-        from motiongen.cli import COMMANDS, main
+        from motiongen.apps.cli import COMMANDS, main
 
         ns, err = _parse(lambda: main(tokens[1:]), tokens, cmd.whole)
         if err:

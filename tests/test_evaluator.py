@@ -16,8 +16,8 @@ from eval.evaluator import (
     TextMotionModel,
     motion_features,
 )
-from motiongen.errors import MotionGenError
-from motiongen.geometry import Placement, apply_placement
+from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import Placement, apply_placement
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -237,9 +237,9 @@ def test_config_errors(tmp_path):
 
 
 def test_cli_help():
-    out = subprocess.run([sys.executable, "-m", "motiongen.cli", "train-evaluator", "--help"], capture_output=True,
+    out = subprocess.run([sys.executable, "-m", "motiongen.apps.cli", "train-evaluator", "--help"], capture_output=True,
                          text=True, cwd=REPO, timeout=120)
     assert out.returncode == 0 and "--config" in out.stdout
-    out = subprocess.run([sys.executable, "-m", "motiongen.cli", "train-evaluator", "--config", "nope.yaml"],
+    out = subprocess.run([sys.executable, "-m", "motiongen.apps.cli", "train-evaluator", "--config", "nope.yaml"],
                          capture_output=True, text=True, cwd=REPO, timeout=120)
     assert out.returncode == 2 and "config file not found" in out.stderr and "Traceback" not in out.stderr

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from motiongen.cli import main
-from motiongen.errors import MotionGenError
-from motiongen.geometry import heading
-from motiongen.skeleton import KP
+from motiongen.apps.cli import main
+from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import heading
+from motiongen.core.skeleton import KP
 
 
 @pytest.fixture(scope="module")
@@ -17,7 +17,7 @@ def tiny(tiny_corpus, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def gen(tiny):
-    from motiongen.generate import MotionGenerator
+    from motiongen.apps.generate import MotionGenerator
 
     return MotionGenerator.from_pretrained(tiny[1])
 
@@ -46,7 +46,7 @@ def test_cli_writes_npz_and_gif(tiny, tmp_path, capsys):
 
 def test_steps_are_chained_in_the_world(gen, tmp_path):
     """Each step starts where the previous ended (position, heading) and the first at the start pose."""
-    from motiongen.geometry import apply_placement, Placement
+    from motiongen.core.geometry import apply_placement, Placement
 
     start = apply_placement(gen._stand()[None], Placement(1.5, -0.5, 2.0))[0]
     res = gen.generate("walk forward then turn left, squat", start_pose=start, seed=1)
@@ -249,7 +249,7 @@ def test_minilm_cli_follows_what_was_understood(tiny_minilm, tmp_path, capsys):
 
 
 def test_minilm_guidance_uses_the_empty_text(tiny_minilm):
-    from motiongen.generate import MotionGenerator
+    from motiongen.apps.generate import MotionGenerator
 
     gen = MotionGenerator.from_pretrained(tiny_minilm[1])
     v = gen.vocab
@@ -313,7 +313,7 @@ def test_lm_category_check_runs(tiny, tiny_corpus, tmp_path):
 def test_run_script_exit_status(capsys):
     """A script's main() that returns its result dict succeeded (status 0, nothing on stderr); an int is the status;
     a MotionGenError is one line and status 2."""
-    from motiongen.errors import MotionGenError, run_script
+    from motiongen.core.errors import MotionGenError, run_script
 
     def fail():
         raise MotionGenError("bad prompt")

@@ -13,7 +13,7 @@ REPO = Path(__file__).resolve().parents[1]
 def test_grpo_runs_on_the_minilm_lm(tiny_corpus, tmp_path):
     from safetensors.torch import load_file
 
-    from motiongen.generate import MotionGenerator
+    from motiongen.apps.generate import MotionGenerator
     from lm_testing import train_tiny
 
     vq_dir, lm_dir = train_tiny(tmp_path / "models", tiny_corpus, lm_steps=8, text_encoder="minilm")

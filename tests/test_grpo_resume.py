@@ -144,7 +144,7 @@ def test_state_files_round_trip_without_pickle(tmp_path):
         sys.path.insert(0, str(REPO))
     from motiongen.grpo import checkpoints as g
     from motiongen.grpo.training_logs import checkpoint_complete
-    from motiongen.training import load_optimizer, save_optimizer
+    from motiongen.core.training import load_optimizer, save_optimizer
 
     torch.manual_seed(0)
     model = torch.nn.Linear(3, 2)

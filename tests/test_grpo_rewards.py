@@ -5,7 +5,7 @@ import pytest
 
 from motiongen.lm.prompt import completion_ids
 from motiongen.lm.vocab import MotionVocab, train_text_tokenizer
-from motiongen.robot import stand_keypoints
+from motiongen.core.robot import stand_keypoints
 from rewards import functions as F
 from rewards.config import GRPORewardConfig
 from rewards.trl_adapters import INVALID_PENALTY, MotionRewardSuite, reward_weights

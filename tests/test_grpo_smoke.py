@@ -120,7 +120,7 @@ def test_config_is_trls_grpoconfig_plus_ours(tmp_path):
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))
     from motiongen.grpo import config as g, trainer as gt
-    from motiongen.errors import MotionGenError
+    from motiongen.core.errors import MotionGenError
 
     cfg = g.load_config(str(REPO / "configs/grpo.yaml"), [
         f"output_dir={tmp_path}", "learning_rate=1e-4", "lora_target_modules=[c_attn]", "w_sft=0.5", "top_p=0.9"])

@@ -118,7 +118,7 @@ def test_the_sft_draws_its_start_frames_with_the_same_function(tiny_corpus, tmp_
 
 def test_start_pose_config_is_checked():
     from motiongen.grpo import config as g
-    from motiongen.errors import MotionGenError
+    from motiongen.core.errors import MotionGenError
 
     with pytest.raises(MotionGenError, match="start_pose must be one of"):
         g.MotionArgs(model="m", corpus="c", start_pose="middle")

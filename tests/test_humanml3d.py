@@ -4,9 +4,9 @@ import pytest
 
 from motiongen.data.humanml3d import H3D_TO_Z_UP, SMPL_TO_OURS, convert_joints, import_humanml3d
 from motiongen.data.schema import load_corpus
-from motiongen.errors import MotionGenError
-from motiongen.geometry import heading
-from motiongen.skeleton import KP
+from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import heading
+from motiongen.core.skeleton import KP
 
 FOOT_Y = 0.03  # lowest foot height in the fixture (y up); the importer moves it to z = 0
 
@@ -180,12 +180,12 @@ def test_cli_import_humanml3d(tmp_path):
     root = tmp_path / "h3d"
     standard_fixture(root)
     out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "motiongen.cli", "data", "import-humanml3d", "--root", str(root),
+    r = subprocess.run([sys.executable, "-m", "motiongen.apps.cli", "data", "import-humanml3d", "--root", str(root),
                         "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     from motiongen.data.schema import load_corpus
     dd = load_corpus(out)
     assert len(dd["train"]) > 0 and dd["train"][0]["keypoints"].shape[1:] == (15, 3)
-    r = subprocess.run([sys.executable, "-m", "motiongen.cli", "data", "import-humanml3d", "--root",
+    r = subprocess.run([sys.executable, "-m", "motiongen.apps.cli", "data", "import-humanml3d", "--root",
                         str(tmp_path / "nope"), "--out", str(tmp_path / "o2")], capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr and not (tmp_path / "o2").exists()

@@ -13,7 +13,7 @@ import pytest
 import torch
 import yaml
 
-from motiongen.io import recover_atomic_dir, trim_jsonl, write_atomic_dir
+from motiongen.core.io import recover_atomic_dir, trim_jsonl, write_atomic_dir
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1",

@@ -7,9 +7,10 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("motiongen", "tokenizer_vqvae", "rewards", "tracker", "eval")
-BASE = {"motiongen", "motiongen.errors", "motiongen.io", "motiongen.skeleton", "motiongen.robot",
-        "motiongen.profiles", "motiongen.geometry", "motiongen.training", "motiongen.data.schema"}
-APPS = {"motiongen.cli", "motiongen.generate", "motiongen.simulate", "motiongen.references", "grpo_finetune"}
+# The layers are folders: motiongen/core/ (base), the stage packages, motiongen/apps/ (and grpo_finetune.py).
+BASE_PACKAGE, APPS_PACKAGE = "motiongen.core", "motiongen.apps"
+BASE_EXTRA = {"motiongen", "motiongen.data.schema"}  # the package's own __init__ (environment defaults), the schema
+APPS_EXTRA = {"grpo_finetune"}
 
 
 def _modules() -> dict[str, Path]:
@@ -45,10 +46,14 @@ def _graph() -> dict[str, set[str]]:
     return edges
 
 
+def _in(m: str, package: str) -> bool:
+    return m == package or m.startswith(package + ".")
+
+
 def _layer(m: str) -> int:
-    if m in BASE:
+    if m in BASE_EXTRA or _in(m, BASE_PACKAGE):
         return 0
-    if m in APPS or m.startswith("eval"):
+    if m in APPS_EXTRA or _in(m, APPS_PACKAGE) or m.startswith("eval"):
         return 2
     return 1
 
@@ -79,5 +84,18 @@ def test_no_import_from_a_higher_layer():
     up = sorted(f"{m} -> {t}" for m, ts in edges.items() for t in ts if _layer(t) > _layer(m))
     assert not up, "imports from a higher layer: " + "; ".join(up)
     # the base layer is really there, and really the base
-    assert BASE <= set(edges) and APPS <= set(edges)
-    assert edges["motiongen.skeleton"] <= {"motiongen.errors"}
+    mods = set(edges)
+    base = {m for m in mods if _in(m, BASE_PACKAGE)}
+    apps = {m for m in mods if _in(m, APPS_PACKAGE)}
+    assert {"motiongen.core.skeleton", "motiongen.core.io", "motiongen.core.training"} <= base
+    assert {"motiongen.apps.cli", "motiongen.apps.generate", "motiongen.apps.simulate",
+            "motiongen.apps.references"} <= apps and BASE_EXTRA | APPS_EXTRA <= mods
+    assert edges["motiongen.core.skeleton"] <= {"motiongen.core.errors"}
+
+
+def test_layers_are_folders():
+    """Inside motiongen/ only packages: the base (core/), the stages (data/, lm/, grpo/) and the applications
+    (apps/); no module sits beside them."""
+    top = REPO / "motiongen"
+    assert sorted(p.name for p in top.glob("*.py")) == ["__init__.py"]
+    assert {"core", "apps", "data", "lm", "grpo"} <= {p.name for p in top.iterdir() if (p / "__init__.py").is_file()}

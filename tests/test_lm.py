@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 from motiongen.lm.data import PromptEncoder
 from motiongen.lm.model import MotionSampler, build_model
 from motiongen.lm.prompt import (build_prompt, check_text, completion_ids, completion_string, parse_completion,
@@ -264,7 +264,7 @@ def test_train_lm_tiny_resumes_and_loads(tiny_corpus, tmp_path):
 
     from motiongen.lm.checkpoint import load_lm
     from lm_testing import train_tiny
-    from motiongen.train_lm import load_config, train
+    from motiongen.lm.train import load_config, train
 
     vq_dir, lm_dir = train_tiny(tmp_path, tiny_corpus, lm_steps=20)
     manifest = json.loads((lm_dir / "MANIFEST.json").read_text())
@@ -298,7 +298,7 @@ def test_train_lm_tiny_resumes_and_loads(tiny_corpus, tmp_path):
 
 
 def test_train_lm_config_errors(tmp_path):
-    from motiongen.train_lm import load_config
+    from motiongen.lm.train import load_config
 
     bad = tmp_path / "bad.yaml"
     bad.write_text("model:\n  n_layers: 2\n")
@@ -316,7 +316,7 @@ def test_init_from_local_checkpoints(tiny_corpus, tmp_path):
 
     from motiongen.lm.checkpoint import load_lm
     from lm_testing import train_tiny
-    from motiongen.train_lm import load_config, train
+    from motiongen.lm.train import load_config, train
 
     # a stand-in "pretrained" LM with a BPE tokenizer that knows nothing of motion tokens
     bpe = Tokenizer(models.BPE(unk_token="[UNK]"))
@@ -340,7 +340,7 @@ def test_init_from_local_checkpoints(tiny_corpus, tmp_path):
         model, tok, vocab, meta = load_lm(out / "lm")
         assert vocab.code_num == 32 and model.get_input_embeddings().num_embeddings >= len(tok)
         assert meta["pose_conditioning"] is pose
-        from motiongen.generate import MotionGenerator
+        from motiongen.apps.generate import MotionGenerator
 
         gen = MotionGenerator(model, tok, vocab, meta, __import__("tokenizer_vqvae").MotionVQVAE.from_pretrained(vq_dir))
         assert gen.generate_batch(["squat"], max_steps=3)[0].shape[1:] == (15, 3)
@@ -473,7 +473,7 @@ def test_minilm_word_embeddings_add_each_pieces_static_embedding_and_tell_sides_
     the flag round-trips through config.json and a base without it cannot seed a model with it."""
     from transformers import AutoModelForCausalLM
 
-    from motiongen.errors import MotionGenError
+    from motiongen.core.errors import MotionGenError
     from motiongen.lm.textlm import text_encoder
 
     torch.manual_seed(0)
@@ -584,7 +584,7 @@ def test_minilm_checkpoint_round_trip(mtok, mvocab, mini_model, tmp_path):
 
 
 def test_old_configs_keep_the_word_path_and_new_ones_use_minilm():
-    from motiongen.train_lm import load_config
+    from motiongen.lm.train import load_config
 
     for name in ("lm", "lm_base_continue", "lm_pose", "lm_tiny"):
         cfg = load_config(f"configs/{name}.yaml")
@@ -599,7 +599,7 @@ def test_old_configs_keep_the_word_path_and_new_ones_use_minilm():
 def test_train_minilm_base_then_any_frame_pose_sft(tiny_corpus, tmp_path):
     """The second round on a tiny model: a minilm base (with text dropout), then pose-aware SFT from it with
     start poses from anywhere in clips; both load and generate; MiniLM's weights are not in the checkpoints."""
-    from motiongen.generate import MotionGenerator
+    from motiongen.apps.generate import MotionGenerator
     from lm_testing import train_tiny
 
     vq_dir, base = train_tiny(tmp_path / "base", tiny_corpus, lm_steps=6, text_encoder="minilm", cond_drop=0.2)
@@ -626,8 +626,8 @@ def test_any_frame_start_transitions(tiny_corpus, tmp_path):
     clip's first frame; the cached pairs are deterministic."""
     from motiongen.data.schema import load_corpus
     from motiongen.lm.start_poses import blend, transition_set
-    from motiongen.robot import g1_kinematics
-    from motiongen.skeleton import segment_lengths
+    from motiongen.core.robot import g1_kinematics
+    from motiongen.core.skeleton import segment_lengths
 
     kin = g1_kinematics()
     ds = load_corpus(tiny_corpus)["train"]

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from eval import metrics
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 # Four motions on a square, four texts placed so their own motion ranks 1, 1, 2, 3 in the batch:
 #   t2 = (0, 4): m0 at 4, m2 (own) at 6, m1 at 10.77, m3 at 11.66        -> rank 2

@@ -9,9 +9,9 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from motiongen.errors import MotionGenError
-from motiongen.render import DPI, render_stick_figures
-from motiongen.robot import stand_keypoints
+from motiongen.core.errors import MotionGenError
+from motiongen.core.render import DPI, render_stick_figures
+from motiongen.core.robot import stand_keypoints
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import rewards
-from motiongen.errors import MotionGenError
-from motiongen.profiles import SkeletonProfile, skeleton_profile
-from motiongen.skeleton import BONE_SEGMENTS, segment_lengths
+from motiongen.core.errors import MotionGenError
+from motiongen.core.profiles import SkeletonProfile, skeleton_profile
+from motiongen.core.skeleton import BONE_SEGMENTS, segment_lengths
 from rewards import GRPORewardConfig
 
 

@@ -4,20 +4,20 @@ import json
 import numpy as np
 import pytest
 
-from motiongen.cli import main
+from motiongen.apps.cli import main
 
 
 class RecordingGenerator:
     """Stands in for MotionGenerator: a fixed 30-frame motion placed at the given pose; records its calls."""
 
     def __init__(self):
-        from motiongen.robot import stand_keypoints
+        from motiongen.core.robot import stand_keypoints
 
         self.calls = []
         self.stand = stand_keypoints()
 
     def generate(self, text, start_pose=None, seed=0, **kw):
-        from motiongen.generate import GenerationResult
+        from motiongen.apps.generate import GenerationResult
 
         self.calls.append({"text": text, "start_pose": None if start_pose is None else np.array(start_pose),
                            "seed": seed})
@@ -28,7 +28,7 @@ class RecordingGenerator:
 
 def _hand_made_state():
     """The stand pose, moved to (0.7, -0.2) and turned 90 degrees, left knee bent: a state no motion ended in."""
-    from motiongen.robot import g1_kinematics
+    from motiongen.core.robot import g1_kinematics
     from tracker.env import build_sim_spec
 
     m = build_sim_spec(0.004).compile()
@@ -46,8 +46,8 @@ def _hand_made_state():
 
 def test_simulated_pose_reaches_the_next_pose_slot(monkeypatch):
     import tracker.track as track
-    from motiongen.robot import g1_kinematics
-    from motiongen.simulate import simulate_command
+    from motiongen.core.robot import g1_kinematics
+    from motiongen.apps.simulate import simulate_command
     from rewards import consistency_error_mm
 
     state, q, qpos = _hand_made_state()
@@ -86,7 +86,7 @@ def test_simulated_pose_reaches_the_next_pose_slot(monkeypatch):
 
 def test_a_fall_ends_the_sequence_and_is_reported(monkeypatch):
     import tracker.track as track
-    from motiongen.simulate import simulate_command, summary_line
+    from motiongen.apps.simulate import simulate_command, summary_line
 
     state, _, qpos = _hand_made_state()
 

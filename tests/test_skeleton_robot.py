@@ -2,12 +2,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from motiongen.errors import MotionGenError
-from motiongen.robot import (
+from motiongen.core.errors import MotionGenError
+from motiongen.core.robot import (
     LegIK, NUM_JOINTS, SITE_PREFIX, g1_kinematics, g1_segment_lengths, load_g1_model, menagerie_scene_path, stand_keypoints,
 )
-from motiongen.profiles import skeleton_profile
-from motiongen.skeleton import (
+from motiongen.core.profiles import skeleton_profile
+from motiongen.core.skeleton import (
     BONE_SEGMENTS, KEYPOINT_NAMES, PARTS, check_keypoints, check_plausible_keypoints, segment_lengths,
 )
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from eval.executed import executed_keypoints, tracking_error
-from motiongen.errors import MotionGenError, run_script
+from motiongen.core.errors import MotionGenError, run_script
 
 
 def _linear_sim(steps: int, rate: float = 50.0) -> np.ndarray:

@@ -10,8 +10,8 @@ import torch
 
 from eval.evaluator import Evaluator, EvaluatorConfig, TextMotionModel
 from eval.tables import Column, best_rows, markdown_table, write_table
-from motiongen.errors import MotionGenError
-from motiongen.geometry import canonicalize
+from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import canonicalize
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -71,7 +71,7 @@ def test_write_table_files(tmp_path):
 
 
 def test_print_json_prints_and_writes_the_same(tmp_path, capsys):
-    from motiongen.io import print_json
+    from motiongen.core.io import print_json
 
     out = tmp_path / "sub" / "r.json"
     print_json({"a": 1.5, "b": [1, 2]}, out)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 torch.set_num_threads(1)
 
@@ -62,7 +62,7 @@ def test_env_reset_step_shapes(env):
 def test_observation_goal_is_each_future_frame_in_the_pelvis_frame(env):
     """The batched goal (all future frames in one gather) equals the per-frame formula, bit for bit in float32,
     the actor's observation is the critic's prefix, and a non-finite state still gives finite observations."""
-    from motiongen.robot import quat_to_mat
+    from motiongen.core.robot import quat_to_mat
     from tracker.env import yaw_of
 
     env.reset()
@@ -210,7 +210,7 @@ def test_ik_round_trip(tiny_corpus):
     r = retarget(kp, fps=clip.fps)
     assert r.joint_pos.shape == (30, 29) and r.root_quat.shape == (30, 4) and r.residual.shape == (30, 15)
     assert r.mean_error <= 0.01
-    from motiongen.robot import g1_kinematics
+    from motiongen.core.robot import g1_kinematics
 
     back = g1_kinematics().keypoints(r.joint_pos, r.root_pos, r.root_quat)
     assert np.linalg.norm(back - kp, axis=-1).mean() <= 0.01
@@ -311,7 +311,7 @@ def test_policy_from_checkpoint_acts_like_the_trained_actor_and_replay_falls(tin
     per_frame = [x for x in rep["mpjpe_per_frame_m"] if x is not None]
     assert per_frame[0] < 0.01 and per_frame[1] < 0.03 and len(per_frame) < len(motion["keypoints"])
     # The reported joint error is the mean |q - q_ref| over the simulated steps (recomputed from the trajectory).
-    from motiongen.robot import g1_kinematics
+    from motiongen.core.robot import g1_kinematics
     from tracker.motion_lib import Clip, resample_clip
 
     ref = resample_clip(Clip(joint_pos=motion["joint_pos"], root_pos=motion["root_pos"],
@@ -322,7 +322,7 @@ def test_policy_from_checkpoint_acts_like_the_trained_actor_and_replay_falls(tin
 
 
 def test_track_cli_replay_with_retargeting_and_bad_input(tiny_corpus, tmp_path, capsys):
-    from motiongen.cli import main
+    from motiongen.apps.cli import main
     from motiongen.data.schema import load_corpus
 
     row = load_corpus(tiny_corpus)["test"][0]
@@ -370,7 +370,7 @@ def test_export_and_video(tiny_cfg, tiny_corpus, tmp_path):
 
 def test_track_cli_checks_outputs_first_and_keeps_the_json_when_the_video_fails(tiny_corpus, tmp_path, capsys,
                                                                              monkeypatch):
-    from motiongen.cli import main
+    from motiongen.apps.cli import main
     from motiongen.data.schema import load_corpus
 
     row = load_corpus(tiny_corpus)["test"][0]
@@ -421,7 +421,7 @@ def test_saved_run_state_resumes_exactly_in_a_new_run_folder(tiny_cfg, tmp_path)
     """--save-state / --resume-from: the run state committed at the end of a session continues bit for bit."""
     import yaml
 
-    from motiongen.cli import main
+    from motiongen.apps.cli import main
     from tracker.policy import list_checkpoints
     from tracker.train import train
 
@@ -505,7 +505,7 @@ def test_references_are_ik_retargeted_and_extend_a_saved_run(tiny_cfg, tiny_corp
     """`motiongen references`: a corpus of the same schema whose joints come from mink IK of the keypoints (the
     `ik` source keeps the keypoints, so only the joint columns differ); extra_corpora appends its clips to the
     training library, and a run saved on the smaller library resumes on the larger one."""
-    from motiongen.cli import main
+    from motiongen.apps.cli import main
     from motiongen.data.schema import load_corpus
     from tracker.train import build_motions, train
 

@@ -1,4 +1,4 @@
-"""motiongen.training: the one LR schedule (against the three formulas it replaced), the optimizer-state <->
+"""motiongen.core.training: the one LR schedule (against the three formulas it replaced), the optimizer-state <->
 safetensors pair, the config mechanism (YAML + key=value overrides, unknown keys rejected) and the resume check."""
 import json
 import math
@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from motiongen.errors import MotionGenError
-from motiongen.training import (
+from motiongen.core.errors import MotionGenError
+from motiongen.core.training import (
     build_config,
     check_same_model,
     config_help,
@@ -32,8 +32,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 # --------------------------------------------------------------------------------------------------
-# Schedule: the formulas of tokenizer_vqvae/train.py, motiongen/train_lm.py and eval/train_evaluator.py as they
-# were before motiongen.training, copied verbatim.
+# Schedule: the formulas of tokenizer_vqvae/train.py, motiongen/lm/train.py and eval/train_evaluator.py as they
+# were before motiongen.core.training, copied verbatim.
 
 
 def _old_vqvae(step, t):
@@ -262,7 +262,7 @@ def test_help_lists_every_key_with_default_and_text():
 def test_every_shipped_yaml_loads():
     from eval.ablation import load_config as ablation
     from eval.train_evaluator import load_config as evaluator
-    from motiongen.train_lm import load_config as lm
+    from motiongen.lm.train import load_config as lm
     from tokenizer_vqvae.train import load_config as vqvae
     from tracker.train import load_config as tracker
 
@@ -285,7 +285,7 @@ def test_every_shipped_yaml_loads():
 
 def test_lm_model_defaults_are_build_models():
     from motiongen.lm.model import DEFAULT_MODEL
-    from motiongen.train_lm import LMModelConfig
+    from motiongen.lm.train import LMModelConfig
 
     assert config_to_dict(LMModelConfig()) == DEFAULT_MODEL
 
@@ -308,7 +308,7 @@ def test_different_model_config_is_an_error_naming_the_folder(tmp_path):
 
 
 def test_base_layer_imports_no_stage_package():
-    code = ("import sys, motiongen.training; "
+    code = ("import sys, motiongen.core.training; "
             "print([m for m in sys.modules if m.split('.')[0] in ('tokenizer_vqvae', 'rewards', 'tracker', 'eval', "
             "'grpo_finetune') or m.startswith('motiongen.lm') or m in ('torch', 'safetensors', 'yaml')])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
@@ -318,7 +318,7 @@ def test_base_layer_imports_no_stage_package():
 # --------------------------------------------------------------------------------------------------
 # One shape for every trainer: the run config, the run flags and their old names
 
-TRAINERS = {"train-vqvae": "tokenizer_vqvae.train", "train-lm": "motiongen.train_lm",
+TRAINERS = {"train-vqvae": "tokenizer_vqvae.train", "train-lm": "motiongen.lm.train",
             "train-evaluator": "eval.train_evaluator", "train-tracker": "tracker.train"}
 
 
@@ -332,7 +332,7 @@ def _help(module: str) -> str:
 
 
 def test_every_trainer_has_the_same_run_flags():
-    from motiongen.training import RunConfig
+    from motiongen.core.training import RunConfig
 
     for name, module in TRAINERS.items():
         text = _help(module)
@@ -348,7 +348,7 @@ def test_every_trainer_has_the_same_run_flags():
     # every trainer's config has RunConfig's keys (at the top for the tracker and GRPO, in train: otherwise)
     keys = {f for f in RunConfig.__dataclass_fields__}
     from eval.train_evaluator import EvaluatorTrainConfig
-    from motiongen.train_lm import LMTrainConfig
+    from motiongen.lm.train import LMTrainConfig
     from tokenizer_vqvae.train import VQVAETrainConfig
     from tracker.train import TrackerConfig
 
@@ -364,7 +364,7 @@ def test_old_flag_and_key_names_are_read_with_a_note(tmp_path, capsys):
     from tracker.train import load_config as tracker_config
 
     p = argparse.ArgumentParser()
-    from motiongen.training import add_run_arguments, run_arguments
+    from motiongen.core.training import add_run_arguments, run_arguments
 
     add_run_arguments(p)
     args = p.parse_args(["--run-dir", "r", "--iterations", "7", "--no-resume", "--seed", "3"])
@@ -387,7 +387,7 @@ def test_old_flag_and_key_names_are_read_with_a_note(tmp_path, capsys):
 
 
 def test_run_folder_checked_before_any_work(tmp_path, capsys):
-    from motiongen.cli import main
+    from motiongen.apps.cli import main
 
     (tmp_path / "file").write_text("x")
     for name in TRAINERS:

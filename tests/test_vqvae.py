@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from motiongen.errors import MotionGenError
-from motiongen.geometry import Placement, apply_placement, canonicalize, rot_z
-from motiongen.skeleton import NUM_PARTS
+from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import Placement, apply_placement, canonicalize, rot_z
+from motiongen.core.skeleton import NUM_PARTS
 from tokenizer_vqvae import MotionVQVAE, VQVAEConfig
 from tokenizer_vqvae.features import FEATURE_DIM, features_to_keypoints, keypoints_to_features
 from tokenizer_vqvae.synthetic import synthetic_clips, synthetic_corpus
@@ -172,7 +172,7 @@ def test_resume_continues_from_last(trained):
 
 
 def test_pose_tokens(vq):
-    from motiongen.robot import stand_keypoints
+    from motiongen.core.robot import stand_keypoints
 
     pose = stand_keypoints()
     tok = vq.pose_tokens(pose)
@@ -215,5 +215,5 @@ def test_mismatched_checkpoint_rejected(trained, rejects_config_edits):
 
 
 def test_cli_help():
-    r = subprocess.run([sys.executable, "-m", "motiongen.cli", "train-vqvae", "--help"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "motiongen.apps.cli", "train-vqvae", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "--config" in r.stdout

@@ -8,9 +8,9 @@
 
 Lengths: a motion whose length is not a multiple of 4 is padded at the end by repeating its last frame, so
 `encode` gives ceil(T / 4) tokens and `decode` gives 4 * ceil(T / 4) frames; trim to T yourself if needed.
-Token columns are the parts in `motiongen.skeleton.PART_NAMES` order (torso, left_leg, right_leg, left_arm,
+Token columns are the parts in `motiongen.core.skeleton.PART_NAMES` order (torso, left_leg, right_leg, left_arm,
 right_arm). Encoding is invariant to where the motion stands and which way it faces (the input is
-canonicalised by its first frame, see `motiongen.geometry.canonicalize`).
+canonicalised by its first frame, see `motiongen.core.geometry.canonicalize`).
 """
 from __future__ import annotations
 
@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from motiongen.errors import MotionGenError
-from motiongen.geometry import Placement, apply_placement, placement_of
-from motiongen.io import read_json
-from motiongen.skeleton import NUM_KEYPOINTS, NUM_PARTS, PART_NAMES, check_keypoints
+from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import Placement, apply_placement, placement_of
+from motiongen.core.io import read_json
+from motiongen.core.skeleton import NUM_KEYPOINTS, NUM_PARTS, PART_NAMES, check_keypoints
 from tokenizer_vqvae.features import keypoints_to_features, features_to_keypoints
 from tokenizer_vqvae.model import DOWNSAMPLE, VQVAE, VQVAEConfig
 

@@ -1,5 +1,5 @@
 """Atomic checkpoint folders: config.json + model.safetensors (+ MANIFEST.json, + optimizer state for
-resuming, as motiongen.training.save_optimizer writes it). Everything is written into a temporary sibling folder
+resuming, as motiongen.core.training.save_optimizer writes it). Everything is written into a temporary sibling folder
 that is renamed into place, so a crash mid-save never leaves a half-written checkpoint. Nothing is ever pickled."""
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 
 import torch
 
-from motiongen.errors import MotionGenError
-from motiongen.io import write_atomic_dir
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import write_atomic_dir
 
 MODEL_TYPE = "motiongen-vqvae"
 
@@ -44,7 +44,7 @@ def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, t
     drops the codebooks' EMA statistics (smaller file; they are rebuilt on load)."""
     from safetensors.torch import save_file
 
-    from motiongen.training import save_optimizer
+    from motiongen.core.training import save_optimizer
 
     def write(tmp: Path):
         (tmp / "config.json").write_text(json.dumps({"model_type": MODEL_TYPE, "config": model.cfg.to_dict()}, indent=2))

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from motiongen.geometry import canonicalize
-from motiongen.skeleton import check_keypoints
+from motiongen.core.geometry import canonicalize
+from motiongen.core.skeleton import check_keypoints
 from tokenizer_vqvae.features import keypoints_to_features
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 def export(src, dst) -> Path:
     from tokenizer_vqvae.api import MotionVQVAE
-    from motiongen.io import git_commit
+    from motiongen.core.io import git_commit
 
     vq = MotionVQVAE.from_pretrained(src)
     mpath = Path(src) / "MANIFEST.json"

@@ -1,7 +1,7 @@
 """Motion <-> tokenizer features, and back.
 
 A (T, 15, 3) keypoint motion (already canonicalised: first-frame pelvis at x = y = 0, heading +x) becomes
-(T, 46) per-frame features, split into the five part streams of `motiongen.skeleton.PARTS`:
+(T, 46) per-frame features, split into the five part streams of `motiongen.core.skeleton.PARTS`:
 
 - torso (4): pelvis height, planar pelvis velocity in the frame's own heading frame (2), heading change.
 - each limb (3 per keypoint): keypoint position relative to the pelvis, rotated into the frame's heading
@@ -18,7 +18,7 @@ import math
 
 import torch
 
-from motiongen.skeleton import KP, NUM_KEYPOINTS, PART_NAMES, PARTS
+from motiongen.core.skeleton import KP, NUM_KEYPOINTS, PART_NAMES, PARTS
 
 PELVIS = KP["pelvis"]
 LIMB_KEYPOINTS = tuple(k for name in PART_NAMES[1:] for k in PARTS[name])  # 14 keypoints, part order
@@ -34,7 +34,7 @@ PART_SLICES: tuple[slice, ...] = tuple(
 
 
 def _heading(kp: torch.Tensor) -> torch.Tensor:
-    """Same convention as motiongen.geometry.heading (forward = hip axis turned -90 degrees)."""
+    """Same convention as motiongen.core.geometry.heading (forward = hip axis turned -90 degrees)."""
     lateral = kp[..., KP["left_hip"], :2] - kp[..., KP["right_hip"], :2]
     return torch.atan2(-lateral[..., 0], lateral[..., 1])
 

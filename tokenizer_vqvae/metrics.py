@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongen.profiles import skeleton_profile
-from motiongen.skeleton import PART_NAMES, PARTS, SEGMENT_NAMES, segment_lengths
+from motiongen.core.profiles import skeleton_profile
+from motiongen.core.skeleton import PART_NAMES, PARTS, SEGMENT_NAMES, segment_lengths
 
 
 def reconstruction_metrics(vq, clips: list[np.ndarray], batch_size: int = 256, bone_tol: float = 0.01) -> dict:

@@ -16,8 +16,8 @@ import torch.distributed as dist
 import torch.nn as nn
 import torch.nn.functional as F
 
-from motiongen.skeleton import NUM_PARTS, SEGMENT_INDEX
-from motiongen.training import dataclass_from_dict
+from motiongen.core.skeleton import NUM_PARTS, SEGMENT_INDEX
+from motiongen.core.training import dataclass_from_dict
 from tokenizer_vqvae.features import FEATURE_DIM, PART_DIMS, PART_SLICES, features_to_keypoints
 
 DOWNSAMPLE = 4  # frames per token (two stride-2 stages)

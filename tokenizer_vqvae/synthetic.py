@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongen.skeleton import FPS
+from motiongen.core.skeleton import FPS
 
 
 def _yaw_quat(yaw: np.ndarray) -> np.ndarray:
@@ -14,7 +14,7 @@ def _yaw_quat(yaw: np.ndarray) -> np.ndarray:
 
 def synthetic_motion(rng: np.random.Generator, length: int) -> np.ndarray:
     """(length, 15, 3) float32 keypoints of one random smooth motion."""
-    from motiongen.robot import g1_kinematics
+    from motiongen.core.robot import g1_kinematics
 
     kin = g1_kinematics()
     t = np.arange(length) / FPS

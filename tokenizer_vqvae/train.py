@@ -4,7 +4,7 @@ Random `window`-frame windows from the train split (each canonicalised by its ow
 warmup + cosine decay, periodic validation on whole val clips (world-frame MPJPE), an atomic `last/`
 checkpoint every `save_every` steps (model + optimizer + trainer state + RNG states, all safetensors/JSON) and
 `best/` by validation MPJPE. Re-running the same command resumes from `last/` exactly (a killed run ends with the
-same weights as an uninterrupted one; the resume rule of motiongen.training). Logs go to `<output_dir>/log.jsonl`.
+same weights as an uninterrupted one; the resume rule of motiongen.core.training). Logs go to `<output_dir>/log.jsonl`.
 Config: `VQVAERunConfig` (model/loss/train sections) from the YAML file plus `section.key=value` overrides.
 The same script runs unchanged on several GPUs under `accelerate launch`.
 """
@@ -23,9 +23,9 @@ import numpy as np
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import torch  # noqa: E402  (after the OpenMP setting above)
 
-from motiongen.io import git_commit, load_rng_state, save_rng_state  # noqa: E402
-from motiongen.skeleton import PART_NAMES  # noqa: E402
-from motiongen.training import (  # noqa: E402
+from motiongen.core.io import git_commit, load_rng_state, save_rng_state  # noqa: E402
+from motiongen.core.skeleton import PART_NAMES  # noqa: E402
+from motiongen.core.training import (  # noqa: E402
     RunFolder, SupervisedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, with_defaults,
 )
 from tokenizer_vqvae.model import LossWeights, VQVAEConfig  # noqa: E402

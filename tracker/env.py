@@ -26,10 +26,10 @@ import numpy as np
 from mujoco import batch as mj_batch
 from mujoco import rollout as mj_rollout
 
-from motiongen.errors import MotionGenError
-from motiongen.robot import G1Kinematics, NUM_JOINTS, SITE_PREFIX, load_g1_spec, quat_to_mat
-from motiongen.skeleton import KEYPOINT_NAMES, NUM_KEYPOINTS
-from motiongen.training import build_config, config_to_dict, option
+from motiongen.core.errors import MotionGenError
+from motiongen.core.robot import G1Kinematics, NUM_JOINTS, SITE_PREFIX, load_g1_spec, quat_to_mat
+from motiongen.core.skeleton import KEYPOINT_NAMES, NUM_KEYPOINTS
+from motiongen.core.training import build_config, config_to_dict, option
 from tracker import rewards as R
 from tracker.motion_lib import MotionLibrary
 

@@ -12,10 +12,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from motiongen.errors import MotionGenError
-from motiongen.robot import NUM_JOINTS
-from motiongen.skeleton import NUM_KEYPOINTS
-from motiongen.skeleton import FPS
+from motiongen.core.errors import MotionGenError
+from motiongen.core.robot import NUM_JOINTS
+from motiongen.core.skeleton import NUM_KEYPOINTS
+from motiongen.core.skeleton import FPS
 
 
 def wxyz_to_xyzw(q):
@@ -146,7 +146,7 @@ def foot_contact_points(model) -> tuple[np.ndarray, np.ndarray]:
     simulation model), or the sole points of the kinematic model when it has no foot boxes."""
     import mujoco
 
-    from motiongen.robot import FOOT_BODIES, SOLE_POINTS
+    from motiongen.core.robot import FOOT_BODIES, SOLE_POINTS
 
     bodies, corners = [], []
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)

@@ -2,7 +2,7 @@
 
 A checkpoint folder holds config.json (the full tracker config + observation sizes), model.safetensors
 (actor.* and critic.* state dicts of rsl_rl's MLPModels, observation normalisers included), optional
-optimizer.safetensors/optimizer.json (motiongen.training.save_optimizer) and trainer_state.json (for resuming),
+optimizer.safetensors/optimizer.json (motiongen.core.training.save_optimizer) and trainer_state.json (for resuming),
 and MANIFEST.json.
 Everything is written to a temporary folder and renamed into place; loading never unpickles.
 """
@@ -16,9 +16,9 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from motiongen.errors import MotionGenError
-from motiongen.io import git_commit, write_atomic_dir
-from motiongen.training import load_optimizer, save_optimizer
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import git_commit, write_atomic_dir
+from motiongen.core.training import load_optimizer, save_optimizer
 
 CKPT_PREFIX = "ckpt_"
 

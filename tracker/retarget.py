@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import mink
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.geometry import heading
-from motiongen.robot import SITE_PREFIX, G1Kinematics, g1_kinematics, load_g1_model
-from motiongen.skeleton import FPS, KEYPOINT_NAMES, check_keypoints
+from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import heading
+from motiongen.core.robot import SITE_PREFIX, G1Kinematics, g1_kinematics, load_g1_model
+from motiongen.core.skeleton import FPS, KEYPOINT_NAMES, check_keypoints
 
 
 @dataclass

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.io import atomic_path, check_output_path, write_atomic_file
-from motiongen.robot import NUM_JOINTS, G1Kinematics, g1_kinematics, load_g1_model
-from motiongen.skeleton import KEYPOINT_NAMES, SKELETON_EDGES, check_plausible_keypoints
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import atomic_path, check_output_path, write_atomic_file
+from motiongen.core.robot import NUM_JOINTS, G1Kinematics, g1_kinematics, load_g1_model
+from motiongen.core.skeleton import KEYPOINT_NAMES, SKELETON_EDGES, check_plausible_keypoints
 
 DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "checkpoints" / "tracker"
 STAND_BLEND_S = 1.0
@@ -179,7 +179,7 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from motiongen.render import check_animation_path
+    from motiongen.core.render import check_animation_path
 
     path = check_animation_path(path)
     ext = path.suffix.lower()
@@ -249,7 +249,7 @@ def add_arguments(p):
 def check_video_output(path) -> Path:
     """Everything a video at `path` needs, checked before any physics: a writable .gif/.mp4 path, an MP4 writer
     for .mp4, and an offscreen GL context."""
-    from motiongen.render import check_animation_path
+    from motiongen.core.render import check_animation_path
 
     path = check_animation_path(path)
     check_offscreen_rendering()

@@ -2,9 +2,9 @@
 
 Writes TensorBoard logs to the run folder `output_dir`, a safetensors checkpoint every `save_every` iterations
 under <output_dir>/checkpoints/ckpt_<iteration>/ (the last few kept), and resumes from the latest one when
-restarted with the same run folder (the resume rule of motiongen.training: a checkpoint of other networks or
+restarted with the same run folder (the resume rule of motiongen.core.training: a checkpoint of other networks or
 observation sizes is an error). `max_steps` is the total number of PPO iterations; `--max-minutes` stops at the
-first checkpoint after that much wall time. Config: `TrackerConfig` (the run keys of motiongen.training.RunConfig,
+first checkpoint after that much wall time. Config: `TrackerConfig` (the run keys of motiongen.core.training.RunConfig,
 env: tracker.env.EnvConfig, ppo: rsl_rl's runner config) from the YAML file plus `key=value` /
 `section.key=value` overrides; the old key names run_dir, iterations and ppo.save_interval are still read.
 """
@@ -22,9 +22,9 @@ import torch
 import yaml
 from rsl_rl.runners import OnPolicyRunner
 
-from motiongen.errors import MotionGenError
-from motiongen.io import trim_jsonl, write_atomic_dir, write_atomic_file
-from motiongen.training import (
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import trim_jsonl, write_atomic_dir, write_atomic_file
+from motiongen.core.training import (
     RunConfig, TrainerCLI, check_same_model, deprecation_note, option, rename_keys, with_defaults,
 )
 from tracker.env import EnvConfig, TrackingEnv, build_sim_spec
@@ -117,7 +117,7 @@ def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
 
 def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = None) -> MotionLibrary:
     from motiongen.data.schema import load_corpus
-    from motiongen.robot import G1Kinematics
+    from motiongen.core.robot import G1Kinematics
 
     dd = load_corpus(cfg["corpus"])
     clips = clips_from_split(dd[split or cfg["split"]], max_clips=max_clips if split else cfg.get("max_clips"),

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.generate import SAMPLING_FLAGS, add_sampling_arguments, sampling_kwargs
+from motiongen.apps.generate import SAMPLING_FLAGS, add_sampling_arguments, sampling_kwargs
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -38,7 +38,7 @@ def main(argv=None):
 
     import torch
 
-    from motiongen.generate import MotionGenerator
+    from motiongen.apps.generate import MotionGenerator
 
     torch.set_num_threads(args.threads)
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae, sampler_threads=args.sampler_threads)
@@ -126,6 +126,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.benchmarks.generate_latency")

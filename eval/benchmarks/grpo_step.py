@@ -76,6 +76,6 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.benchmarks.grpo_step")

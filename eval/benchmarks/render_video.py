@@ -36,7 +36,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     tmp = Path(tempfile.mkdtemp(prefix="render_bench."))
     if args.motion is None:
-        from motiongen.generate import MotionGenerator
+        from motiongen.apps.generate import MotionGenerator
 
         res = MotionGenerator.from_pretrained().generate("wave then squat", seed=0)
         res.save_npz(tmp / "motion.npz")

@@ -115,6 +115,6 @@ def _run(args, stepper: str) -> dict:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.benchmarks.sim_throughput")

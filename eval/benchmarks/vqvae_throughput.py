@@ -45,7 +45,7 @@ def main(argv=None) -> int:
 
     import torch
 
-    from motiongen.skeleton import FPS
+    from motiongen.core.skeleton import FPS
     from tokenizer_vqvae import MotionVQVAE
 
     torch.set_num_threads(args.threads)
@@ -92,6 +92,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.benchmarks.vqvae_throughput")

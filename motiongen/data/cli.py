@@ -44,7 +44,7 @@ def _find_rows(dd, ids=None, categories=None, split=None, limit=8):
         found = {str(r["id"]) for r in rows}
         missing = [i for i in ids if i not in found]
         if missing:
-            from motiongen.errors import MotionGenError
+            from motiongen.core.errors import MotionGenError
 
             raise MotionGenError(f"clip id(s) not found: {', '.join(missing)}")
         return rows
@@ -79,7 +79,7 @@ def run(args) -> int:
     if args.action == "stats":
         from motiongen.data.schema import load_corpus
         from motiongen.data.stats import corpus_stats
-        from motiongen.io import check_output_path, print_json
+        from motiongen.core.io import check_output_path, print_json
 
         if args.json:
             check_output_path(args.json, what="result")  # fails now, not after the physics checks
@@ -89,7 +89,7 @@ def run(args) -> int:
         import numpy as np
 
         from motiongen.data.schema import load_corpus
-        from motiongen.render import check_animation_path, render_stick_figures
+        from motiongen.core.render import check_animation_path, render_stick_figures
 
         check_animation_path(args.out)
         dd = load_corpus(args.dir)

@@ -17,8 +17,8 @@ from scipy.spatial.transform import Rotation
 from motiongen.data import motions as M
 from motiongen.data.schema import SPLITS, save_corpus_atomic
 from motiongen.data.texts import describe, describe_sequence
-from motiongen.robot import LegIK, g1_kinematics
-from motiongen.skeleton import FPS
+from motiongen.core.robot import LegIK, g1_kinematics
+from motiongen.core.skeleton import FPS
 
 MIN_FRAMES, MAX_FRAMES = 40, 200
 DEFAULT_CLIPS = 6400
@@ -175,7 +175,7 @@ class _ClipDraw:
         if categories is not None:  # a forced script (tests, previews)
             unknown = [c for c in categories if c not in M.CATEGORIES]
             if unknown:
-                from motiongen.errors import MotionGenError
+                from motiongen.core.errors import MotionGenError
 
                 raise MotionGenError(f"unknown motion categories: {', '.join(unknown)}")
             self.cats = list(categories)
@@ -310,11 +310,11 @@ def build_corpus(out: str | os.PathLike, n_clips: int = DEFAULT_CLIPS, seed: int
     """Generate, split (80/10/10) and save the corpus as a `datasets.DatasetDict` at `out` (atomically).
     `extra_test` more clips (indices n_clips ..) are appended to the test split, after its 80/10/10 clips."""
     if n_clips < 3:
-        from motiongen.errors import MotionGenError
+        from motiongen.core.errors import MotionGenError
 
         raise MotionGenError(f"--clips must be at least 3 (one per split), got {n_clips}")
     if extra_test < 0:
-        from motiongen.errors import MotionGenError
+        from motiongen.core.errors import MotionGenError
 
         raise MotionGenError(f"--extra-test must be >= 0, got {extra_test}")
     clips = generate_clips(n_clips, seed, workers, progress)

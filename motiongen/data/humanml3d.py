@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS, KP, NUM_KEYPOINTS, check_keypoints
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import FPS, KP, NUM_KEYPOINTS, check_keypoints
 
 SMPL_NUM_JOINTS = 22
 # Our keypoint index -> SMPL-22 joint index.

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from motiongen.robot import ANKLE_HEIGHT
-from motiongen.skeleton import FPS
+from motiongen.core.robot import ANKLE_HEIGHT
+from motiongen.core.skeleton import FPS
 
 # Upper-body joint order: actuator indices 12..28.
 UPPER = ("waist_yaw", "waist_roll", "waist_pitch",

@@ -5,8 +5,8 @@ import os
 from pathlib import Path
 
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import NUM_KEYPOINTS
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import NUM_KEYPOINTS
 
 SPLITS = ("train", "val", "test")
 COLUMNS = ("id", "texts", "category", "fps", "length", "keypoints", "joint_pos", "root_pos", "root_quat")
@@ -38,7 +38,7 @@ def save_corpus_atomic(splits: dict, out: str | os.PathLike) -> Path:
     for name in SPLITS:
         if name not in splits or len(splits[name]["id"]) == 0:
             raise MotionGenError(f"{out}: split {name!r} is empty")
-    from motiongen.io import write_atomic_dir
+    from motiongen.core.io import write_atomic_dir
 
     def write(tmp: Path):
         dd = hfd.DatasetDict({k: hfd.Dataset.from_dict(splits[k], features=features()) for k in SPLITS})

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongen.robot import g1_kinematics
-from motiongen.profiles import skeleton_profile
-from motiongen.skeleton import FPS, SEGMENT_NAMES, segment_lengths
+from motiongen.core.robot import g1_kinematics
+from motiongen.core.profiles import skeleton_profile
+from motiongen.core.skeleton import FPS, SEGMENT_NAMES, segment_lengths
 
 STANCE_HEIGHT = 0.005  # a foot whose lowest sole point is within 5 mm of the floor is planted
 MIN_STANCE_FRAMES = 3

@@ -1,6 +1,6 @@
 """GRPO's kill-safe checkpoints: each `checkpoint-N` is written into `.checkpoint-N.partial/` and renamed into place
 when whole (`publish_checkpoint`), so a checkpoint folder is either complete or absent; what killed runs left is
-cleaned up (`clean_leftovers`). The optimizer state is motiongen.training's (optimizer.safetensors +
+cleaned up (`clean_leftovers`). The optimizer state is motiongen.core.training's (optimizer.safetensors +
 optimizer.json), the LR scheduler's a JSON file, TRL's buffered completions (a checkpoint inside a generation
 block) a safetensors file: nothing is pickled."""
 from __future__ import annotations
@@ -9,7 +9,7 @@ import json
 import shutil
 from pathlib import Path
 
-from motiongen.io import recover_atomic_dir
+from motiongen.core.io import recover_atomic_dir
 
 EXTRA_STATE = "motiongen_state.json"  # our own counters, saved in each checkpoint folder
 OPTIMIZER_ST, SCHEDULER_JSON = "optimizer.safetensors", "scheduler.json"
@@ -69,7 +69,7 @@ def from_json(obj):
 
 
 def legacy_optimizer_state(path) -> dict:
-    """The optimizer state of a checkpoint written before GRPO used motiongen.training.save_optimizer (one
+    """The optimizer state of a checkpoint written before GRPO used motiongen.core.training.save_optimizer (one
     safetensors file with the JSON parts in its metadata, format motiongen.optimizer/1)."""
     from safetensors import safe_open
 

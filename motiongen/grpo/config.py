@@ -2,7 +2,7 @@
 num_generations, beta, loss_type, ...; TRL's defaults apply to those left out), our keys (`MotionArgs`: model,
 corpus, vqvae, prompts, LoRA, resume) and the reward keys (`rewards.config.GRPORewardConfig`), parsed with
 transformers' HfArgumentParser types; an unknown key is an error. The run keys every trainer shares
-(motiongen.training.RunConfig: output_dir, seed, max_steps, save_every, resume) are GRPOConfig's output_dir, seed,
+(motiongen.core.training.RunConfig: output_dir, seed, max_steps, save_every, resume) are GRPOConfig's output_dir, seed,
 max_steps and save_steps, and MotionArgs.resume (`RUN_KEYS`)."""
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import yaml
 
-from motiongen.errors import MotionGenError
-from motiongen.training import parse_overrides
+from motiongen.core.errors import MotionGenError
+from motiongen.core.training import parse_overrides
 
 
 def _pose_sources() -> dict:
@@ -93,7 +93,7 @@ def _parser():
     return HfArgumentParser(_config_types())
 
 
-# The run keys of motiongen.training.RunConfig -> the GRPOConfig field that holds them (resume is our own key).
+# The run keys of motiongen.core.training.RunConfig -> the GRPOConfig field that holds them (resume is our own key).
 RUN_KEYS = {"output_dir": "output_dir", "seed": "seed", "max_steps": "max_steps", "save_every": "save_steps"}
 
 

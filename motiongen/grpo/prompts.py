@@ -20,9 +20,9 @@ def build_prompts(margs: MotionArgs, vq, split, rng: np.random.Generator, seed: 
     clip, 0, seed, ANY_FRAME_STREAM)`: anywhere in another clip, deterministic in (seed, clip) alone. Its ground
     truth, for the SFT reward, is what the pose-aware SFT trains on for such a start: the transition from that
     frame into the clip followed by the clip (`started_clip`), canonicalised at its first frame."""
-    from motiongen.geometry import canonicalize
+    from motiongen.core.geometry import canonicalize
     from motiongen.lm.prompt import build_prompt
-    from motiongen.robot import stand_keypoints
+    from motiongen.core.robot import stand_keypoints
 
     n = min(margs.n_prompts, len(split))
     picked = rng.choice(len(split), size=n, replace=False)
@@ -36,7 +36,7 @@ def build_prompts(margs: MotionArgs, vq, split, rng: np.random.Generator, seed: 
     all_kp = split["keypoints"]
     if any_frame:
         from motiongen.lm.start_poses import source_frame, started_clip
-        from motiongen.robot import g1_kinematics
+        from motiongen.core.robot import g1_kinematics
 
         kin, lengths = g1_kinematics(), [len(k) for k in all_kp]
         robot = split.select_columns(["joint_pos", "root_pos", "root_quat"])

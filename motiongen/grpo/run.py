@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 from motiongen.grpo.checkpoints import EXTRA_STATE, clean_leftovers
 from motiongen.grpo.config import RUN_KEYS, config_help, load_config
 from motiongen.grpo.training_logs import checkpoint_before, detect_surge, last_complete_checkpoint, plot_curves, read_jsonl
-from motiongen.io import check_output_dir, git_commit, write_atomic_dir, write_atomic_file
-from motiongen.training import add_run_arguments, run_arguments
+from motiongen.core.io import check_output_dir, git_commit, write_atomic_dir, write_atomic_file
+from motiongen.core.training import add_run_arguments, run_arguments
 
 
 def _lm_folder_writer(files_from: Path, model_dir: Path, manifest: dict, save_model=None):

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.data.schema import load_corpus
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 from motiongen.grpo.checkpoints import (
     EXTRA_STATE,
     OPTIMIZER_ST,
@@ -31,11 +31,11 @@ from motiongen.grpo.checkpoints import (
 )
 from motiongen.grpo.config import parse_config
 from motiongen.grpo.prompts import build_prompts
-from motiongen.io import trim_jsonl
+from motiongen.core.io import trim_jsonl
 from motiongen.lm.grammar import MotionGrammarLogitsProcessor, motion_regex
 from motiongen.lm.vocab import MotionVocab
-from motiongen.skeleton import NUM_PARTS
-from motiongen.training import load_optimizer, optimizer_to_flat, save_optimizer
+from motiongen.core.skeleton import NUM_PARTS
+from motiongen.core.training import load_optimizer, optimizer_to_flat, save_optimizer
 from rewards.trl_adapters import MotionRewardSuite
 from tokenizer_vqvae import MotionVQVAE
 

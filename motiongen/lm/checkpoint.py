@@ -14,8 +14,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from motiongen.errors import MotionGenError
-from motiongen.io import read_json, write_atomic_dir
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import read_json, write_atomic_dir
 
 META_FILE = "motiongen.json"
 FORMAT = "motiongen-lm"

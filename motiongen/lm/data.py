@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.io import write_atomic_dir
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import write_atomic_dir
 from motiongen.lm.prompt import completion_ids
 from motiongen.lm.vocab import MotionVocab, normalize_text
-from motiongen.skeleton import NUM_PARTS
+from motiongen.core.skeleton import NUM_PARTS
 
 SPLITS = ("train", "val", "test")
 CACHE_VERSION = 1

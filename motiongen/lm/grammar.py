@@ -5,7 +5,7 @@ GRPOTrainer samples this way, see motiongen.grpo.trainer), and as a regular expr
 
 After the prompt's `<|motion|>` marker a completion is: steps of five motion tokens, one per part in PART order,
 then `<|endmotion|>`. The processor masks every other token, so sampled completions are always well formed
-(`motiongen.generate` uses its own faster constrained sampler with the same rule). Under GRPO this makes the
+(`motiongen.apps.generate` uses its own faster constrained sampler with the same rule). Under GRPO this makes the
 sampling distribution the grammar-renormalised policy while TRL's importance ratios use the plain policy
 log-probs of the sampled tokens -- a standard constrained-decoding approximation; no sampled token is ever
 outside the grammar, so no reward is wasted on unparseable output.
@@ -15,9 +15,9 @@ from __future__ import annotations
 import torch
 from transformers import LogitsProcessor
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 from motiongen.lm.vocab import END_MOTION, MotionVocab
-from motiongen.skeleton import NUM_PARTS, PART_NAMES, PART_PREFIX
+from motiongen.core.skeleton import NUM_PARTS, PART_NAMES, PART_PREFIX
 
 
 def motion_regex(vocab: MotionVocab, min_steps: int = 1, max_steps: int | None = None) -> str:

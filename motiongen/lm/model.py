@@ -19,7 +19,7 @@ import torch
 import torch.nn.functional as F
 
 from motiongen.lm.vocab import MotionVocab
-from motiongen.skeleton import NUM_PARTS
+from motiongen.core.skeleton import NUM_PARTS
 
 DEFAULT_MODEL = {
     "n_layer": 4,
@@ -42,29 +42,29 @@ def build_model(model_cfg: dict, tokenizer, vocab: MotionVocab):
     cfg = {**DEFAULT_MODEL, **model_cfg}
     minilm = cfg["text_encoder"] == "minilm"
     if cfg["text_encoder"] not in textlm.TEXT_ENCODERS:
-        from motiongen.errors import MotionGenError
+        from motiongen.core.errors import MotionGenError
 
         raise MotionGenError(f"model.text_encoder must be one of {', '.join(textlm.TEXT_ENCODERS)}, "
                              f"got {cfg['text_encoder']!r}")
     if cfg["text_word_embeddings"] and not minilm:
-        from motiongen.errors import MotionGenError
+        from motiongen.core.errors import MotionGenError
 
         raise MotionGenError("model.text_word_embeddings needs text_encoder: minilm")
     if minilm != (vocab.text_offset is not None):
-        from motiongen.errors import MotionGenError
+        from motiongen.core.errors import MotionGenError
 
         raise MotionGenError(f"model.text_encoder {cfg['text_encoder']!r} does not match the tokenizer's text tokens "
                              f"({'minilm' if vocab.text_offset is not None else 'words'})")
     if cfg["init_from"]:
         model = AutoModelForCausalLM.from_pretrained(cfg["init_from"], dtype=torch.float32, use_safetensors=True)
         if textlm.is_text_conditioned(model) != minilm:
-            from motiongen.errors import MotionGenError
+            from motiongen.core.errors import MotionGenError
 
             raise MotionGenError(f"{cfg['init_from']}: its text conditioning differs from model.text_encoder "
                                  f"{cfg['text_encoder']!r}")
         has_words = bool(getattr(model.config, "text_word_embeddings", False))
         if minilm and has_words != bool(cfg["text_word_embeddings"]):
-            from motiongen.errors import MotionGenError
+            from motiongen.core.errors import MotionGenError
 
             raise MotionGenError(f"{cfg['init_from']}: text_word_embeddings is {has_words}, the config says "
                                  f"{bool(cfg['text_word_embeddings'])}")
@@ -270,7 +270,7 @@ class MotionSampler:
         runner = fast or _HFStep(self.model)
         room = (runner.max_pos - P - 1) // NUM_PARTS  # whole steps that still fit the context
         if room < max(1, min_steps):
-            from motiongen.errors import MotionGenError
+            from motiongen.core.errors import MotionGenError
 
             raise MotionGenError(f"prompt ({P} tokens) leaves no room for {max(1, min_steps)} motion step(s) in the "
                                  f"model's context ({runner.max_pos} positions)")

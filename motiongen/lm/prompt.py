@@ -16,10 +16,10 @@ import re
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 from motiongen.lm.vocab import (END_MOTION, MARKERS, MOTION, PAD, POSE, RESERVED_RE, MotionVocab, motion_token,
                                 normalize_text, parse_motion_token)
-from motiongen.skeleton import NUM_PARTS
+from motiongen.core.skeleton import NUM_PARTS
 
 MAX_PROMPT_CHARS = 300  # longer single commands are refused (the corpus texts are < 150 characters)
 

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.skeleton import FPS
+from motiongen.core.skeleton import FPS
 
 VERSION = 1
 MIN_S, MAX_S, SPEED = 0.4, 1.2, 0.8  # transition duration bounds (s); mean keypoint speed it is sized for (m/s)
@@ -124,8 +124,8 @@ def transition_set(corpus, vqvae_dir, cache_dir, split: str = "train", n_clips: 
     from tqdm.auto import tqdm
 
     from motiongen.data.schema import load_corpus
-    from motiongen.io import write_atomic_dir
-    from motiongen.robot import g1_kinematics
+    from motiongen.core.io import write_atomic_dir
+    from motiongen.core.robot import g1_kinematics
     from tokenizer_vqvae import MotionVQVAE
 
     corpus, vqvae_dir = Path(corpus), Path(vqvae_dir)

@@ -23,8 +23,8 @@ import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import NUM_PARTS, PART_NAMES, PART_PREFIX
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import NUM_PARTS, PART_NAMES, PART_PREFIX
 
 PAD, UNK = "<|pad|>", "<|unk|>"
 POSE, MOTION, END_MOTION = "<|pose|>", "<|motion|>", "<|endmotion|>"

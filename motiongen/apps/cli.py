@@ -7,18 +7,18 @@ import argparse
 import importlib
 import sys
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 # command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "data": ("motiongen.data.cli", "build, preview or import the text-motion corpus"),
     "train-vqvae": ("tokenizer_vqvae.train", "train the five-part VQ-VAE motion tokenizer"),
-    "train-lm": ("motiongen.train_lm", "train the text-to-motion causal LM (SFT)"),
-    "generate": ("motiongen.generate", "generate a G1 motion from text"),
+    "train-lm": ("motiongen.lm.train", "train the text-to-motion causal LM (SFT)"),
+    "generate": ("motiongen.apps.generate", "generate a G1 motion from text"),
     "train-evaluator": ("eval.train_evaluator", "train the text-motion retrieval evaluator"),
     "train-tracker": ("tracker.train", "train the PPO motion-tracking policy"),
     "track": ("tracker.track", "execute a keypoint motion on the simulated G1"),
-    "references": ("motiongen.references", "retarget corpus keypoints to G1 joints as tracker training references"),
+    "references": ("motiongen.apps.references", "retarget corpus keypoints to G1 joints as tracker training references"),
 }
 
 

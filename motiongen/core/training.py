@@ -1,7 +1,7 @@
 """The trainers' small shared toolkit: one learning-rate schedule, one optimizer-state <-> safetensors pair, one
 config mechanism and one resume rule, used by train-vqvae, train-lm, train-evaluator and train-tracker (and the
 config loading of eval/ablation.py), and the run config, run flags and checkpoint/resume skeleton they all share.
-A base-layer module: it imports only the standard library, `motiongen.errors`, `motiongen.io` and (inside
+A base-layer module: it imports only the standard library, `motiongen.core.errors`, `motiongen.core.io` and (inside
 functions, so that a config can be read without them) yaml, torch and safetensors.
 
 Schedule
@@ -40,7 +40,7 @@ Resume rule (every trainer)
     - Re-running the same command resumes from the run's last complete checkpoint (`<output_dir>/last`, the
       tracker's newest `checkpoints/ckpt_*`, GRPO's newest complete `checkpoint-N`) and continues exactly as an
       uninterrupted run would (model, optimizer, RNG states and bookkeeping are restored; what a kill in the
-      middle of a write left behind is cleaned up first, `RunFolder`, `motiongen.io.recover_atomic_dir`).
+      middle of a write left behind is cleaned up first, `RunFolder`, `motiongen.core.io.recover_atomic_dir`).
       Training settings (steps, time budget, paths) may change between invocations.
     - A checkpoint written with a different model config is an error naming its folder (`check_same_model`),
       never a silent fresh start.
@@ -61,8 +61,8 @@ import types
 import typing
 from pathlib import Path
 
-from motiongen.errors import MotionGenError
-from motiongen.io import recover_atomic_dir, trim_jsonl
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import recover_atomic_dir, trim_jsonl
 
 # --------------------------------------------------------------------------------------------------
 # Learning-rate schedule
@@ -546,7 +546,7 @@ class TrainerCLI:
         return config_to_dict(load_config(self.schema, path, overrides, extra))
 
     def run(self, args) -> int:
-        from motiongen.io import check_output_dir
+        from motiongen.core.io import check_output_dir
 
         cfg = trainer_config(self.schema, args, self.flags, self.section)
         check_output_dir((cfg[self.section] if self.section else cfg)["output_dir"], "run folder")

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 SOURCES = ("ik", "vq_ik")
-DEFAULT_VQVAE_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "vqvae"  # the tokenizer the shipped LMs use
+DEFAULT_VQVAE_DIR = Path(__file__).resolve().parents[2] / "checkpoints" / "vqvae"  # the tokenizer the shipped LMs use
 
 _RT = None
 
@@ -127,7 +127,7 @@ def add_arguments(p):
 def run(args) -> int:
     import sys
 
-    from motiongen.io import check_output_dir, git_commit, write_atomic_file
+    from motiongen.core.io import check_output_dir, git_commit, write_atomic_file
 
     out = check_output_dir(args.out, "references corpus")
     if out.exists() and any(out.iterdir()):

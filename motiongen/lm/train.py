@@ -19,7 +19,7 @@ every `save_every` steps and `best/` by validation loss; re-running the same com
 (a killed run ends with the same weights as an uninterrupted one). At the
 end `best/` is exported to `train.export_dir` (if set) with its MANIFEST. Logs: `<output_dir>/log.jsonl`.
 Config: `LMRunConfig` (model/train sections) from the YAML file plus `section.key=value` overrides; the resume rule
-is motiongen.training's.
+is motiongen.core.training's.
 """
 from __future__ import annotations
 
@@ -31,11 +31,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from motiongen.errors import MotionGenError
-from motiongen.io import git_commit, load_rng_state, save_rng_state
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import git_commit, load_rng_state, save_rng_state
 from motiongen.lm.model import DEFAULT_MODEL
-from motiongen.robot import stand_keypoints
-from motiongen.training import (
+from motiongen.core.robot import stand_keypoints
+from motiongen.core.training import (
     RunFolder, SupervisedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, save_optimizer, with_defaults,
 )
 

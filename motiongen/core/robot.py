@@ -15,8 +15,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import KEYPOINT_NAMES, SEGMENT_INDEX
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import KEYPOINT_NAMES, SEGMENT_INDEX
 
 NUM_JOINTS = 29
 ROOT_BODY = "pelvis"

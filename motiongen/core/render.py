@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.io import atomic_path, check_output_path
-from motiongen.skeleton import FPS, KEYPOINT_NAMES, KP, SKELETON_EDGES, check_keypoints
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import atomic_path, check_output_path
+from motiongen.core.skeleton import FPS, KEYPOINT_NAMES, KP, SKELETON_EDGES, check_keypoints
 
 LEFT_COLOR = "tab:blue"
 RIGHT_COLOR = "tab:red"
@@ -100,7 +100,7 @@ def render_stick_figures(
     fps: frame rate of the clips. Shorter clips hold their last frame until the longest one ends.
     max_frames: if given, keep every k-th frame (k = ceil(T_max / max_frames)) and slow the frame rate
         accordingly, so the animation keeps real-time speed.
-    Written atomically (motiongen.io.atomic_path). Returns the output path.
+    Written atomically (motiongen.core.io.atomic_path). Returns the output path.
     """
     # Our own Figure + Agg canvas (not pyplot): no global backend switch, no GUI, nothing left open.
     from matplotlib.backends.backend_agg import FigureCanvasAgg

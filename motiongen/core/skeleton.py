@@ -1,6 +1,6 @@
 """The 15-keypoint G1 skeleton: the single source of truth for keypoint names, indices,
 body parts and bone segments. Every other module imports from here (the valid bone-length bands, which need
-the G1 model, are in motiongen/profiles.py, so this module imports nothing but errors).
+the G1 model, are in motiongen/core/profiles.py, so this module imports nothing but errors).
 
 Units are metres, z up, x forward, 20 fps.
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 FPS = 20
 

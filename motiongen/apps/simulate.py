@@ -16,8 +16,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import FPS
 
 # A fall this soon after a command starts counts as a fall at the transition.
 TRANSITION_WINDOW_S = 1.0
@@ -25,7 +25,7 @@ TRANSITION_WINDOW_S = 1.0
 
 @lru_cache(maxsize=1)
 def _sim_kinematics():
-    from motiongen.robot import G1Kinematics
+    from motiongen.core.robot import G1Kinematics
     from tracker.env import build_sim_spec
 
     return G1Kinematics(build_sim_spec(0.004).compile())  # kinematics do not depend on the timestep

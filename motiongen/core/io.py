@@ -9,9 +9,9 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def check_output_path(path, suffixes: tuple[str, ...] = (), what: str = "output") -> Path:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motiongen.skeleton import KP
+from motiongen.core.skeleton import KP
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """`motiongen generate "wave then squat"`: text in, a 15-keypoint G1 motion out (and the Python API).
 
-    from motiongen.generate import MotionGenerator
+    from motiongen.apps.generate import MotionGenerator
     gen = MotionGenerator.from_pretrained()                    # checkpoints/lm-r0 + the VQ-VAE it names
     res = gen.generate("wave then squat", seed=0)              # GenerationResult(keypoints, texts, segments, tokens)
     motions = gen.generate_batch(["squat", "bow"], seed=0)     # one step each, canonical frame (see there)
@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS, check_keypoints, check_plausible_keypoints
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import FPS, check_keypoints, check_plausible_keypoints
 
-DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "lm-r0"  # Humanoid-R0: pose-aware + GRPO
+DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[2] / "checkpoints" / "lm-r0"  # Humanoid-R0: pose-aware + GRPO
 MAX_COMMAND_STEPS = 8
 MAX_COMMAND_CHARS = 1000
 # The sampling arguments of sample_codes / generate_batch / generate (and the flags of add_sampling_arguments).
@@ -39,7 +39,7 @@ class GenerationResult:
 
     def save_npz(self, path) -> Path:
         """Write keypoints, fps, texts, segments, tokens (atomically: temporary file then rename)."""
-        from motiongen.io import atomic_path
+        from motiongen.core.io import atomic_path
 
         path = Path(path)
         if path.suffix != ".npz":
@@ -113,7 +113,7 @@ class MotionGenerator:
     # ------------------------------------------------------------------ helpers
     def _stand(self) -> np.ndarray:
         if self.stand_pose is None:
-            from motiongen.robot import stand_keypoints
+            from motiongen.core.robot import stand_keypoints
 
             self.stand_pose = np.asarray(stand_keypoints(), dtype=np.float32)
         return self.stand_pose
@@ -240,7 +240,7 @@ class MotionGenerator:
         """Single-step texts (no splitting) -> list of (4 L_i, 15, 3) float32 motions.
 
         Frame: the VQ-VAE's canonical frame, i.e. frame 0's pelvis at x = y = 0 facing +x -- which is also the
-        canonical frame of the start pose (`motiongen.geometry.canonicalize(start_pose[None])[0][0]`), since
+        canonical frame of the start pose (`motiongen.core.geometry.canonicalize(start_pose[None])[0][0]`), since
         each motion is placed where its start pose stands and then expressed relative to it. Start poses
         default to the stand pose. With return_tokens, returns (motions, list of (L_i, 5) codes)."""
         codes = self.sample_codes(texts, start_poses, seed, temperature, top_k, top_p, greedy, max_steps, min_steps,
@@ -252,7 +252,7 @@ class MotionGenerator:
                  top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
                  guidance: float | None = None, guidance_start: int | None = None) -> GenerationResult:
         """A possibly multi-step command -> one world-frame motion (see the module docstring)."""
-        from motiongen.geometry import apply_placement, placement_of
+        from motiongen.core.geometry import apply_placement, placement_of
         from motiongen.lm.prompt import check_text, split_command
 
         if not isinstance(text, str) or not text.strip():
@@ -341,11 +341,11 @@ def add_arguments(parser):
 
 
 def run(args):
-    from motiongen.io import check_output_path
+    from motiongen.core.io import check_output_path
 
     # Fail on an output that could not be written before loading or generating anything, not after.
     check_output_path(args.out, (".npz",), "motion")
-    from motiongen.render import check_animation_path
+    from motiongen.core.render import check_animation_path
 
     if args.render:
         check_animation_path(args.render)
@@ -368,7 +368,7 @@ def run(args):
     print(f"wrote {args.out}: {len(res.keypoints)} frames ({secs:.1f} s) in {len(res.texts)} step(s): "
           + "; ".join(f"{t!r} frames {a}-{b}" for t, (a, b) in zip(res.texts, res.segments)))
     if args.render:
-        from motiongen.render import render_stick_figures
+        from motiongen.core.render import render_stick_figures
 
         captions = [""] * len(res.keypoints)
         for t, (a, b) in zip(res.texts, res.segments):
@@ -408,8 +408,8 @@ def _text_notes(gen, text: str):
 def _run_simulated(gen, args, start) -> int:
     import json
 
-    from motiongen.io import write_atomic_file
-    from motiongen.simulate import simulate_command, summary_line
+    from motiongen.core.io import write_atomic_file
+    from motiongen.apps.simulate import simulate_command, summary_line
 
     if start is not None:
         raise MotionGenError("--start-pose does not go with --simulate (the robot starts standing)")

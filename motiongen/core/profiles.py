@@ -8,8 +8,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import SEGMENT_NAMES
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import SEGMENT_NAMES
 
 # Human-scale ranges printed in the Humanoid-R0 paper (appendix D, Table 4), metres.
 _HUMANML3D_RANGES = {
@@ -37,7 +37,7 @@ def skeleton_profile(name: str = "g1") -> SkeletonProfile:
     """`g1`: lengths measured on the G1 MJCF by forward kinematics (±5 mm band);
     `humanml3d`: the paper's human-scale ranges."""
     if name == "g1":
-        from motiongen.robot import g1_segment_lengths  # loads the MJCF, so only when asked for
+        from motiongen.core.robot import g1_segment_lengths  # loads the MJCF, so only when asked for
 
         nominal = g1_segment_lengths()
         return SkeletonProfile("g1", nominal - G1_RANGE_HALF_WIDTH, nominal + G1_RANGE_HALF_WIDTH, nominal)
