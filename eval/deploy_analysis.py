@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -81,7 +82,6 @@ def main(argv=None) -> int:
                    "matched comparison is the first against the last")
     p.add_argument("--threshold-mm", type=float, default=80.0, help="large transition error (default 80 mm)")
     args = p.parse_args(argv)
-    from pathlib import Path
 
     from motiongen.core.io import read_json
 

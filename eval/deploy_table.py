@@ -34,8 +34,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -216,8 +218,6 @@ def run_rows(rows: list[dict], seqs: list[dict], policy: str, threads: int, work
         for name, ts in tasks.items():
             out[name] = [run_sequence(t) for t in tqdm(ts, desc=name, unit="seq", disable=not progress)]
         return out
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
 
     from eval import deploy_table as this  # picklable by module name, also when run as __main__
 

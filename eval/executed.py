@@ -12,7 +12,9 @@ filled in.
 """
 from __future__ import annotations
 
+import multiprocessing as mp
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -56,8 +58,6 @@ def retarget_pool(workers: int):
     concurrent.futures pool: a worker that dies or fails to start raises BrokenProcessPool instead of hanging."""
     if workers <= 1:
         return None
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
 
     from motiongen.apps.references import init_retarget_worker
 
@@ -98,8 +98,8 @@ def execute_motions(motions: list[np.ndarray], policy, fps: float = FPS, categor
     retarget_error_m."""
     from motiongen.core.robot import G1Kinematics
     from tracker.env import build_sim_spec
-    from tracker.rollouts import run_clips
     from tracker.motion_lib import Clip, MotionLibrary
+    from tracker.rollouts import run_clips
 
     if not motions:
         return [], {"retarget": 0.0, "physics": 0.0}

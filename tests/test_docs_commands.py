@@ -273,7 +273,7 @@ def test_the_docs_commands_are_found():
     text = "\n".join(map(str, COMMANDS))
     assert len(COMMANDS) >= 40, text
     for expected in ("README.md:15: motiongen generate 'wave then squat' --out motion.npz --render motion.gif",
-                     "README.md:75: accelerate launch grpo_finetune.py --config configs/grpo.yaml",
+                     "README.md:79: accelerate launch grpo_finetune.py --config configs/grpo.yaml",
                      "README.md:49: motiongen data import-humanml3d",
                      "docs/RESULTS.md:133: python -m eval.lm_category_check --model 'checkpoints/<m>'",
                      "docs/RESULTS.md:173: python grpo_finetune.py --config configs/grpo.yaml"):

@@ -11,6 +11,7 @@ env: tracker.env.EnvConfig, ppo: rsl_rl's runner config) from the YAML file plus
 from __future__ import annotations
 
 import copy
+import inspect
 import json
 import shutil
 import time
@@ -25,13 +26,27 @@ from rsl_rl.runners import OnPolicyRunner
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import trim_jsonl, write_atomic_dir, write_atomic_file
 from motiongen.core.training import (
-    RunConfig, TrainerCLI, check_same_model, deprecation_note, option, rename_keys, with_defaults,
+    RunConfig,
+    TrainerCLI,
+    check_same_model,
+    deprecation_note,
+    option,
+    rename_keys,
+    with_defaults,
 )
 from tracker.env import EnvConfig, TrackingEnv, build_sim_spec
 from tracker.motion_lib import MotionLibrary, clips_from_split
-from tracker.policy import (CKPT_PREFIX, list_checkpoints, load_optimizer_state, load_run_state, load_tensors,
-                            save_checkpoint, sub_state)
+from tracker.policy import (
+    CKPT_PREFIX,
+    list_checkpoints,
+    load_optimizer_state,
+    load_run_state,
+    load_tensors,
+    save_checkpoint,
+    sub_state,
+)
 from tracker.vecenv import RslVecEnv
+
 
 @dataclass
 class PPOConfig:
@@ -96,7 +111,6 @@ class TrackerConfig(with_defaults(
 
 def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
     """ppo.algorithm / actor / critic: each key must be an argument of the rsl_rl class its class_name names."""
-    import inspect
 
     from rsl_rl.utils import resolve_callable
 
@@ -116,8 +130,8 @@ def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
 
 
 def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = None) -> MotionLibrary:
-    from motiongen.data.schema import load_corpus
     from motiongen.core.robot import G1Kinematics
+    from motiongen.data.schema import load_corpus
 
     dd = load_corpus(cfg["corpus"])
     clips = clips_from_split(dd[split or cfg["split"]], max_clips=max_clips if split else cfg.get("max_clips"),

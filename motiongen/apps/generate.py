@@ -12,6 +12,7 @@ the start pose's position and heading. Sampling is constrained so every completi
 """
 from __future__ import annotations
 
+import json
 import sys
 import zipfile
 from dataclasses import dataclass, field
@@ -406,10 +407,9 @@ def _text_notes(gen, text: str):
 
 
 def _run_simulated(gen, args, start) -> int:
-    import json
 
-    from motiongen.core.io import write_atomic_file
     from motiongen.apps.simulate import simulate_command, summary_line
+    from motiongen.core.io import write_atomic_file
 
     if start is not None:
         raise MotionGenError("--start-pose does not go with --simulate (the robot starts standing)")

@@ -16,6 +16,8 @@ looks at test results: the same transformation runs on every split.
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
+import sys
 import time
 from pathlib import Path
 
@@ -55,7 +57,6 @@ def select_rows(n: int, max_clips: int | None, seed: int) -> np.ndarray:
 def build_references(corpus, out, vqvae=None, sources=SOURCES, max_clips: dict | None = None, workers: int = 2,
                      seed: int = 0, progress: bool = True) -> dict:
     """Write the reference corpus to `out` (atomically) -> summary {split: {source: n, mean_retarget_error_m}}."""
-    import multiprocessing as mp
 
     from tqdm import tqdm
 
@@ -125,7 +126,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    import sys
 
     from motiongen.core.io import check_output_dir, git_commit, write_atomic_file
 

@@ -3,6 +3,8 @@ trimming for exact resumes, JSON files and results, and the git commit recorded 
 from __future__ import annotations
 
 import contextlib
+import glob
+import json
 import os
 import shutil
 import subprocess
@@ -74,7 +76,6 @@ def recover_atomic_dir(path) -> Path:
     (`path` gone, the previous folder parked as `.<name>.old-*`), put the previous folder back; then delete the
     stale `.<name>.tmp-*` (half-written) and `.<name>.old-*` siblings. Only for folders that no live process is
     writing, e.g. a trainer's own checkpoints at start-up."""
-    import glob
 
     path = Path(path)
     if not path.parent.is_dir():
@@ -97,7 +98,6 @@ RNG_TENSORS, RNG_JSON = "rng_state.safetensors", "rng_state.json"
 def save_rng_state(folder, generators: dict | None = None) -> None:
     """Write torch's RNG state (CPU, and the current CUDA device's) to `rng_state.safetensors` and the numpy
     Generators' bit-generator states to `rng_state.json`, so a resumed run draws what an uninterrupted one would."""
-    import json
 
     import torch
     from safetensors.torch import save_file
@@ -112,7 +112,6 @@ def save_rng_state(folder, generators: dict | None = None) -> None:
 def load_rng_state(folder, generators: dict | None = None) -> bool:
     """Restore what `save_rng_state` wrote into `folder` (torch's RNG and each of `generators`, in place). False,
     changing nothing, if the folder has no such state (a checkpoint from before these files)."""
-    import json
 
     import torch
     from safetensors.torch import load_file
@@ -134,7 +133,6 @@ def load_rng_state(folder, generators: dict | None = None) -> bool:
 def trim_jsonl(path, keep) -> None:
     """Rewrite a JSON-lines log keeping only the records `keep(record)` accepts, and dropping a half-written
     line: a resumed run first removes what it will log again (the steps after its checkpoint)."""
-    import json
 
     path = Path(path)
     if not path.is_file():
@@ -178,7 +176,6 @@ def write_atomic_file(path, text: str) -> Path:
 def read_json(path, unreadable: str = "unreadable"):
     """A JSON file -> its value; a file that is not valid JSON -> MotionGenError `<path>: <unreadable> (<why>)`
     (the checkpoint loaders' config and meta files)."""
-    import json
 
     path = Path(path)
     try:
@@ -189,7 +186,6 @@ def read_json(path, unreadable: str = "unreadable"):
 
 def print_json(result, out=None, indent: int = 2) -> str:
     """The scripts' JSON result: printed to stdout and, with `out`, written there atomically."""
-    import json
 
     text = json.dumps(result, indent=indent)
     print(text)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import shutil
 import sys
 import time
@@ -15,8 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.data.schema import load_corpus
 from motiongen.core.errors import MotionGenError
+from motiongen.core.io import trim_jsonl
+from motiongen.core.skeleton import NUM_PARTS
+from motiongen.core.training import load_optimizer, optimizer_to_flat, save_optimizer
+from motiongen.data.schema import load_corpus
 from motiongen.grpo.checkpoints import (
     EXTRA_STATE,
     OPTIMIZER_ST,
@@ -31,11 +35,8 @@ from motiongen.grpo.checkpoints import (
 )
 from motiongen.grpo.config import parse_config
 from motiongen.grpo.prompts import build_prompts
-from motiongen.core.io import trim_jsonl
 from motiongen.lm.grammar import MotionGrammarLogitsProcessor, motion_regex
 from motiongen.lm.vocab import MotionVocab
-from motiongen.core.skeleton import NUM_PARTS
-from motiongen.core.training import load_optimizer, optimizer_to_flat, save_optimizer
 from rewards.trl_adapters import MotionRewardSuite
 from tokenizer_vqvae import MotionVQVAE
 
@@ -128,7 +129,6 @@ def _timing_callback(trainer_ref: dict):
 def trainer_class():
     """GRPOTrainer sampling within the motion grammar, with atomic checkpoint folders and pickle-free optimizer /
     scheduler / RNG state."""
-    import random
 
     import torch
     from safetensors import safe_open

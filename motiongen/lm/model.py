@@ -13,13 +13,14 @@ sampled completion is always well-formed. Any other causal LM falls back to the 
 """
 from __future__ import annotations
 
+import inspect
 import math
 
 import torch
 import torch.nn.functional as F
 
-from motiongen.lm.vocab import MotionVocab
 from motiongen.core.skeleton import NUM_PARTS
+from motiongen.lm.vocab import MotionVocab
 
 DEFAULT_MODEL = {
     "n_layer": 4,
@@ -187,7 +188,6 @@ class _HFStep:
         self.head = model.get_output_embeddings().weight
         self.max_pos = getattr(model.config, "n_positions", None) or getattr(model.config, "max_position_embeddings", 4096)
         self.past = None
-        import inspect
 
         # transformers >= 5.2x calls the KV cache `cache`; older versions and other models `past_key_values`
         self.key = "cache" if "cache" in inspect.signature(model.base_model.forward).parameters else "past_key_values"
