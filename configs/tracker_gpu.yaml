@@ -1,7 +1,7 @@
 # The tracker of configs/tracker.yaml (same corpus, environment, rewards, terminations, randomisation, sampling and
 # networks) trained on GPUs: physics on MuJoCo Warp (env.stepper warp), PPO on CUDA, 8x the environments.
 #   1 GPU:  motiongen train-tracker --config configs/tracker_gpu.yaml
-#   N GPUs: torchrun --standalone --nproc_per_node N -m motiongen.cli train-tracker --config configs/tracker_gpu.yaml
+#   N GPUs: torchrun --standalone --nproc_per_node N -m motiongen.apps.cli train-tracker --config configs/tracker_gpu.yaml
 # (under torchrun every process takes cuda:LOCAL_RANK and its own 4096 environments; rank 0 writes the run folder).
 base: tracker.yaml
 run_dir: runs/tracker_gpu

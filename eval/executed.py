@@ -1,5 +1,5 @@
 """Generated keypoint motions executed in physics, batched: mink IK (tracker.retarget) in worker processes, then one
-MotionLibrary of all the motions tracked by the policy in one tracker.evaluate.run_clips call (record=True), and the
+MotionLibrary of all the motions tracked by the policy in one tracker.rollouts.run_clips call (record=True), and the
 robot's simulated keypoints read back at the source frame times. Used by `python -m eval.t2m_table --executed`.
 
 What counts as executed (`executed_keypoints`): the simulated keypoint sites, linearly interpolated from the control
@@ -12,12 +12,14 @@ filled in.
 """
 from __future__ import annotations
 
+import multiprocessing as mp
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS, NUM_KEYPOINTS
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import FPS, NUM_KEYPOINTS
 
 
 def executed_keypoints(sim_keypoints: np.ndarray, rate: float, n_frames: int, fps: float = FPS,
@@ -56,10 +58,8 @@ def retarget_pool(workers: int):
     concurrent.futures pool: a worker that dies or fails to start raises BrokenProcessPool instead of hanging."""
     if workers <= 1:
         return None
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
 
-    from motiongen.references import init_retarget_worker
+    from motiongen.apps.references import init_retarget_worker
 
     return ProcessPoolExecutor(int(workers), mp_context=mp.get_context("spawn"), initializer=init_retarget_worker)
 
@@ -72,7 +72,7 @@ def retarget_motions(motions: list[np.ndarray], fps: float = FPS, pool=None, pro
 
     jobs = [(np.asarray(m, dtype=np.float32), float(fps)) for m in motions]
     if pool is not None:
-        from motiongen.references import retarget_job
+        from motiongen.apps.references import retarget_job
 
         it = pool.map(retarget_job, jobs)  # one motion per task: their lengths differ, so this balances
     else:
@@ -96,10 +96,10 @@ def execute_motions(motions: list[np.ndarray], policy, fps: float = FPS, categor
     executed (K, 15, 3) float32 (executed_keypoints), executed_frames, tracking_error_m (executed vs generated, over
     the executed frames), reference_error_m (run_clips' error to the retargeted reference, 50 Hz, up to the fall),
     retarget_error_m."""
-    from motiongen.robot import G1Kinematics
+    from motiongen.core.robot import G1Kinematics
     from tracker.env import build_sim_spec
-    from tracker.evaluate import run_clips
     from tracker.motion_lib import Clip, MotionLibrary
+    from tracker.rollouts import run_clips
 
     if not motions:
         return [], {"retarget": 0.0, "physics": 0.0}

@@ -23,12 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
+from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def descriptor(kp: np.ndarray) -> np.ndarray:
     """(T, 15, 3) canonical motion -> fixed-length vector (see module docstring)."""
-    from motiongen.geometry import heading
+    from motiongen.core.geometry import heading
 
     kp = np.asarray(kp, dtype=np.float64)
     yaw = np.unwrap(heading(kp))
@@ -80,7 +82,7 @@ class NearestNeighbour:
 def _load(model, vqvae, corpus, cache_dir, split):
     """The generator, the token-encoded train and `split` splits and the 1-NN judge, cached so that repeated
     checks of one checkpoint (eval/select_sampling.py's grid) load and decode the corpus once."""
-    from motiongen.generate import MotionGenerator
+    from motiongen.apps.generate import MotionGenerator
     from motiongen.lm.checkpoint import resolve_path
     from motiongen.lm.data import encode_corpus
 
@@ -102,10 +104,7 @@ def add_check_arguments(p) -> None:
     p.add_argument("--cache-dir", default=str(ROOT / "runs" / "lm_cache"))
     p.add_argument("--split", default="test")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--temperature", type=float, help="default: the checkpoint's (motiongen.json)")
-    p.add_argument("--top-k", type=int, help="default: the checkpoint's; 0 = none")
-    p.add_argument("--guidance", type=float, help="default: the checkpoint's; 1 = none")
-    p.add_argument("--guidance-start", type=int, help="motion steps before guidance starts (default: the checkpoint's)")
+    add_sampling_arguments(p)
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", help="also write the JSON here")
@@ -114,7 +113,7 @@ def add_check_arguments(p) -> None:
 def parse_check_arguments(p, argv):
     args = p.parse_args(argv)
     if args.out:
-        from motiongen.io import check_output_path
+        from motiongen.core.io import check_output_path
 
         check_output_path(args.out, what="result")  # fails now, not after the work
     return args
@@ -128,8 +127,6 @@ def main(argv=None):
     p.add_argument("--split-clips", type=int, default=0,
                    help="use only the first N clips of the split (0 = all; 640 = the test split before it grew)")
     p.add_argument("--compositions", type=int, default=150, help="composition texts to check (0 = none)")
-    p.add_argument("--plain", action="store_true", help="plain sampling: temperature 1, no top-k, no guidance")
-    p.add_argument("--greedy", action="store_true")
     args = parse_check_arguments(p, argv)
 
     import torch
@@ -159,12 +156,8 @@ def main(argv=None):
     ceiling = judge.predict(vq.decode_batch([test.tokens[i] for i in clips]))
     ceiling_acc = float(np.mean([a == test.categories[i] for a, i in zip(ceiling, clips)]))
 
-    if args.plain:
-        args.temperature, args.top_k, args.guidance = 1.0, 0, 1.0
-    kw = dict(temperature=args.temperature, top_k=args.top_k, greedy=args.greedy, guidance=args.guidance,
-              guidance_start=args.guidance_start)
-    used = gen.sampling_defaults()
-    used.update({k: v for k, v in kw.items() if v is not None and k != "greedy"})
+    kw = sampling_kwargs(args)
+    used = gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"})
     from rewards import skeleton_batch
 
     preds, lengths, skeletons = [], [], []
@@ -186,7 +179,7 @@ def main(argv=None):
             parts = test.categories[i].split("+")
             res = gen.generate(text, seed=args.seed + k, **kw)
             segs = [res.keypoints[a:b] for a, b in res.segments]
-            from motiongen.geometry import canonicalize
+            from motiongen.core.geometry import canonicalize
 
             got = judge.predict([canonicalize(s)[0] for s in segs])
             if len(got) == len(parts):
@@ -206,17 +199,17 @@ def main(argv=None):
         "mean_generated_frames": float(np.mean(lengths)),
         "skeleton": float(np.mean(skeletons)),  # rewards.skeleton, as Table 1's column, over the same motions
         "compositions": comp,
-        "sampling": {**used, "greedy": args.greedy, "seed": args.seed},
+        "sampling": {**used, "greedy": bool(args.greedy), "seed": args.seed},
         "judge": "1-NN over VQ-decoded single-category train motions (descriptor in eval/lm_category_check.py)",
         "generation_s": round(gen_s, 1), "total_s": round(time.time() - t0, 1),
     }
-    from motiongen.io import print_json
+    from motiongen.core.io import print_json
 
     print_json(result, args.out)
     return result
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.lm_category_check")

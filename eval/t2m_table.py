@@ -22,7 +22,7 @@ Protocol (Guo et al. 2022 / T2M-GPT, on this corpus's test split; every number i
 Physical block (--executed, issue 15): each model also gets a "<name> (executed)" row. The motions its kinematic
 row generated in the first --executed-repeats repetitions, for --executed-max-clips test clips (a seeded choice, the
 same for every model; default all), are retargeted by mink IK (--workers processes), tracked from their first frame
-by the policy --policy in MuJoCo (one batched tracker.evaluate.run_clips per repetition) and the robot's simulated
+by the policy --policy in MuJoCo (one batched tracker.rollouts.run_clips per repetition) and the robot's simulated
 keypoints at the 20 fps frame times are scored by the same functions (eval/executed.py says what counts as
 executed). After a fall only the frames before it are scored (nothing is filled in) and the fall rate stands beside
 the scores; the rows add "Fall rate" and "Track. err (m)" (mean keypoint distance executed vs generated) columns.
@@ -46,8 +46,9 @@ import numpy as np
 
 from eval.metrics import diversity, fid, matching_stats, mean_ci, multimodality
 from eval.tables import Column, bar_plot, print_written, write_table
-from motiongen.geometry import canonicalize
-from motiongen.errors import MotionGenError
+from motiongen.core.geometry import canonicalize
+from motiongen.core.errors import MotionGenError
+from motiongen.apps.generate import SAMPLING_FLAGS, add_sampling_arguments, sampling_kwargs
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -164,7 +165,7 @@ def _flat_to_metrics(flat: dict) -> dict:
 
 
 def _generate(generator, texts, seed: int, batch_size: int, gen_kwargs: dict, start_poses=None, bar=None):
-    from motiongen.skeleton import check_keypoints
+    from motiongen.core.skeleton import check_keypoints
 
     out = []
     for b, s in enumerate(range(0, len(texts), batch_size)):
@@ -321,9 +322,9 @@ def evaluate_executed(kept: list[dict], evaluator, reference_emb: np.ndarray, po
 
 def load_generator(path):
     try:
-        from motiongen.generate import MotionGenerator
+        from motiongen.apps.generate import MotionGenerator
     except ImportError as exc:
-        raise MotionGenError(f"cannot load generators: motiongen.generate is not available ({exc})") from None
+        raise MotionGenError(f"cannot load generators: motiongen.apps.generate is not available ({exc})") from None
     return MotionGenerator.from_pretrained(path)
 
 
@@ -351,7 +352,7 @@ def _executed_notes(executed: dict, args, n_test: int, n_exec: int) -> list[str]
         f"Executed rows (physical block): the generated motions of {subset} test clips (the same clips for every "
         f"model) in the first {first['repeats']} repetition(s) -- the very motions the kinematic row scored -- "
         f"retargeted to G1 joints by mink IK (tracker.retarget) and tracked from their first frame by the policy "
-        f"{args.policy} in MuJoCo (tracker.evaluate.run_clips, all motions of a repetition in one batch); the robot's "
+        f"{args.policy} in MuJoCo (tracker.rollouts.run_clips, all motions of a repetition in one batch); the robot's "
         "simulated keypoints, interpolated to the 20 fps frame times, are scored with the same evaluator, FID "
         "reference and functions as the kinematic rows." + (" A single repetition: no interval ('–')."
                                                             if first["repeats"] == 1 else ""),
@@ -393,15 +394,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mm-repeats", type=int, help="repetitions that include MultiModality (default: all)")
     p.add_argument("--max-clips", type=int, help="use only the first N test clips (smoke runs)")
     p.add_argument("--gen-batch-size", type=int, default=64, help="texts per generate_batch call")
-    p.add_argument("--temperature", type=float, default=1.0)
-    p.add_argument("--top-k", type=int, default=None)
-    p.add_argument("--top-p", type=float, default=None)
     p.add_argument("--with-start-pose", action="store_true",
                    help="condition on each clip's first frame and add the consistency error (mm) column")
     p.add_argument("--max-steps", type=int, default=None,
                    help="at most this many 4-frame steps per generated motion (default: the checkpoint's; smoke runs)")
     p.add_argument("--batch-size", type=int, default=32,
                    help="R-Precision / MMDist batch (default %(default)s, as the field; smaller only for smoke runs)")
+    add_sampling_arguments(p)
     g = p.add_argument_group("executed rows (the physical block)")
     g.add_argument("--executed", action="store_true",
                    help="add a '<model> (executed)' row per model: its generated motions retargeted (mink IK), "
@@ -420,11 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def gen_kwargs_from(args) -> dict:
-    kw = {"temperature": args.temperature}
-    if args.top_k is not None:
-        kw["top_k"] = args.top_k
-    if args.top_p is not None:
-        kw["top_p"] = args.top_p
+    """The sampling flags given (the rest stay each checkpoint's) and --max-steps."""
+    kw = sampling_kwargs(args)
     if getattr(args, "max_steps", None) is not None:
         kw["max_steps"] = args.max_steps
     return kw
@@ -436,7 +432,7 @@ def main(argv=None) -> int:
     from eval.evaluator import Evaluator
 
     args = build_parser().parse_args(argv)
-    from motiongen.io import check_output_path
+    from motiongen.core.io import check_output_path
 
     check_output_path(Path(args.out).with_suffix(".json"), what="table")  # fails now, not after the evaluation
     if args.names and len(args.names) != len(args.models):
@@ -474,7 +470,7 @@ def main(argv=None) -> int:
     n_test = len(data["test"]["texts"])
     exec_clips = None
     if args.executed:
-        from motiongen.references import select_rows
+        from motiongen.apps.references import select_rows
 
         exec_clips = select_rows(n_test, args.executed_max_clips, args.seed)
     with contextlib.ExitStack() as stack:
@@ -505,7 +501,8 @@ def main(argv=None) -> int:
             kept = res.pop("motions", None)
             results[name] = res
             if hasattr(gen, "sampling_defaults"):  # what was actually used: the checkpoint's defaults + flags
-                sampling_used[name] = {**gen.sampling_defaults(), **gen_kwargs_from(args)}
+                sampling_used[name] = gen.resolve_sampling(**{k: v for k, v in gen_kwargs_from(args).items()
+                                                              if k in SAMPLING_FLAGS})
             rows.append({"name": name, "model": str(path), "mode": "kinematic", "metrics": res["metrics"],
                          "counts": res["counts"], "timing_s": res["timing_s"]})
             print(f"t2m_table: {name}: {_brief(res['metrics'])} ({res['timing_s']['total']:.0f}s)", file=sys.stderr)
@@ -561,6 +558,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from motiongen.errors import run_script
+    from motiongen.core.errors import run_script
 
     run_script(main, "python -m eval.t2m_table")

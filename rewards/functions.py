@@ -1,6 +1,6 @@
 """Motion rewards of Humanoid-R0 (paper section 3.2, eqs. 5-10) as pure functions of decoded keypoints.
 
-Every function takes keypoints P of shape (T, 15, 3) in metres (the layout of `motiongen.skeleton`) and
+Every function takes keypoints P of shape (T, 15, 3) in metres (the layout of `motiongen.core.skeleton`) and
 returns one Python float; the `*_batch` variants of the table metrics take lists (motions differ in length)
 and return lists of floats. Inputs are validated by `check_keypoints` (bad shape, NaN/inf -> MotionGenError)
 and computed in float64, vectorised over frames. The terms reach GRPO through `rewards.trl_adapters`;
@@ -20,9 +20,9 @@ from typing import Sequence
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.profiles import SkeletonProfile, skeleton_profile
-from motiongen.skeleton import NUM_KEYPOINTS, check_keypoints, segment_lengths
+from motiongen.core.errors import MotionGenError
+from motiongen.core.profiles import SkeletonProfile, skeleton_profile
+from motiongen.core.skeleton import NUM_KEYPOINTS, check_keypoints, segment_lengths
 from rewards.config import DEFAULT_MU, DEFAULT_SIGMA, DEFAULT_SKELETON_K
 
 # Eq. 8 looks at the first four frames (one VQ token's worth at temporal downsampling 4).
@@ -175,7 +175,7 @@ def advantages(rewards, weights, group_size: int, aggregation: str = "normalize_
 
     `rewards`: (N, K) terms of N completions (K = 4: smooth, skeleton, consistency, sft), in consecutive groups
     of `group_size` completions of one prompt, N covering every process's completions of one generation step;
-    `weights`: the K weights (TRL's `reward_weights`, `RewardConfig`'s w_*). Standard deviations are sample ones
+    `weights`: the K weights (TRL's `reward_weights`, `GRPORewardConfig`'s w_*). Standard deviations are sample ones
     (Bessel's correction), each plus 1e-4.
     - "normalize_then_sum" (configs/grpo.yaml): each term standardised within its group, so no term wins the
       ranking by its spread alone, weighted and summed; the sums are then standardised over the batch

@@ -8,8 +8,8 @@ import pytest
 
 from motiongen.data.bvh import parse_bvh, read_bvh
 from motiongen.data.mocap import normalise, resample, to_keypoints
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import KP
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import KP
 
 # A CMU-style skeleton, centimetres, y up, facing +z with its left at +x (the usual BVH convention).
 JOINTS = [  # name, parent, offset (cm)
@@ -195,8 +195,8 @@ def _human_walk():
 
 def test_retarget_a_walk_keeps_planted_feet_and_g1_bones():
     from motiongen.data.retarget import TOLERANCE, G1Retargeter, detect_contacts
-    from motiongen.profiles import skeleton_profile
-    from motiongen.skeleton import segment_lengths
+    from motiongen.core.profiles import skeleton_profile
+    from motiongen.core.skeleton import segment_lengths
 
     human, scripted_contact = _human_walk()
     contacts = detect_contacts(human)

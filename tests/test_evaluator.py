@@ -16,8 +16,8 @@ from eval.evaluator import (
     TextMotionModel,
     motion_features,
 )
-from motiongen.errors import MotionGenError
-from motiongen.geometry import Placement, apply_placement
+from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import Placement, apply_placement
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -129,8 +129,8 @@ def trained(tiny_corpus, tmp_path_factory):
 
     root = tmp_path_factory.mktemp("evaluator")
     cfg = load_config(REPO / "configs/evaluator_tiny.yaml",
-                      [f"train.corpus={tiny_corpus}", f"train.output_dir={root / 'ckpt'}",
-                       f"train.work_dir={root / 'work'}", "train.max_epochs=4", "train.patience=10"])
+                      [f"train.corpus={tiny_corpus}", f"train.export_dir={root / 'ckpt'}",
+                       f"train.output_dir={root / 'work'}", "train.max_epochs=4", "train.patience=10"])
     manifest = train(cfg, command="test", progress=False)
     return root, cfg, manifest
 
@@ -233,13 +233,13 @@ def test_config_errors(tmp_path):
     with pytest.raises(MotionGenError, match="unknown keys"):
         load_config(REPO / "configs/evaluator_tiny.yaml", ["model.width=3"])
     cfg = load_config(REPO / "configs/evaluator.yaml")
-    assert cfg["model"]["embed_dim"] == 512 and cfg["train"]["output_dir"] == "checkpoints/evaluator"
+    assert cfg["model"]["embed_dim"] == 512 and cfg["train"]["export_dir"] == "checkpoints/evaluator"
 
 
 def test_cli_help():
-    out = subprocess.run([sys.executable, "-m", "motiongen.cli", "train-evaluator", "--help"], capture_output=True,
+    out = subprocess.run([sys.executable, "-m", "motiongen.apps.cli", "train-evaluator", "--help"], capture_output=True,
                          text=True, cwd=REPO, timeout=120)
     assert out.returncode == 0 and "--config" in out.stdout
-    out = subprocess.run([sys.executable, "-m", "motiongen.cli", "train-evaluator", "--config", "nope.yaml"],
+    out = subprocess.run([sys.executable, "-m", "motiongen.apps.cli", "train-evaluator", "--config", "nope.yaml"],
                          capture_output=True, text=True, cwd=REPO, timeout=120)
     assert out.returncode == 2 and "config file not found" in out.stderr and "Traceback" not in out.stderr

@@ -15,7 +15,7 @@ import torch
 
 torch.set_num_threads(1)
 
-from motiongen.errors import MotionGenError  # noqa: E402
+from motiongen.core.errors import MotionGenError  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "tracker_tiny.yaml"
@@ -58,7 +58,7 @@ def _warp_cfg(cfg, **env):
 def _cli(*args, block_warp=False, timeout=900):
     """`motiongen ...` of this checkout in a subprocess; block_warp: as on a machine without the gpu extra."""
     pre = "import sys; sys.modules['warp'] = sys.modules['mujoco_warp'] = None; " if block_warp else "import sys; "
-    code = pre + "from motiongen.cli import main; sys.exit(main(sys.argv[1:]))"
+    code = pre + "from motiongen.apps.cli import main; sys.exit(main(sys.argv[1:]))"
     return subprocess.run([sys.executable, "-c", code, *map(str, args)], cwd=REPO, capture_output=True, text=True,
                           timeout=timeout, env={**__import__("os").environ, "OMP_NUM_THREADS": "1"})
 
@@ -72,8 +72,8 @@ def test_exported_motions_reproduce_our_fk_keypoints(tiny_corpus, tmp_path):
     import mujoco
 
     from motiongen.data.schema import load_corpus
-    from motiongen.robot import G1Kinematics, keypoint_site_ids
-    from motiongen.skeleton import NUM_KEYPOINTS
+    from motiongen.core.robot import G1Kinematics, keypoint_site_ids
+    from motiongen.core.skeleton import NUM_KEYPOINTS
     from tracker.env import build_sim_spec
     from tracker.export_motions import MOTION_KEYS
     from tracker.motion_lib import MotionLibrary, clips_from_split
@@ -126,7 +126,7 @@ def test_exported_motions_reproduce_our_fk_keypoints(tiny_corpus, tmp_path):
 
 
 def mujoco_quat_mats(q):
-    from motiongen.robot import _quat_to_mat
+    from motiongen.core.robot import _quat_to_mat
 
     return _quat_to_mat(np.asarray(q, dtype=np.float64))
 

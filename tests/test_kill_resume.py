@@ -13,7 +13,7 @@ import pytest
 import torch
 import yaml
 
-from motiongen.io import recover_atomic_dir, trim_jsonl, write_atomic_dir
+from motiongen.core.io import recover_atomic_dir, trim_jsonl, write_atomic_dir
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1",
@@ -144,7 +144,7 @@ def test_evaluator_kill_resume_is_exact(tiny_corpus, tmp_path):
 
     def cmd(root):
         return ["motiongen", "train-evaluator", "--config", str(cfg), "--corpus", str(tiny_corpus), "--output-dir",
-                str(root / "out"), "--no-progress", f"train.work_dir={root / 'work'}"]
+                str(root / "work"), "--export-dir", str(root / "out"), "--no-progress"]
 
     ref, run = tmp_path / "ref", tmp_path / "killed"
     _completes(cmd(ref))

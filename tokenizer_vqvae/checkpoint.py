@@ -1,5 +1,5 @@
 """Atomic checkpoint folders: config.json + model.safetensors (+ MANIFEST.json, + optimizer state for
-resuming, as motiongen.training.save_optimizer writes it). Everything is written into a temporary sibling folder
+resuming, as motiongen.core.training.save_optimizer writes it). Everything is written into a temporary sibling folder
 that is renamed into place, so a crash mid-save never leaves a half-written checkpoint. Nothing is ever pickled."""
 from __future__ import annotations
 
@@ -8,12 +8,10 @@ from pathlib import Path
 
 import torch
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import write_atomic_dir
 
 MODEL_TYPE = "motiongen-vqvae"
-
-
-from motiongen.io import write_atomic_dir as _write_atomic_dir  # noqa: E402  (shared atomic folder write)
 
 
 # Quantizer buffers needed only to continue EMA training; an inference checkpoint may leave them out.
@@ -46,7 +44,7 @@ def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, t
     drops the codebooks' EMA statistics (smaller file; they are rebuilt on load)."""
     from safetensors.torch import save_file
 
-    from motiongen.training import save_optimizer
+    from motiongen.core.training import save_optimizer
 
     def write(tmp: Path):
         (tmp / "config.json").write_text(json.dumps({"model_type": MODEL_TYPE, "config": model.cfg.to_dict()}, indent=2))
@@ -60,7 +58,7 @@ def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, t
         if extra is not None:
             extra(tmp)
 
-    return _write_atomic_dir(Path(path), write)
+    return write_atomic_dir(Path(path), write)
 
 
 def load_model_weights(model, folder: Path):

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from motiongen.errors import MotionGenError
-from motiongen.io import check_output_path, write_atomic_dir
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import check_output_path, write_atomic_dir
 
 MOTION_KEYS = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w", "fps")
 
@@ -72,7 +72,7 @@ def export_motions(corpora: list, out, split: str = "train", max_clips: int | No
     """Clips of `split` of each corpus folder (in order) -> out/<n>_<id>.npz + out/index.json, at the control rate
     of `env_cfg` (default: the tracker's). -> the index."""
     from motiongen.data.schema import load_corpus
-    from motiongen.robot import G1Kinematics
+    from motiongen.core.robot import G1Kinematics
     from tracker.env import DEFAULT_ENV_CONFIG, build_sim_spec
     from tracker.motion_lib import MotionLibrary, clips_from_split
 

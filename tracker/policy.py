@@ -2,7 +2,7 @@
 
 A checkpoint folder holds config.json (the full tracker config + observation sizes), model.safetensors
 (actor.* and critic.* state dicts of rsl_rl's MLPModels, observation normalisers included), optional
-optimizer.safetensors/optimizer.json (motiongen.training.save_optimizer) and trainer_state.json (for resuming),
+optimizer.safetensors/optimizer.json (motiongen.core.training.save_optimizer) and trainer_state.json (for resuming),
 and MANIFEST.json.
 Everything is written to a temporary folder and renamed into place; loading never unpickles.
 """
@@ -16,13 +16,11 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import git_commit, write_atomic_dir
+from motiongen.core.training import load_optimizer, save_optimizer
 
 CKPT_PREFIX = "ckpt_"
-
-
-from motiongen.io import git_commit, write_atomic_dir  # noqa: E402  (shared)
-from motiongen.training import load_optimizer, save_optimizer  # noqa: E402  (optimizer state <-> safetensors)
 
 
 def save_checkpoint(path, config: dict, actor_state: dict, critic_state: dict | None = None,
@@ -132,6 +130,21 @@ class TrackerPolicy:
         except RuntimeError as exc:
             raise MotionGenError(f"{ckpt}: weights do not match the config ({str(exc).splitlines()[0]})") from None
         return cls(config, actor, ckpt)
+
+    def check_layout(self, layout: list[dict]) -> None:
+        """The environment's observation layout (TrackingEnv.observation_layout) must be the one this policy was
+        trained with (its config's obs_layout; a checkpoint from before layouts were recorded is not checked)."""
+        trained = self.config.get("obs_layout")
+        if trained is None:
+            return
+
+        def named(lay):
+            return [(d["name"], d["group"], int(d["size"])) for d in lay]
+
+        if named(trained) != named(layout):
+            diff = next(f"{a} -> {b}" for a, b in zip(named(trained) + [None] * len(layout),
+                                                       named(layout) + [None] * len(trained)) if a != b)
+            raise MotionGenError(f"{self.path}: trained on another observation layout (first difference: {diff})")
 
     @torch.inference_mode()
     def __call__(self, obs: dict) -> np.ndarray:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 # The model fields tracker.env's randomisation pool changes (see TrackingEnv._build_model_pool).
 RANDOMIZED_FIELDS = ("pair_friction", "body_mass", "body_inertia", "actuator_gainprm", "actuator_biasprm")

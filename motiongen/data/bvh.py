@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 

@@ -75,7 +75,7 @@ def _find_rows(dd, ids=None, categories=None, split=None, limit=8):
         found = {str(r["id"]) for r in rows}
         missing = [i for i in ids if i not in found]
         if missing:
-            from motiongen.errors import MotionGenError
+            from motiongen.core.errors import MotionGenError
 
             raise MotionGenError(f"clip id(s) not found: {', '.join(missing)}")
         return rows
@@ -97,8 +97,8 @@ def _preview_bvh(args) -> int:
 
     from motiongen.data.real import BANDAI_NAME, source_keypoints
     from motiongen.data.retarget import G1Retargeter
-    from motiongen.render import render_stick_figures
-    from motiongen.skeleton import FPS
+    from motiongen.core.render import render_stick_figures
+    from motiongen.core.skeleton import FPS
 
     rt = G1Retargeter()
     clips, caps = [], []
@@ -108,7 +108,7 @@ def _preview_bvh(args) -> int:
             a = int(args.window[0] * FPS)
             src = src[a:a + max(2, int(args.window[1] * FPS))]
             if len(src) < 2:
-                from motiongen.errors import MotionGenError
+                from motiongen.core.errors import MotionGenError
 
                 raise MotionGenError(f"{f}: --window starts after the clip's end")
         r = rt(src)
@@ -155,7 +155,7 @@ def run(args) -> int:
     if args.action == "stats":
         from motiongen.data.schema import load_corpus
         from motiongen.data.stats import corpus_stats
-        from motiongen.io import check_output_path, print_json
+        from motiongen.core.io import check_output_path, print_json
 
         if args.json:
             check_output_path(args.json, what="result")  # fails now, not after the physics checks
@@ -165,13 +165,13 @@ def run(args) -> int:
         import numpy as np
 
         from motiongen.data.schema import load_corpus
-        from motiongen.render import check_animation_path, render_stick_figures
+        from motiongen.core.render import check_animation_path, render_stick_figures
 
         check_animation_path(args.out)
         if args.bvh:
             return _preview_bvh(args)
         if args.dir is None:
-            from motiongen.errors import MotionGenError
+            from motiongen.core.errors import MotionGenError
 
             raise MotionGenError("preview needs a corpus folder or --bvh FILE ...")
         dd = load_corpus(args.dir)

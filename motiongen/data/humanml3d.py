@@ -40,8 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.data.mocap import SMPL_TO_OURS  # the one SMPL-22 mapping, shared with the mocap path
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS, KP, NUM_KEYPOINTS, check_keypoints
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import FPS, KP, NUM_KEYPOINTS, check_keypoints
 
 SMPL_NUM_JOINTS = 22
 assert len(SMPL_TO_OURS) == NUM_KEYPOINTS
@@ -198,7 +198,7 @@ def import_humanml3d(root, out, retarget: bool = True, workers: int = 2, progres
         columns, quality = _retarget_columns(columns, workers, progress)
     path = save_corpus_atomic(columns, out)
     if retarget:
-        from motiongen.io import write_atomic_file
+        from motiongen.core.io import write_atomic_file
 
         write_atomic_file(path / "quality.jsonl", "".join(json.dumps(q) + "\n" for q in quality))
     return path

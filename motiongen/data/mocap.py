@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS, KEYPOINT_NAMES, KP, NUM_KEYPOINTS
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import FPS, KEYPOINT_NAMES, KP, NUM_KEYPOINTS
 
 # Preset joint-name maps: our keypoint -> the source joint whose origin is that point. For the feet the source's
 # "toe" joint is the ball of the foot (Toes / ToeBase): the retargeting maps it to the G1's toe by direction.

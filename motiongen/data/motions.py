@@ -2,7 +2,7 @@
 
 Each category is a function that, from a random generator, the clip's rest pose and the current placement of
 the feet, writes a `Segment`: the pelvis pose, both feet's poses and the 17 upper-body joint angles per frame.
-Legs are then solved by inverse kinematics (`motiongen.robot.LegIK`) so that a planted foot is exactly where
+Legs are then solved by inverse kinematics (`motiongen.core.robot.LegIK`) so that a planted foot is exactly where
 the script put it: flat on the floor and not sliding. Every offset from the rest pose is shaped by quintic
 ramps, so segments start and end at rest with zero velocity and compositions join smoothly.
 
@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from motiongen.robot import ANKLE_HEIGHT
-from motiongen.skeleton import FPS
+from motiongen.core.robot import ANKLE_HEIGHT
+from motiongen.core.skeleton import FPS
 
 # Upper-body joint order: actuator indices 12..28.
 UPPER = ("waist_yaw", "waist_roll", "waist_pitch",

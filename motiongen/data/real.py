@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import FPS
 
 MIN_FRAMES = 2
 BANDAI_NAME = re.compile(r"^(?P<dataset>dataset-\d+)_(?P<action>[a-z\-]+)_(?P<style>[a-z\-]+)_(?P<take>\d+)$")
@@ -131,7 +131,7 @@ def import_one(job) -> dict:
 
 
 def _save_result(cache: Path, res: dict) -> None:
-    from motiongen.io import write_atomic_file
+    from motiongen.core.io import write_atomic_file
 
     arrays = res.pop("arrays", None)
     if arrays is not None:
@@ -262,7 +262,7 @@ def import_bvh(bvh_dir, out, skeleton="auto", units=None, up=None, workers: int 
     from tqdm.auto import tqdm
 
     from motiongen.data.schema import save_corpus_atomic
-    from motiongen.io import write_atomic_file
+    from motiongen.core.io import write_atomic_file
 
     out = Path(out)
     if workers < 1:
@@ -323,7 +323,7 @@ def _windows(row: dict, min_frames: int, max_frames: int) -> list[tuple[str, sli
     """How one real clip becomes corpus clips of min_frames..max_frames: (id, frames, pad before, pad after).
     A long clip is cut into equal consecutive windows; a walking turn keeps the window where it turns most; a
     short clip is padded by holding its first and last pose (the performer standing before and after)."""
-    from motiongen.geometry import heading
+    from motiongen.core.geometry import heading
 
     T = int(row["length"])
     cid = str(row["id"])

@@ -29,9 +29,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.robot import ANKLE_HEIGHT, g1_kinematics, stand_keypoints
-from motiongen.skeleton import FPS, KP, NUM_KEYPOINTS
+from motiongen.core.errors import MotionGenError
+from motiongen.core.robot import ANKLE_HEIGHT, g1_kinematics, stand_keypoints
+from motiongen.core.skeleton import FPS, KP, NUM_KEYPOINTS
 
 TOLERANCE = {"ik_residual_m": 0.02, "foot_skate_m": 0.01, "penetration_m": 0.01}
 CONTACT_HEIGHT = 0.03  # m above a point's resting height

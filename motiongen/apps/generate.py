@@ -1,6 +1,6 @@
 """`motiongen generate "wave then squat"`: text in, a 15-keypoint G1 motion out (and the Python API).
 
-    from motiongen.generate import MotionGenerator
+    from motiongen.apps.generate import MotionGenerator
     gen = MotionGenerator.from_pretrained()                    # checkpoints/lm-r0 + the VQ-VAE it names
     res = gen.generate("wave then squat", seed=0)              # GenerationResult(keypoints, texts, segments, tokens)
     motions = gen.generate_batch(["squat", "bow"], seed=0)     # one step each, canonical frame (see there)
@@ -12,6 +12,7 @@ the start pose's position and heading. Sampling is constrained so every completi
 """
 from __future__ import annotations
 
+import json
 import sys
 import zipfile
 from dataclasses import dataclass, field
@@ -19,12 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
-from motiongen.skeleton import FPS, check_keypoints
+from motiongen.core.errors import MotionGenError
+from motiongen.core.skeleton import FPS, check_keypoints, check_plausible_keypoints
 
-DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "lm-r0"  # Humanoid-R0: pose-aware + GRPO
+DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[2] / "checkpoints" / "lm-r0"  # Humanoid-R0: pose-aware + GRPO
 MAX_COMMAND_STEPS = 8
 MAX_COMMAND_CHARS = 1000
+# The sampling arguments of sample_codes / generate_batch / generate (and the flags of add_sampling_arguments).
+SAMPLING_FLAGS = ("temperature", "top_k", "top_p", "guidance", "guidance_start")
 
 
 @dataclass
@@ -37,23 +40,15 @@ class GenerationResult:
 
     def save_npz(self, path) -> Path:
         """Write keypoints, fps, texts, segments, tokens (atomically: temporary file then rename)."""
-        import os
-        import tempfile
+        from motiongen.core.io import atomic_path
 
         path = Path(path)
         if path.suffix != ".npz":
             raise MotionGenError(f"{path}: the output must be a .npz file")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
-        os.close(fd)
-        try:
+        with atomic_path(path) as tmp:
             np.savez(tmp, keypoints=self.keypoints.astype(np.float32), fps=np.int32(FPS),
                      texts=np.array(self.texts, dtype=str), segments=self.segments.astype(np.int64),
                      tokens=self.tokens.astype(np.int64), token_segments=self.token_segments.astype(np.int64))
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
         return path
 
 
@@ -71,7 +66,7 @@ def load_start_pose(path) -> np.ndarray:
         raise MotionGenError(f"{path}: not a readable .npz file ({type(exc).__name__})") from exc
     if kp.ndim == 2:
         kp = kp[None]
-    return check_keypoints(kp, f"{path}: keypoints")[-1]
+    return check_plausible_keypoints(kp, f"{path}: keypoints")[-1]
 
 
 class MotionGenerator:
@@ -119,7 +114,7 @@ class MotionGenerator:
     # ------------------------------------------------------------------ helpers
     def _stand(self) -> np.ndarray:
         if self.stand_pose is None:
-            from motiongen.robot import stand_keypoints
+            from motiongen.core.robot import stand_keypoints
 
             self.stand_pose = np.asarray(stand_keypoints(), dtype=np.float32)
         return self.stand_pose
@@ -187,13 +182,15 @@ class MotionGenerator:
         d.update({k: v for k, v in (self.meta.get("generation") or {}).items() if k in d})
         return d
 
-    def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
-                     top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
-                     guidance: float | None = None, guidance_start: int | None = None) -> list[np.ndarray]:
-        """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
-        guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
-        same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample."""
+    def resolve_sampling(self, **given) -> dict:
+        """The sampling a call with these arguments uses: each of SAMPLING_FLAGS left at None (or not given) takes
+        the checkpoint's value (`sampling_defaults`); top_k 0 and top_p 1 mean off (None). Checked: a bad value
+        is a MotionGenError."""
+        unknown = set(given) - set(SAMPLING_FLAGS)
+        if unknown:
+            raise MotionGenError(f"unknown sampling arguments {', '.join(sorted(unknown))}")
         dflt = self.sampling_defaults()
+        temperature, top_k, top_p, guidance, guidance_start = (given.get(k) for k in SAMPLING_FLAGS)
         temperature = dflt["temperature"] if temperature is None else temperature
         top_k = dflt["top_k"] if top_k is None else (None if int(top_k) == 0 else top_k)
         top_p = dflt["top_p"] if top_p is None else (None if float(top_p) == 1.0 else top_p)
@@ -204,6 +201,18 @@ class MotionGenerator:
         self._check_sampling(temperature, top_k, top_p)
         if not np.isfinite(guidance) or guidance < 0:
             raise MotionGenError(f"guidance must be >= 0, got {guidance}")
+        return {"temperature": temperature, "top_k": top_k, "top_p": top_p, "guidance": guidance,
+                "guidance_start": guidance_start}
+
+    def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
+                     top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
+                     guidance: float | None = None, guidance_start: int | None = None) -> list[np.ndarray]:
+        """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
+        guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
+        same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample."""
+        used = self.resolve_sampling(temperature=temperature, top_k=top_k, top_p=top_p, guidance=guidance,
+                                     guidance_start=guidance_start)
+        temperature, top_k, top_p, guidance, guidance_start = (used[k] for k in SAMPLING_FLAGS)
         max_steps, min_steps = self._limits(max_steps, min_steps)
         if isinstance(texts, str):
             texts = [texts]
@@ -232,7 +241,7 @@ class MotionGenerator:
         """Single-step texts (no splitting) -> list of (4 L_i, 15, 3) float32 motions.
 
         Frame: the VQ-VAE's canonical frame, i.e. frame 0's pelvis at x = y = 0 facing +x -- which is also the
-        canonical frame of the start pose (`motiongen.geometry.canonicalize(start_pose[None])[0][0]`), since
+        canonical frame of the start pose (`motiongen.core.geometry.canonicalize(start_pose[None])[0][0]`), since
         each motion is placed where its start pose stands and then expressed relative to it. Start poses
         default to the stand pose. With return_tokens, returns (motions, list of (L_i, 5) codes)."""
         codes = self.sample_codes(texts, start_poses, seed, temperature, top_k, top_p, greedy, max_steps, min_steps,
@@ -244,7 +253,7 @@ class MotionGenerator:
                  top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
                  guidance: float | None = None, guidance_start: int | None = None) -> GenerationResult:
         """A possibly multi-step command -> one world-frame motion (see the module docstring)."""
-        from motiongen.geometry import apply_placement, placement_of
+        from motiongen.core.geometry import apply_placement, placement_of
         from motiongen.lm.prompt import check_text, split_command
 
         if not isinstance(text, str) or not text.strip():
@@ -279,6 +288,34 @@ class MotionGenerator:
 
 
 # ---------------------------------------------------------------------------------------------------- CLI
+def add_sampling_arguments(parser):
+    """The sampling flags of every command that generates (motiongen generate, eval.t2m_table, eval.r0_compare,
+    eval.lm_category_check, eval.paraphrase_check, ...), in one argument group. Each defaults to the checkpoint's
+    (motiongen.json "generation", `MotionGenerator.sampling_defaults`); read them with `sampling_kwargs(args)`."""
+    g = parser.add_argument_group("sampling (each flag defaults to the checkpoint's, motiongen.json \"generation\")")
+    g.add_argument("--temperature", type=float, help="sampling temperature (plain: 1)")
+    g.add_argument("--top-k", type=int, help="sample only among the k most likely tokens (0 = no limit)")
+    g.add_argument("--top-p", type=float, help="nucleus sampling: smallest token set with this probability (1 = off)")
+    g.add_argument("--guidance", type=float, help="contrast with a content-free prompt: logits_u + g (logits_c - "
+                   "logits_u); 1 = off")
+    g.add_argument("--guidance-start", type=int, help="motion steps sampled before guidance starts, so the start "
+                   "follows the given pose")
+    g.add_argument("--greedy", action="store_true", help="always take the most likely token")
+    g.add_argument("--plain", action="store_true", help="plain sampling instead of the checkpoint's: temperature 1, "
+                   "no top-k or top-p, no guidance (the flags above still apply)")
+    return g
+
+
+def sampling_kwargs(args) -> dict:
+    """The sampling arguments the flags of `add_sampling_arguments` ask for (only those given: the rest stay the
+    checkpoint's), for MotionGenerator.generate / generate_batch / sample_codes."""
+    kw = {"temperature": 1.0, "top_k": 0, "top_p": 1.0, "guidance": 1.0} if getattr(args, "plain", False) else {}
+    kw.update({k: getattr(args, k) for k in SAMPLING_FLAGS if getattr(args, k, None) is not None})
+    if getattr(args, "greedy", False):
+        kw["greedy"] = True
+    return kw
+
+
 def add_arguments(parser):
     parser.add_argument("text", help='the command, e.g. "wave then squat" (steps split at then / and then / after that / '
                         'finally / and / , / ; -- "raise your hand and wave" or "clap while walking" stay one step; '
@@ -291,19 +328,10 @@ def add_arguments(parser):
     parser.add_argument("--start-pose", metavar="NPZ", help="start from the last frame of this file's keypoints "
                         "(default: the G1 stand pose at the origin facing +x)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (same seed, same motion); default 0")
-    parser.add_argument("--temperature", type=float, help="sampling temperature (default: the checkpoint's, 1.0)")
-    parser.add_argument("--top-k", type=int, help="sample only among the k most likely tokens (default: the "
-                        "checkpoint's; 0 = no limit)")
-    parser.add_argument("--top-p", type=float, help="nucleus sampling: smallest token set with this probability "
-                        "(default: the checkpoint's; 1 = off)")
-    parser.add_argument("--guidance", type=float, help="contrast with a content-free prompt: logits_u + g (logits_c"
-                        " - logits_u); 1 = off (default: the checkpoint's)")
-    parser.add_argument("--guidance-start", type=int, help="motion steps sampled before guidance starts, so the "
-                        "start follows the given pose (default: the checkpoint's)")
-    parser.add_argument("--greedy", action="store_true", help="always take the most likely token")
     parser.add_argument("--max-steps", type=int, help="at most this many 4-frame steps per command step")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch CPU threads (default 1: generation is a chain of tiny ops)")
+    add_sampling_arguments(parser)
     sim = parser.add_argument_group("closed loop (physics)")
     sim.add_argument("--simulate", action="store_true", help="execute the steps one after another in MuJoCo: each "
                      "step starts from the robot's simulated pose, and is tracked by the policy from that state")
@@ -314,18 +342,20 @@ def add_arguments(parser):
 
 
 def run(args):
-    from motiongen.io import check_output_path
+    from motiongen.core.io import check_output_path
 
     # Fail on an output that could not be written before loading or generating anything, not after.
     check_output_path(args.out, (".npz",), "motion")
-    from motiongen.render import check_animation_path
+    from motiongen.core.render import check_animation_path
 
     if args.render:
         check_animation_path(args.render)
     if (args.video or args.json or args.policy or args.replay) and not args.simulate:
         raise MotionGenError("--video, --json, --policy and --replay go with --simulate")
     if args.video:
-        check_animation_path(args.video)
+        from tracker.track import check_video_output
+
+        check_video_output(args.video)
     if args.json:
         check_output_path(args.json, (".json",), "result")
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads, sampler_threads=args.threads)
@@ -333,15 +363,13 @@ def run(args):
     start = load_start_pose(args.start_pose) if args.start_pose else None
     if args.simulate:
         return _run_simulated(gen, args, start)
-    res = gen.generate(args.text, start_pose=start, seed=args.seed, temperature=args.temperature, top_k=args.top_k,
-                       top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps, guidance=args.guidance,
-                       guidance_start=args.guidance_start)
+    res = gen.generate(args.text, start_pose=start, seed=args.seed, max_steps=args.max_steps, **sampling_kwargs(args))
     res.save_npz(args.out)
     secs = len(res.keypoints) / FPS
     print(f"wrote {args.out}: {len(res.keypoints)} frames ({secs:.1f} s) in {len(res.texts)} step(s): "
           + "; ".join(f"{t!r} frames {a}-{b}" for t, (a, b) in zip(res.texts, res.segments)))
     if args.render:
-        from motiongen.render import render_stick_figures
+        from motiongen.core.render import render_stick_figures
 
         captions = [""] * len(res.keypoints)
         for t, (a, b) in zip(res.texts, res.segments):
@@ -379,17 +407,14 @@ def _text_notes(gen, text: str):
 
 
 def _run_simulated(gen, args, start) -> int:
-    import json
 
-    from motiongen.io import write_atomic_file
-    from motiongen.simulate import simulate_command, summary_line
+    from motiongen.apps.simulate import simulate_command, summary_line
+    from motiongen.core.io import write_atomic_file
 
     if start is not None:
         raise MotionGenError("--start-pose does not go with --simulate (the robot starts standing)")
     result, extras = simulate_command(gen, args.text, policy_dir=args.policy, replay=args.replay, seed=args.seed,
-                                      threads=args.threads, temperature=args.temperature, top_k=args.top_k,
-                                      top_p=args.top_p, greedy=args.greedy, max_steps=args.max_steps,
-                                      guidance=args.guidance, guidance_start=args.guidance_start)
+                                      threads=args.threads, max_steps=args.max_steps, **sampling_kwargs(args))
     segs, a = [], 0
     for st in result["steps"]:
         segs.append((a, a + st["frames"]))

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motiongen.skeleton import KP
+from motiongen.core.skeleton import KP
 
 
 @dataclass(frozen=True)
@@ -20,14 +20,6 @@ class Placement:
     x: float = 0.0
     y: float = 0.0
     yaw: float = 0.0
-
-    def to_array(self) -> np.ndarray:
-        return np.array([self.x, self.y, self.yaw], dtype=np.float64)
-
-    @classmethod
-    def from_array(cls, a) -> "Placement":
-        a = np.asarray(a, dtype=np.float64).reshape(3)
-        return cls(float(a[0]), float(a[1]), float(a[2]))
 
 
 def heading(keypoints: np.ndarray) -> np.ndarray:

@@ -16,15 +16,17 @@ looks at test results: the same transformation runs on every split.
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
 SOURCES = ("ik", "vq_ik")
-DEFAULT_VQVAE_DIR = Path(__file__).resolve().parents[1] / "checkpoints" / "vqvae"  # the tokenizer the shipped LMs use
+DEFAULT_VQVAE_DIR = Path(__file__).resolve().parents[2] / "checkpoints" / "vqvae"  # the tokenizer the shipped LMs use
 
 _RT = None
 
@@ -55,7 +57,6 @@ def select_rows(n: int, max_clips: int | None, seed: int) -> np.ndarray:
 def build_references(corpus, out, vqvae=None, sources=SOURCES, max_clips: dict | None = None, workers: int = 2,
                      seed: int = 0, progress: bool = True) -> dict:
     """Write the reference corpus to `out` (atomically) -> summary {split: {source: n, mean_retarget_error_m}}."""
-    import multiprocessing as mp
 
     from tqdm import tqdm
 
@@ -125,11 +126,10 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    import sys
 
-    from motiongen.io import git_commit, write_atomic_file
+    from motiongen.core.io import check_output_dir, git_commit, write_atomic_file
 
-    out = Path(args.out)
+    out = check_output_dir(args.out, "references corpus")
     if out.exists() and any(out.iterdir()):
         raise MotionGenError(f"{out} exists; remove it or pick another --out")
     t = time.time()

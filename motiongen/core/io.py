@@ -2,15 +2,18 @@
 trimming for exact resumes, JSON files and results, and the git commit recorded in manifests."""
 from __future__ import annotations
 
+import contextlib
+import glob
+import json
 import os
 import shutil
 import subprocess
 import tempfile
 from pathlib import Path
 
-from motiongen.errors import MotionGenError
+from motiongen.core.errors import MotionGenError
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def check_output_path(path, suffixes: tuple[str, ...] = (), what: str = "output") -> Path:
@@ -21,14 +24,29 @@ def check_output_path(path, suffixes: tuple[str, ...] = (), what: str = "output"
         raise MotionGenError(f"{path}: the {what} must be a {' or '.join(suffixes)} file")
     if path.is_dir():
         raise MotionGenError(f"{path}: is a folder; the {what} must be a file path")
-    existing = path.parent.absolute()
+    _check_writable_folder(path.parent, path, what)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise MotionGenError(f"{path}: exists and is not writable")
+    return path
+
+
+def check_output_dir(path, what: str = "output folder") -> Path:
+    """`check_output_path` for a folder a command will fill (a run folder, a corpus): not a file, and inside a
+    folder that is (or can be made) writable. Checked before any work."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise MotionGenError(f"{path}: is a file; the {what} must be a folder")
+    _check_writable_folder(path, path, what)
+    return path
+
+
+def _check_writable_folder(folder: Path, path: Path, what: str) -> None:
+    """`folder` exists as a writable folder, or its nearest existing ancestor is one (the writers make the rest)."""
+    existing = folder.absolute()
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
         raise MotionGenError(f"{path}: cannot write the {what} there ({existing} is not a writable folder)")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise MotionGenError(f"{path}: exists and is not writable")
-    return path
 
 
 def write_atomic_dir(path, write_fn) -> Path:
@@ -58,7 +76,6 @@ def recover_atomic_dir(path) -> Path:
     (`path` gone, the previous folder parked as `.<name>.old-*`), put the previous folder back; then delete the
     stale `.<name>.tmp-*` (half-written) and `.<name>.old-*` siblings. Only for folders that no live process is
     writing, e.g. a trainer's own checkpoints at start-up."""
-    import glob
 
     path = Path(path)
     if not path.parent.is_dir():
@@ -81,7 +98,6 @@ RNG_TENSORS, RNG_JSON = "rng_state.safetensors", "rng_state.json"
 def save_rng_state(folder, generators: dict | None = None) -> None:
     """Write torch's RNG state (CPU, and the current CUDA device's) to `rng_state.safetensors` and the numpy
     Generators' bit-generator states to `rng_state.json`, so a resumed run draws what an uninterrupted one would."""
-    import json
 
     import torch
     from safetensors.torch import save_file
@@ -96,7 +112,6 @@ def save_rng_state(folder, generators: dict | None = None) -> None:
 def load_rng_state(folder, generators: dict | None = None) -> bool:
     """Restore what `save_rng_state` wrote into `folder` (torch's RNG and each of `generators`, in place). False,
     changing nothing, if the folder has no such state (a checkpoint from before these files)."""
-    import json
 
     import torch
     from safetensors.torch import load_file
@@ -118,7 +133,6 @@ def load_rng_state(folder, generators: dict | None = None) -> bool:
 def trim_jsonl(path, keep) -> None:
     """Rewrite a JSON-lines log keeping only the records `keep(record)` accepts, and dropping a half-written
     line: a resumed run first removes what it will log again (the steps after its checkpoint)."""
-    import json
 
     path = Path(path)
     if not path.is_file():
@@ -134,26 +148,34 @@ def trim_jsonl(path, keep) -> None:
     write_atomic_file(path, "".join(kept))
 
 
-def write_atomic_file(path, text: str) -> Path:
-    """Write `text` to a temp file beside `path`, then rename it over `path` (readers see old or new, never half)."""
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside `path` (same suffix, so a writer that goes by the extension picks the same
+    format) and rename it over `path` when the block ends without an error (readers see the old file or the new
+    one, never half of it); on an error it is removed. The parent folder is made if needed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
+        yield Path(tmp)
+        os.chmod(tmp, 0o644)  # mkstemp makes it owner-only
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-    return path
+
+
+def write_atomic_file(path, text: str) -> Path:
+    """Write `text` to `path` atomically (`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return Path(path)
 
 
 def read_json(path, unreadable: str = "unreadable"):
     """A JSON file -> its value; a file that is not valid JSON -> MotionGenError `<path>: <unreadable> (<why>)`
     (the checkpoint loaders' config and meta files)."""
-    import json
 
     path = Path(path)
     try:
@@ -164,7 +186,6 @@ def read_json(path, unreadable: str = "unreadable"):
 
 def print_json(result, out=None, indent: int = 2) -> str:
     """The scripts' JSON result: printed to stdout and, with `out`, written there atomically."""
-    import json
 
     text = json.dumps(result, indent=indent)
     print(text)
