@@ -176,13 +176,21 @@ def test_bad_files_get_one_line_errors_naming_the_file(tmp_path, mutate, message
         read_bvh(tmp_path / "missing.bvh")
 
 
-def test_unknown_skeleton_is_named():
+def test_unknown_skeleton_is_named_and_a_yaml_map_reads_it(tmp_path):
+    import yaml
+
+    from motiongen.data.mocap import SKELETON_PRESETS
+
     b = parse_bvh(bvh_text(standing(3)).replace("LeftUpLeg", "Thigh_L"))
     with pytest.raises(MotionGenError, match="unknown skeleton"):
         to_keypoints(b.joint_positions(), b.names, "auto")
-    mapping = {"left_hip": "Thigh_L", **{k: v for k, v in __import__("motiongen.data.mocap", fromlist=["x"])
-                                          .SKELETON_PRESETS["cmu"].items() if k != "left_hip"}}
-    assert to_keypoints(b.joint_positions(), b.names, mapping).shape == (3, 15, 3)
+    path = tmp_path / "map.yaml"
+    path.write_text(yaml.safe_dump({**SKELETON_PRESETS["cmu"], "left_hip": "Thigh_L"}))
+    kp = to_keypoints(b.joint_positions(), b.names, str(path))
+    np.testing.assert_allclose(kp[0, KP["left_hip"]], b.joint_positions()[0, b.index("Thigh_L")])
+    path.write_text("pelvis: Hips\n")
+    with pytest.raises(MotionGenError, match="missing keypoints"):
+        to_keypoints(b.joint_positions(), b.names, str(path))
 
 
 def _human_walk():

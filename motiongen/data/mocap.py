@@ -14,7 +14,6 @@ map), and `normalise` does the rest on the 15 keypoints alone, so both front end
 """
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
@@ -77,17 +76,9 @@ def load_skeleton_map(skeleton: str | dict, joint_names=None) -> dict[str, str]:
     elif skeleton in SKELETON_PRESETS:
         mapping = dict(SKELETON_PRESETS[skeleton])
     elif str(skeleton).endswith((".yaml", ".yml")):
-        import yaml
+        from motiongen.core.training import read_yaml
 
-        path = Path(skeleton)
-        if not path.is_file():
-            raise MotionGenError(f"{path}: skeleton map not found")
-        try:
-            mapping = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise MotionGenError(f"{path}: not valid YAML ({exc})".splitlines()[0]) from None
-        if not isinstance(mapping, dict):
-            raise MotionGenError(f"{path}: expected a mapping 'our keypoint: source joint'")
+        mapping = read_yaml(skeleton)  # one-line errors for a missing file or bad YAML
     else:
         raise MotionGenError(f"unknown skeleton {skeleton!r}: choose auto, {', '.join(SKELETON_PRESETS)} or a .yaml map")
     missing = [k for k in KEYPOINT_NAMES if k not in mapping]
