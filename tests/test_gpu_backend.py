@@ -126,9 +126,9 @@ def test_exported_motions_reproduce_our_fk_keypoints(tiny_corpus, tmp_path):
 
 
 def mujoco_quat_mats(q):
-    from motiongen.core.robot import _quat_to_mat
+    from motiongen.core.robot import quat_to_mat
 
-    return _quat_to_mat(np.asarray(q, dtype=np.float64))
+    return quat_to_mat(np.asarray(q, dtype=np.float64))
 
 
 def test_warp_stepper_without_the_extra_is_a_one_line_error(tiny_cfg, monkeypatch):
@@ -144,7 +144,7 @@ def test_cuda_devices_without_a_gpu_are_one_line_errors(tiny_cfg, tmp_path):
     from tracker.train import train
 
     with pytest.raises(MotionGenError, match=r"device cuda: this torch .* sees no CUDA GPU"):
-        train({**tiny_cfg, "device": "cuda", "iterations": 1}, tmp_path / "run")
+        train({**tiny_cfg, "device": "cuda", "max_steps": 1}, tmp_path / "run")
     if _has_warp():
         from tracker.train import build_env
 
@@ -212,9 +212,9 @@ def warp_run(tiny_cfg, tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("warp_run")
     cfg_file = tmp / "tracker.yaml"
-    cfg_file.write_text(yaml.safe_dump(_warp_cfg({**tiny_cfg, "iterations": 2})))
+    cfg_file.write_text(yaml.safe_dump(_warp_cfg({**tiny_cfg, "max_steps": 2})))
     t = time.time()
-    r = _cli("train-tracker", "--config", cfg_file, "--run-dir", tmp / "run")
+    r = _cli("train-tracker", "--config", cfg_file, "--output-dir", tmp / "run")
     seconds = time.time() - t
     print(f"warp smoke run (2 iterations, 8 envs, Warp CPU device): {seconds:.1f} s")
     return tmp / "run", r
@@ -293,8 +293,8 @@ def test_warp_run_resumes_bit_for_bit_on_the_cpu_device(tiny_cfg, tmp_path):
     from tracker.train import train
 
     cfg = _warp_cfg(tiny_cfg)
-    train({**cfg, "iterations": 3}, tmp_path / "ref")
-    train({**cfg, "iterations": 2}, tmp_path / "run")
-    train({**cfg, "iterations": 3}, tmp_path / "run")
+    train({**cfg, "max_steps": 3}, tmp_path / "ref")
+    train({**cfg, "max_steps": 2}, tmp_path / "run")
+    train({**cfg, "max_steps": 3}, tmp_path / "run")
     a, b = (load_file(str(list_checkpoints(tmp_path / r)[-1] / "model.safetensors")) for r in ("ref", "run"))
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
