@@ -305,7 +305,7 @@ motiongen train-lm --config configs/lm.yaml --no-such-flag    # an unknown optio
 `accelerate launch --no-such-accelerate-flag grpo_finetune.py`, `python eval/no_such_script.py`,
 `python -m eval.r0_compare --models checkpoints/lm-nope`.
 ```bash
-motiongen data preview --out x.gif    # whole commands need their required arguments
+motiongen data import-bvh --out x    # whole commands need their required arguments
 ```
 """
 
@@ -329,4 +329,4 @@ def test_a_broken_command_fails(in_repo):
     assert "--no-such-accelerate-flag" in problems("--no-such-accelerate-flag")
     assert "eval/no_such_script.py does not exist" in problems("no_such_script")
     assert "checkpoints/lm-nope does not exist" in problems("lm-nope")
-    assert "required: dir" in problems("data preview")
+    assert "required: --bvh" in problems("data import-bvh")
