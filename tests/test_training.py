@@ -356,16 +356,19 @@ def test_every_trainer_has_the_same_run_flags():
         assert issubclass(schema, RunConfig) and keys <= set(schema.__dataclass_fields__)
 
 
-def test_old_flag_and_key_names_are_read_with_a_note(tmp_path, capsys):
+def test_old_flag_and_key_names_are_read_with_a_note(tmp_path, capsys, monkeypatch):
     import argparse
 
     import yaml
 
     from tracker.train import load_config as tracker_config
 
-    p = argparse.ArgumentParser()
+    import motiongen.core.training as training
     from motiongen.core.training import add_run_arguments, run_arguments
 
+    # each note is printed once a process; an earlier test (a docs command with the old flags) may have printed it
+    monkeypatch.setattr(training, "_NOTED", set())
+    p = argparse.ArgumentParser()
     add_run_arguments(p)
     args = p.parse_args(["--run-dir", "r", "--iterations", "7", "--no-resume", "--seed", "3"])
     assert run_arguments(args) == {"output_dir": "r", "max_steps": 7, "seed": 3, "resume": False}
