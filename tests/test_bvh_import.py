@@ -280,3 +280,16 @@ def test_real_texts_say_the_style_and_keep_held_out_words_out():
     assert sum(any(w in t for w in ("elderly", "old")) for t in texts) >= 5
     assert not real_held_out_content_words() & (training_vocabulary() | real_training_vocabulary())
     assert not held_out_content_words() & real_training_vocabulary()
+
+
+def test_import_throughput_benchmark_prints_json(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = _write_dataset(tmp_path)
+    r = subprocess.run([sys.executable, "-m", "eval.benchmarks.import_throughput", "--bvh", str(src), "--clips", "5",
+                        "--workers", "1"], capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads(r.stdout[r.stdout.index("{"):])
+    assert res["clips"] == 5 and res["accepted"] == 3 and res["clips_per_minute"] > 0

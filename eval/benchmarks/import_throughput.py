@@ -52,4 +52,4 @@ def main(argv=None) -> dict:
 if __name__ == "__main__":
     from motiongen.core.errors import run_script
 
-    run_script(main)
+    run_script(main, "python -m eval.benchmarks.import_throughput")
