@@ -119,12 +119,19 @@ def detect_units(kp: np.ndarray) -> str:
     return min(UNITS, key=lambda u: abs(np.log(leg * UNITS[u] / HUMAN_LEG_M)))
 
 
-def _rotation_to_z(up: np.ndarray) -> np.ndarray:
-    """A proper rotation taking unit vector `up` to +z (Rodrigues; a half turn about x for up = -z)."""
-    z = np.array([0.0, 0.0, 1.0])
-    v, c = np.cross(up, z), float(up @ z)
+def unit(v: np.ndarray) -> np.ndarray:
+    """Unit vectors along the last axis (a zero vector stays zero)."""
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
+def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The proper rotation taking direction `a` to direction `b` (Rodrigues; a half turn about an axis
+    perpendicular to `a` when they are opposite)."""
+    a, b = unit(np.asarray(a, dtype=np.float64)), unit(np.asarray(b, dtype=np.float64))
+    v, c = np.cross(a, b), float(a @ b)
     if c < -1 + 1e-9:
-        return np.diag([1.0, -1.0, -1.0])
+        axis = unit(np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0]))
+        return 2 * np.outer(axis, axis) - np.eye(3)
     vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
     return np.eye(3) + vx + vx @ vx / (1 + c)
 
@@ -146,10 +153,6 @@ def _facing(kp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     hips = np.stack([lat[:, 1], -lat[:, 0]], axis=-1)  # forward = left rotated by -90 degrees about z
     feet = sum(kp[:, KP[f"{s}_toe"], :2] - kp[:, KP[f"{s}_ankle"], :2] for s in ("left", "right"))
     return hips, feet
-
-
-def _unit2(v: np.ndarray) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
 
 
 def resample(kp: np.ndarray, src_fps: float, fps: float = FPS) -> np.ndarray:
@@ -187,7 +190,7 @@ def normalise(kp: np.ndarray, src_fps: float, units: str | None = None, up: str 
             raise MotionGenError(f"{what}: up axis must be one of x, y, z, -x, -y, -z; got {up!r}")
         up_vec = np.zeros(3)
         up_vec["xyz".index(up.lstrip("+-"))] = sign
-    kp = kp @ _rotation_to_z(up_vec).T
+    kp = kp @ rotation_between(up_vec, np.array([0.0, 0.0, 1.0])).T
     if canonical:
         hips, _ = _facing(kp)
         yaw = np.arctan2(hips[0, 1], hips[0, 0])
@@ -201,7 +204,7 @@ def normalise(kp: np.ndarray, src_fps: float, units: str | None = None, up: str 
     # -1 for a mirrored one (left-handed axes or swapped side names); recorded, not enforced, because some captured
     # feet (Bandai-Namco runs and dashes) point backwards while the body is fine
     hips, feet = _facing(kp)
-    agree = np.sum(_unit2(hips) * _unit2(feet), axis=-1)
+    agree = np.sum(unit(hips) * unit(feet), axis=-1)
     flat = np.zeros(len(kp), dtype=bool)
     for s in ("left", "right"):
         z = kp[:, [KP[f"{s}_ankle"], KP[f"{s}_toe"]], 2]

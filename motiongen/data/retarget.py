@@ -30,8 +30,9 @@ from functools import lru_cache
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
-from motiongen.core.robot import ANKLE_HEIGHT, g1_kinematics, stand_keypoints
+from motiongen.core.robot import ANKLE_HEIGHT, KEYPOINT_BODIES, SOLE_POINTS, g1_kinematics, stand_keypoints
 from motiongen.core.skeleton import FPS, KP, NUM_KEYPOINTS
+from motiongen.data.mocap import rotation_between, unit
 
 TOLERANCE = {"ik_residual_m": 0.02, "foot_skate_m": 0.01, "penetration_m": 0.01}
 CONTACT_HEIGHT = 0.03  # m above a point's resting height
@@ -82,7 +83,10 @@ def g1_geometry() -> G1Geometry:
     pitch = float(np.arctan2(-foot_vec[2], np.linalg.norm(foot_vec[:2])))
     ankle_h = float(kp[KP["left_ankle"], 2])
     # heel: the rear sole points (x = -0.05 in the ankle-roll frame) at the floor, relative to the ankle keypoint
-    heel = np.array([-0.05 - kp[KP["left_ankle"], 0] + kp[KP["left_toe"], 0] - 0.125, -ankle_h])
+    # the rear sole points sit SOLE_POINTS[0, 0] along the foot from the ankle-roll origin, the toe keypoint its
+    # KEYPOINT_BODIES offset: the heel at the floor, relative to the ankle keypoint
+    toe_ahead = KEYPOINT_BODIES["left_toe"][1][0]
+    heel = np.array([kp[KP["left_toe"], 0] - toe_ahead + SOLE_POINTS[0, 0] - kp[KP["left_ankle"], 0], -ankle_h])
     u = np.array([np.cos(pitch), -np.sin(pitch)])
     n = np.array([np.sin(pitch), np.cos(pitch)])
     return G1Geometry(hips, waist - P, sh, seg("hip", "knee"), seg("knee", "ankle"), seg("ankle", "toe"),
@@ -90,15 +94,10 @@ def g1_geometry() -> G1Geometry:
                       (float(heel @ u), float(heel @ n)))
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.maximum(n, 1e-9)
-
-
 def _frame(lateral: np.ndarray, up: np.ndarray) -> np.ndarray:
     """(T, 3, 3) rotations with columns (forward, left, up) from a left-pointing and an up-pointing vector."""
-    y = _unit(lateral)
-    z = _unit(up - np.sum(up * y, axis=-1, keepdims=True) * y)
+    y = unit(lateral)
+    z = unit(up - np.sum(up * y, axis=-1, keepdims=True) * y)
     x = np.cross(y, z)
     return np.stack([x, y, z], axis=-1)
 
@@ -155,11 +154,11 @@ def g1_targets(kp: np.ndarray, contacts: np.ndarray | None = None, fps: float = 
     for i, s in enumerate(SIDES):
         hip = pelvis + np.einsum("tij,j->ti", R_p, g.pelvis_to_hip[i])
         # thigh: the source direction, abducted in the pelvis frame by the G1's rest angle
-        d_src = _unit(kp[:, KP[f"{s}_knee"]] - L[s])
-        Q = _rotation_between(down, g.thigh_rest_dir[i])
+        d_src = unit(kp[:, KP[f"{s}_knee"]] - L[s])
+        Q = rotation_between(down, g.thigh_rest_dir[i])
         d = np.einsum("tij,jk,tlk,tl->ti", R_p, Q, R_p, d_src)
         knee = hip + g.thigh * d
-        ankle = knee + g.shank * _unit(kp[:, KP[f"{s}_ankle"]] - kp[:, KP[f"{s}_knee"]])
+        ankle = knee + g.shank * unit(kp[:, KP[f"{s}_ankle"]] - kp[:, KP[f"{s}_knee"]])
         out[:, KP[f"{s}_hip"]], out[:, KP[f"{s}_knee"]], out[:, KP[f"{s}_ankle"]] = hip, knee, ankle
         f = kp[:, KP[f"{s}_toe"]] - kp[:, KP[f"{s}_ankle"]]
         horiz = np.linalg.norm(f[:, :2], axis=-1)
@@ -170,7 +169,7 @@ def g1_targets(kp: np.ndarray, contacts: np.ndarray | None = None, fps: float = 
         heading = _foot_heading(f, R_p[:, :2, 0])
         # a captured foot pointing more than 60 degrees away from the pelvis' forward (some mocap toes flip
         # backwards in fast motion) is not a foot pose the G1 can take: use the pelvis heading and a flat pitch
-        fwd = _unit(R_p[:, :2, 0])
+        fwd = unit(R_p[:, :2, 0])
         off = np.sum(heading * fwd, axis=-1) < np.cos(np.radians(60))
         heading[off] = fwd[off]
         pitch[off] = g.foot_pitch
@@ -179,9 +178,9 @@ def g1_targets(kp: np.ndarray, contacts: np.ndarray | None = None, fps: float = 
         out[:, KP[f"{s}_toe"]] = ankle + g.foot * foot_dir
     for i, s in enumerate(SIDES):
         sh = waist + np.einsum("tij,j->ti", R_t, g.waist_to_shoulder[i])
-        el = sh + g.upper_arm * _unit(kp[:, KP[f"{s}_elbow"]] - kp[:, KP[f"{s}_shoulder"]])
+        el = sh + g.upper_arm * unit(kp[:, KP[f"{s}_elbow"]] - kp[:, KP[f"{s}_shoulder"]])
         out[:, KP[f"{s}_shoulder"]], out[:, KP[f"{s}_elbow"]] = sh, el
-        out[:, KP[f"{s}_hand"]] = el + g.forearm * _unit(kp[:, KP[f"{s}_hand"]] - kp[:, KP[f"{s}_elbow"]])
+        out[:, KP[f"{s}_hand"]] = el + g.forearm * unit(kp[:, KP[f"{s}_hand"]] - kp[:, KP[f"{s}_elbow"]])
     _plant_feet(out, contacts, headings, g)
     return out, contacts, headings
 
@@ -193,18 +192,11 @@ def _foot_heading(f: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     horiz = np.linalg.norm(f[:, :2], axis=-1)
     good = horiz > 0.5 * np.linalg.norm(f, axis=-1)
     if not good.any():
-        return _unit(fallback)
+        return unit(fallback)
     ang = np.unwrap(np.arctan2(f[good, 1], f[good, 0]))
     t = np.arange(len(f))
     a = np.interp(t, t[good], ang)
     return np.stack([np.cos(a), np.sin(a)], axis=-1)
-
-
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a, b = _unit(a), _unit(b)
-    v, c = np.cross(a, b), float(a @ b)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1 + c)
 
 
 def _plant_feet(out: np.ndarray, contacts: np.ndarray, headings: np.ndarray, g: G1Geometry) -> None:
@@ -219,13 +211,13 @@ def _plant_feet(out: np.ndarray, contacts: np.ndarray, headings: np.ndarray, g: 
     for i in range(2):
         a_idx, t_idx = CONTACT_POINTS[2 * i], CONTACT_POINTS[2 * i + 1]
         ca, ct = contacts[:, 2 * i], contacts[:, 2 * i + 1]
-        foot_dir = _unit(out[:, t_idx] - out[:, a_idx])
+        foot_dir = unit(out[:, t_idx] - out[:, a_idx])
         new_a, new_t = out[:, a_idx].copy(), out[:, t_idx].copy()
         run_of = np.full(T, -1)
         runs = _runs(ca | ct)
         for r, (a, b) in enumerate(runs):
             run_of[a:b] = r
-            h = _unit(headings[a:b, i].mean(axis=0))
+            h = unit(headings[a:b, i].mean(axis=0))
             h3 = np.array([h[0], h[1], 0.0])
             if ca[a:b].any():
                 ank = np.append(out[a:b, a_idx, :2][ca[a:b]].mean(axis=0), g.ankle_flat_height)
@@ -259,8 +251,8 @@ def _plant_feet(out: np.ndarray, contacts: np.ndarray, headings: np.ndarray, g: 
         out[has, a_idx] += off_a[src[has]] * weight[has, None]
         out[has, t_idx] += off_t[src[has]] * weight[has, None]
         # a foot in the air must not dip into the floor: lift the foot (ankle and toe) by the deficit
-        u = _unit(out[:, t_idx] - out[:, a_idx])
-        n = _unit(np.array([0.0, 0.0, 1.0]) - u[:, 2:3] * u)  # the foot's normal in its sagittal plane
+        u = unit(out[:, t_idx] - out[:, a_idx])
+        n = unit(np.array([0.0, 0.0, 1.0]) - u[:, 2:3] * u)  # the foot's normal in its sagittal plane
         heel_z = out[:, a_idx, 2] + g.heel_in_foot[0] * u[:, 2] + g.heel_in_foot[1] * n[:, 2]
         lift = np.maximum(0.0, -np.minimum(heel_z, out[:, t_idx, 2]))
         out[:, a_idx, 2] += lift
@@ -273,8 +265,8 @@ def foot_rotations(targets: np.ndarray, headings: np.ndarray) -> np.ndarray:
     g = g1_geometry()
     out = np.zeros((len(targets), 2, 3, 3))
     for i in range(2):
-        u = _unit(targets[:, CONTACT_POINTS[2 * i + 1]] - targets[:, CONTACT_POINTS[2 * i]])
-        h = _unit(headings[:, i])
+        u = unit(targets[:, CONTACT_POINTS[2 * i + 1]] - targets[:, CONTACT_POINTS[2 * i]])
+        h = unit(headings[:, i])
         theta = np.arcsin(np.clip(-u[:, 2], -1.0, 1.0)) - g.foot_pitch
         x = np.concatenate([np.cos(theta)[:, None] * h, -np.sin(theta)[:, None]], axis=-1)
         y = np.stack([-h[:, 1], h[:, 0], np.zeros(len(h))], axis=-1)
