@@ -4,8 +4,10 @@ ranges (robustness). Also the IK round trip (FK keypoints -> mink IK -> keypoint
 
     python -m eval.tracker_eval [--policy checkpoints/tracker] [--max-clips N] [--robustness] [--out result.json]
 
-Success = whole clip without a fall and mean keypoint error <= 0.1 m. Acceptance: >= 90% over non-jump
-categories, >= 60% over jump categories.
+Success = whole clip without a fall and mean keypoint error relative to the root <= 0.1 m (the global error, with
+the drift, beside it). Targets (issue 25, `acceptance`): scripted clips >= 95% non-jump, >= 90% jump, every category
+>= 85%; real clips (a corpus without scripted ones) >= 90% without a fall, >= 85% success, walks >= 90%.
+`--window-start 0.33` runs the clips from a third in (mid-stride) for at most `--window-seconds`.
 """
 from __future__ import annotations
 
@@ -14,6 +16,8 @@ import json
 import sys
 
 import numpy as np
+
+from motiongen.core.errors import MotionGenError
 
 
 def ik_round_trip(split, n: int, seed: int = 0) -> dict:
@@ -29,6 +33,32 @@ def ik_round_trip(split, n: int, seed: int = 0) -> dict:
     return {"clips": len(errs), "mean_keypoint_error_m": float(np.mean(errs)), "max_clip_mean_error_m": float(np.max(errs)),
             "mean_abs_joint_difference_rad": float(np.mean(joint)), "target_m": 0.01,
             "meets_target": bool(np.mean(errs) <= 0.01)}
+
+
+WALKS = ("walk", "turn")  # real categories (bvh-walk, bvh-walk-turn-left, ...) held to the walking target
+
+
+def acceptance(table: dict, real: bool) -> dict:
+    """Issue 25's targets on a policy's category table. Scripted clips: >= 95% non-jump and >= 90% jump success,
+    every category >= 85%. Real clips: >= 90% without a fall, >= 85% success, walks and walking turns >= 90%."""
+    rows = {k: v for k, v in table.items() if k not in ("non_jump", "jump", "all") and v.get("n")}
+    if real:
+        walks = [r for k, r in rows.items() if any(w in k for w in WALKS)]
+        walk_success = (sum(r["success_rate"] * r["n"] for r in walks) / sum(r["n"] for r in walks)) if walks else None
+        out = {"kind": "real", "no_fall": 1.0 - table["all"]["fall_rate"], "no_fall_target": 0.9,
+               "success": table["all"]["success_rate"], "success_target": 0.85,
+               "walk_success": walk_success, "walk_target": 0.9}
+        out["meets_targets"] = bool(out["no_fall"] >= 0.9 and out["success"] >= 0.85
+                                    and (walk_success is None or walk_success >= 0.9))
+    else:
+        worst = min(rows.items(), key=lambda kv: kv[1]["success_rate"]) if rows else (None, {"success_rate": None})
+        out = {"kind": "scripted", "non_jump_success": table["non_jump"].get("success_rate"), "non_jump_target": 0.95,
+               "jump_success": table["jump"].get("success_rate"), "jump_target": 0.9,
+               "worst_category": worst[0], "worst_category_success": worst[1]["success_rate"], "category_target": 0.85}
+        out["meets_targets"] = bool((out["non_jump_success"] or 0) >= 0.95
+                                    and (out["jump_success"] is None or out["jump_success"] >= 0.9)
+                                    and (out["worst_category_success"] or 0) >= 0.85)
+    return out
 
 
 def format_table(tables: dict) -> str:
@@ -63,6 +93,10 @@ def main(argv=None) -> int:
     p.add_argument("--in-engine", action="store_true", help="also run the policy on MuJoCo Warp (stepper warp, the "
                    "GPU backend's engine; needs the gpu extra) beside the CPU MuJoCo env: the sim-to-sim gap")
     p.add_argument("--warp-device", default=None, help="Warp device for --in-engine (default: the policy config's)")
+    p.add_argument("--window-start", type=float, default=None, metavar="FRACTION",
+                   help="start every clip at this fraction of its length (e.g. 0.33: mid-stride or mid-gesture) "
+                        "and run at most --window-seconds from there; clips with less than 2 s left are dropped")
+    p.add_argument("--window-seconds", type=float, default=10.0)
     p.add_argument("--sampled-actions", action="store_true", help="also run the policy with actions sampled at "
                    "its training std (a diagnostic of how much success depends on exploration noise)")
     args = p.parse_args(argv)
@@ -86,8 +120,18 @@ def main(argv=None) -> int:
     policy = TrackerPolicy.from_pretrained(args.policy) if args.policy else None
     env_cfg = policy.config["env"] if policy else load_config(args.config)["env"]
     clips = clips_from_split(split, max_clips=args.max_clips, seed=args.seed)
+    if args.window_start is not None:
+        from tracker.motion_lib import window_clip
+
+        if not 0.0 <= args.window_start < 1.0:
+            raise MotionGenError(f"--window-start must be in [0, 1), got {args.window_start}")
+        clips = [w for w in (window_clip(c, args.window_start, args.window_seconds) for c in clips) if w is not None]
+        if not clips:
+            raise MotionGenError("no clip leaves 2 s after --window-start")
     motions = MotionLibrary.from_clips(clips, 1.0 / env_cfg["ctrl_dt"], G1Kinematics(build_sim_spec(env_cfg["sim_dt"]).compile()))
-    out = {"split": args.split, "clips": motions.num_clips, "policy": str(policy.path) if policy else None}
+    out = {"split": args.split, "clips": motions.num_clips, "policy": str(policy.path) if policy else None,
+           "corpus": args.corpus, "window": None if args.window_start is None else
+           {"start_fraction": args.window_start, "max_seconds": args.window_seconds}}
     stiff = merge_config(env_cfg, {"gains": "stiff"})
     # replay under both gain sets: the policy's (the model's) and stiff servos that can hold the robot open-loop
     runs = {"replay": (None, False, env_cfg), "replay_stiff_gains": (None, False, stiff)}
@@ -109,9 +153,7 @@ def main(argv=None) -> int:
         tables[name] = category_table(res)
         out[name] = {"table": tables[name], "clips": [{k: v for k, v in r.items() if not k.startswith("sim_")} for r in res]}
     if policy:
-        t = tables["policy"]
-        out["acceptance"] = {"non_jump_success": t["non_jump"].get("success_rate"), "non_jump_target": 0.9,
-                             "jump_success": t["jump"].get("success_rate"), "jump_target": 0.6}
+        out["acceptance"] = acceptance(tables["policy"], real="scripted" not in set(split["source"]))
     if "policy_warp" in tables:  # issue 26: success on the CPU env within 3 points of success in the engine
         gap = tables["policy"]["all"].get("success_rate", 0.0) - tables["policy_warp"]["all"].get("success_rate", 0.0)
         out["sim_to_sim"] = {"success_cpu_minus_warp": gap, "within_3_points": bool(abs(gap) <= 0.03)}
@@ -131,7 +173,7 @@ def main(argv=None) -> int:
             print("--export needs --policy", file=sys.stderr)
             return 2
         acc = out["acceptance"]
-        ok = (acc["non_jump_success"] or 0) >= acc["non_jump_target"] and (acc["jump_success"] or 0) >= acc["jump_target"]
+        ok = acc["meets_targets"]
         if not (ok or args.force):
             print(f"not exported: success {acc} below the targets (use --force to export anyway)", file=sys.stderr)
             return 1

@@ -13,13 +13,17 @@
 - Observations (dict of float32 arrays): "actor" (proprioception + goal for a few future frames) and "critic"
   (actor + privileged state: root linear velocity, foot contact forces, randomisation parameters, phase).
 - Episodes: reference-state initialisation at a random phase of a clip drawn by failure frequency (SMILE);
-  termination on a fall or a too-large keypoint error; time-out at the clip's end.
+  termination on a fall, and on tracking errors as configured: the global keypoint error (second round) or
+  BeyondMimic's anchor height, anchor tilt and end-effector height errors (third round); time-out at the clip's end.
+- Rewards (tracker/rewards.py) read `physics_state()`, which also places the reference pose at the robot's pelvis
+  and heading (anchored_ref_keypoints: BeyondMimic's anchor-relative body targets).
 - Domain randomisation: a pool of model copies with scaled foot friction, link masses and actuator strength,
   one drawn per episode; random pushes as root velocity kicks.
 """
 from __future__ import annotations
 
 import copy
+import time
 from dataclasses import dataclass
 
 import mujoco
@@ -41,6 +45,13 @@ class TerminationConfig:
     max_tilt_deg: float = option(60.0, "torso tilt beyond the reference's own tilt")
     ground_contact_height: float = option(0.05, "a non-foot keypoint this close to the floor touches it")
     max_keypoint_error: float = option(0.25, "mean keypoint error (m) that ends an episode; <= 0 disables")
+    # BeyondMimic's terminations (issue 25): on the anchor's height and tilt and the end effectors' heights, not on
+    # the global keypoint error, so that a robot a little behind its reference is not cut short. 0 disables each.
+    max_anchor_height_error: float = option(0.0, "|pelvis z - reference pelvis z| (m) that ends an episode")
+    max_anchor_gravity_error: float = option(0.0, "|torso up-axis z - reference's| (projected gravity) that ends "
+                                                  "an episode (BeyondMimic 0.8)")
+    max_end_effector_height_error: float = option(0.0, "largest |z - reference z| of the ankles and hands (m) that "
+                                                       "ends an episode")
 
 
 @dataclass
@@ -117,6 +128,12 @@ class EnvConfig:
     init_foot_clearance: float = option(0.0, "m above the floor of the lowest foot point at a reset in a stance")
     init_snap_height: float = option(0.03, "a reference foot this close to the floor is snapped to it at a reset")
     random_start: bool = option(True, "episodes start at a random phase of their clip")
+    # The goal's reference keypoints sit relative to the robot's pelvis as they are in the world, so they carry the
+    # global drift, which the policy steers by (the same network fed drift-free, anchor-relative goals fell on 25 of
+    # 30 val clips it tracks otherwise; issue 25). Far behind its reference, a robot would be asked to lunge: cap
+    # the horizontal drift the goal carries (0: no cap, the second round's goal).
+    max_goal_drift: float = option(0.0, "m: the reference pelvis' horizontal offset from the robot's that the goal "
+                                        "carries is clipped to this norm (0: not clipped)")
     termination: TerminationConfig = option(TerminationConfig, "")
     reward: TrackingRewardConfig = option(TrackingRewardConfig, "")
     randomization: RandomizationConfig = option(RandomizationConfig, "")
@@ -130,6 +147,7 @@ _KEEP_SENSORS = {"upvector_torso", "left_foot_global_linvel", "right_foot_global
                  "right_foot_upvector"}
 # Non-foot keypoints: any of them touching the floor is a fall.
 _BODY_KP = np.array([i for i, n in enumerate(KEYPOINT_NAMES) if not n.endswith(("ankle", "toe"))])
+_END_EFFECTORS = np.array([i for i, n in enumerate(KEYPOINT_NAMES) if n.endswith(("ankle", "hand"))])
 
 
 def merge_config(base: dict | None, override: dict | None) -> dict:
@@ -272,6 +290,7 @@ class TrackingEnv:
         self.effort = m.jnt_actfrcrange[self.kin.joint_ids, 1].copy()
         self.action_scale = self._action_scales()
         self.future = np.asarray(c["future_steps"], dtype=np.int64)
+        self.max_goal_drift = float(c["max_goal_drift"])
         self.max_episode_length = int(round(c["max_episode_s"] / self.ctrl_dt))
         self.randomize = bool(c["randomization"]["enabled"] if randomize is None else randomize)
         self._build_model_pool()
@@ -323,6 +342,7 @@ class TrackingEnv:
         self.auto_reset = True
         self.term_names = list(c["reward"]["weights"])
         self.obs_sizes = None
+        self.physics_seconds = 0.0  # wall time inside the physics call (the steppers), summed over steps
         self.reset()
 
     # ----------------------------------------------------------------------------------------------- setup
@@ -549,6 +569,7 @@ class TrackingEnv:
         if self.randomize:
             self._push()
         t_before = self.state[:, 0].copy()
+        t_physics = time.perf_counter()
         self._ctrl[:] = self.q_target[:, None, :]
         if self._batch is not None:
             b = self._batch
@@ -566,6 +587,7 @@ class TrackingEnv:
                                self._ctrl, nstep=self.n_substeps, state=self._state_out,
                                sensordata=self._sens_out, skip_checks=True)
             self.state[:] = self._state_out[:, -1]
+        self.physics_seconds += time.perf_counter() - t_physics  # what the policy/observation budget is against
         self.sensordata[:] = self._sens_out[:, -1]
         self.foot_force[:] = self._foot_force(self._sens_out)
         self.episode_length_buf += 1
@@ -629,14 +651,26 @@ class TrackingEnv:
         tau = np.clip(self.kp_gain * strength * (self.q_target - q), -self.effort, self.effort)
         foot_vel = np.stack([sd[:, self.sens["left_foot_global_linvel"]], sd[:, self.sens["right_foot_global_linvel"]]], 1)
         foot_up_z = np.stack([sd[:, self.sens["left_foot_upvector"]][:, 2], sd[:, self.sens["right_foot_upvector"]][:, 2]], 1)
+        ref_kp, ref_root, root = ml.keypoints[idx], ml.root_pos[idx], st[:, 1:4]
+        # The reference pose placed at the robot (BeyondMimic's anchor-relative body targets): about the reference
+        # pelvis, turned to the robot's heading, at the robot's pelvis (x, y) and the reference pelvis height.
+        dyaw = yaw_of(st[:, 4:8]) - yaw_of(ml.root_quat[idx])
+        c, sn = np.cos(dyaw)[:, None], np.sin(dyaw)[:, None]
+        d = ref_kp - ref_root[:, None]
+        anchored = np.stack([root[:, None, 0] + c * d[..., 0] - sn * d[..., 1],
+                             root[:, None, 1] + sn * d[..., 0] + c * d[..., 1],
+                             ref_root[:, None, 2] + d[..., 2]], axis=-1)
+        rel_err = (kp - kp[:, :1]) - (ref_kp - ref_kp[:, :1])
         return {
             "joint_pos": q, "joint_vel": qd, "ref_joint_pos": ml.joint_pos[idx], "ref_joint_vel": ml.joint_vel[idx],
-            "keypoints": kp, "ref_keypoints": ml.keypoints[idx],
+            "keypoints": kp, "ref_keypoints": ref_kp, "anchored_ref_keypoints": anchored,
+            "local_keypoint_error": np.mean(np.linalg.norm(kp - anchored, axis=-1), axis=1),
+            "root_relative_keypoint_error": np.mean(np.linalg.norm(rel_err, axis=-1), axis=1),
             "root_pos": st[:, 1:4], "root_quat": st[:, 4:8], "ref_root_pos": ml.root_pos[idx], "ref_root_quat": ml.root_quat[idx],
             "foot_force": self.foot_force, "foot_vel": foot_vel, "foot_up_z": foot_up_z,
             "action": self.action, "last_action": self.last_action, "torque": tau,
             "torso_up_z": sd[:, self.sens["upvector_torso"]][:, 2], "ref_torso_up_z": ml.torso_up_z[idx],
-            "keypoint_error": np.mean(np.linalg.norm(kp - ml.keypoints[idx], axis=-1), axis=1),
+            "keypoint_error": np.mean(np.linalg.norm(kp - ref_kp, axis=-1), axis=1),
         }
 
     def _terminations(self, s):
@@ -648,9 +682,18 @@ class TrackingEnv:
         tilted = tilt > np.deg2rad(t["max_tilt_deg"])
         ground = s["keypoints"][:, _BODY_KP, 2].min(axis=1) < t["ground_contact_height"]
         fell = low | tilted | ground
+        kp_fail = np.zeros_like(fell)
         bound = t["max_keypoint_error"]
-        kp_fail = ~fell & (s["keypoint_error"] > bound) if bound and bound > 0 else np.zeros_like(fell)
-        return fell, kp_fail
+        if bound and bound > 0:
+            kp_fail |= s["keypoint_error"] > bound
+        if t["max_anchor_height_error"] > 0:
+            kp_fail |= np.abs(s["root_pos"][:, 2] - s["ref_root_pos"][:, 2]) > t["max_anchor_height_error"]
+        if t["max_anchor_gravity_error"] > 0:
+            kp_fail |= np.abs(s["torso_up_z"] - s["ref_torso_up_z"]) > t["max_anchor_gravity_error"]
+        if t["max_end_effector_height_error"] > 0:
+            dz = np.abs(s["keypoints"][:, _END_EFFECTORS, 2] - s["ref_keypoints"][:, _END_EFFECTORS, 2])
+            kp_fail |= dz.max(axis=1) > t["max_end_effector_height_error"]
+        return fell, kp_fail & ~fell
 
     # ------------------------------------------------------------------------------------------ observations
     def _observation_frame(self) -> dict:
@@ -662,13 +705,22 @@ class TrackingEnv:
         steps = self.t0 + self.episode_length_buf
         # all future frames in one gather (per-element arithmetic as one frame at a time: the same bits)
         fidx = ml.index(self.clip[None], steps[None] + self.future[:, None])  # (F, N)
-        rel = ml.keypoints[fidx] - root_p[:, None]  # (F, N, K, 3)
+        idx = ml.index(self.clip, steps)
+        if self.max_goal_drift > 0:
+            # the reference about its own pelvis, plus the pelvis offset with its horizontal part clipped
+            ref_root = ml.root_pos[idx]
+            drift = ref_root - root_p
+            n = np.linalg.norm(drift[:, :2], axis=1, keepdims=True)
+            drift[:, :2] *= np.minimum(1.0, self.max_goal_drift / np.maximum(n, 1e-12))
+            rel = (ml.keypoints[fidx] - ref_root[None, :, None]) + drift[None, :, None]
+        else:
+            rel = ml.keypoints[fidx] - root_p[:, None]  # (F, N, K, 3)
         # R^T rel written out: einsum's own sum order (bit for bit), in under half its time on strided operands
         Rr = Rm[None, :, None]
         kp_local = rel[..., 0:1] * Rr[..., 0, :] + rel[..., 1:2] * Rr[..., 1, :] + rel[..., 2:3] * Rr[..., 2, :]
         return {"ml": ml, "scales": sc, "state": st, "N": self.num_envs, "root_pos": root_p, "R": Rm,
                 "v0": 1 + self.model.nq, "stand": self.kin.stand_joint_pos, "steps": steps, "future_idx": fidx,
-                "future_kp_local": kp_local, "idx": ml.index(self.clip, steps)}
+                "future_kp_local": kp_local, "idx": idx}
 
     def observations(self) -> dict:
         """{"actor", "critic"}: the terms of OBSERVATION_TERMS concatenated in order (the actor's are the critic's

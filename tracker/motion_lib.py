@@ -13,9 +13,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from motiongen.core.errors import MotionGenError
-from motiongen.core.robot import NUM_JOINTS
-from motiongen.core.skeleton import NUM_KEYPOINTS
-from motiongen.core.skeleton import FPS
+from motiongen.core.robot import NUM_JOINTS, mirror_root
+from motiongen.core.skeleton import FPS, NUM_KEYPOINTS, mirror_keypoints, mirror_name
 
 
 def wxyz_to_xyzw(q):
@@ -43,6 +42,29 @@ class Clip:
     fps: float = FPS
     id: str = ""
     category: str = ""
+
+
+def mirror_clip(clip: Clip, perm: np.ndarray, sign: np.ndarray) -> Clip:
+    """The clip mirrored left-right through the x-z plane (motiongen.core.robot.joint_mirror gives perm, sign):
+    a left turn becomes a right turn, a left wave a right wave. Its category's side words are swapped and its id
+    gets a `~mirror` suffix."""
+    pos, quat = mirror_root(clip.root_pos, clip.root_quat)
+    kp = None if clip.keypoints is None else mirror_keypoints(clip.keypoints).astype(np.float32)
+    return Clip(joint_pos=np.asarray(clip.joint_pos)[:, perm] * sign, root_pos=pos, root_quat=quat, keypoints=kp,
+                fps=clip.fps, id=f"{clip.id}~mirror", category=mirror_name(clip.category))
+
+
+def window_clip(clip: Clip, start_fraction: float, seconds: float, min_seconds: float = 2.0) -> Clip | None:
+    """The part of `clip` from `start_fraction` of its length on, at most `seconds` long (the robot starts
+    mid-stride or mid-gesture), or None when less than `min_seconds` would remain. Its id gets `@<start frame>`."""
+    T = len(clip.joint_pos)
+    a = int(round(start_fraction * (T - 1)))
+    b = min(T, a + int(round(seconds * clip.fps)) + 1)
+    if (b - a - 1) / clip.fps < min_seconds:
+        return None
+    cut = (lambda x: None if x is None else np.asarray(x)[a:b])
+    return Clip(joint_pos=cut(clip.joint_pos), root_pos=cut(clip.root_pos), root_quat=cut(clip.root_quat),
+                keypoints=cut(clip.keypoints), fps=clip.fps, id=f"{clip.id}@{a}", category=clip.category)
 
 
 def resample_clip(clip: Clip, rate: float):

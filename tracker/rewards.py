@@ -29,6 +29,13 @@ def keypoints(s, sigma=0.15):
     return _kernel(np.mean(np.sum((rel - ref) ** 2, axis=-1), axis=1), sigma)
 
 
+def keypoints_local(s, sigma=0.1):
+    """BeyondMimic's body positions relative to the anchor: the reference pose placed at the robot's pelvis and
+    heading (TrackingEnv.physics_state's anchored_ref_keypoints), mean squared distance (m^2). Neither the global
+    drift nor a heading lag enters it; root_pos and root_ori are the separate global anchor terms."""
+    return _kernel(np.mean(np.sum((s["keypoints"] - s["anchored_ref_keypoints"]) ** 2, axis=-1), axis=1), sigma)
+
+
 def root_pos(s, sigma=0.3):
     return _kernel(np.sum((s["root_pos"] - s["ref_root_pos"]) ** 2, axis=1), sigma)
 
@@ -69,7 +76,7 @@ def alive(s):
     return np.ones(len(s["joint_pos"]))
 
 
-TERMS = {f.__name__: f for f in (joint_pos, joint_vel, keypoints, root_pos, root_ori, stumble, slip,
+TERMS = {f.__name__: f for f in (joint_pos, joint_vel, keypoints, keypoints_local, root_pos, root_ori, stumble, slip,
                                   foot_orientation, action_rate, torque, power, alive)}
 
 

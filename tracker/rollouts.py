@@ -2,8 +2,11 @@
 
 The tracker's own rollout code, used by `motiongen track` (one clip), tracker/train.py's periodic evaluation and the
 evaluation scripts (eval/tracker_eval.py: the test-split table; eval/executed.py, eval/tracker_generated.py). Clips run batched, one environment
-per clip; keypoint-error termination is off during evaluation, so a clip ends only by a fall or at its last frame.
-Success = no fall over the whole clip and mean keypoint error <= `success_error` (0.1 m).
+per clip; the tracking terminations (keypoint, anchor and end-effector errors) are off during evaluation, so a clip
+ends only by a fall or at its last frame.
+Success (issue 25) = no fall over the whole clip and mean keypoint error relative to the root (pelvis) <=
+`success_error` (0.1 m); the global error, which adds the drift, is reported beside it (mean_keypoint_error) with
+its own success_global.
 """
 from __future__ import annotations
 
@@ -21,7 +24,9 @@ def eval_env_config(env_cfg: dict, motions: MotionLibrary, threads: int | None =
     under the GPU backend (stepper warp) is evaluated on the CPU MuJoCo env (sim-to-sim; the CPU steppers agree
     bit for bit), so evaluation and `motiongen track` never need the gpu extra; give "warp" to run in the engine."""
     longest = float(motions.length.max()) / motions.rate + 1.0
-    over = {"termination": {"max_keypoint_error": 0.0}, "random_start": False, "max_episode_s": longest}
+    over = {"termination": {"max_keypoint_error": 0.0, "max_anchor_height_error": 0.0, "max_anchor_gravity_error": 0.0,
+                            "max_end_effector_height_error": 0.0},
+            "random_start": False, "max_episode_s": longest}
     if stepper is not None:
         over["stepper"] = stepper
     elif env_cfg.get("stepper") == "warp":
@@ -70,8 +75,7 @@ def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: boo
             live = alive.copy()
             kp_err_sum += np.where(live, s["keypoint_error"], 0)
             joint_err_sum += np.where(live, np.mean(np.abs(s["joint_pos"] - s["ref_joint_pos"]), axis=1), 0)
-            rel = (s["keypoints"] - s["keypoints"][:, :1]) - (s["ref_keypoints"] - s["ref_keypoints"][:, :1])
-            root_rel_sum += np.where(live, np.mean(np.linalg.norm(rel, axis=-1), axis=1), 0)
+            root_rel_sum += np.where(live, s["root_relative_keypoint_error"], 0)
             count += live
             newly = live & info["fell"]
             fell |= newly
@@ -86,13 +90,14 @@ def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: boo
         env.close()
         for k, c in enumerate(ids):
             cnt = max(count[k], 1)
-            mean_err = float(kp_err_sum[k] / cnt)
+            mean_err, rel_err = float(kp_err_sum[k] / cnt), float(root_rel_sum[k] / cnt)
             r = {"clip": int(c), "id": motions.ids[c], "category": motions.categories[c],
                  "fell": bool(fell[k]), "fall_time_s": float(fall_step[k] / motions.rate) if fell[k] else None,
                  "duration_s": float((lengths[k] - 1) / motions.rate), "mean_keypoint_error": mean_err,
-                 "mean_keypoint_error_root_relative": float(root_rel_sum[k] / cnt),
+                 "mean_keypoint_error_root_relative": rel_err,
                  "mean_joint_error": float(joint_err_sum[k] / cnt),
-                 "success": bool(not fell[k] and mean_err <= success_error)}
+                 "success": bool(not fell[k] and rel_err <= success_error),
+                 "success_global": bool(not fell[k] and mean_err <= success_error)}
             if record:
                 T = int(count[k])
                 r["sim_keypoints"] = np.stack([x[k] for x in traj_kp[:T]]) if T else np.zeros((0, 15, 3))
@@ -121,8 +126,13 @@ def category_table(results: list[dict], group=None) -> dict:
     def summ(rs):
         if not rs:
             return {"n": 0}
-        return {"n": len(rs), "success_rate": float(np.mean([r["success"] for r in rs])),
-                "fall_rate": float(np.mean([r["fell"] for r in rs])),
-                "mean_keypoint_error": float(np.mean([r["mean_keypoint_error"] for r in rs]))}
+        out = {"n": len(rs), "success_rate": float(np.mean([r["success"] for r in rs])),
+               "fall_rate": float(np.mean([r["fell"] for r in rs])),
+               "mean_keypoint_error": float(np.mean([r["mean_keypoint_error"] for r in rs]))}
+        if all("success_global" in r for r in rs):
+            out["success_rate_global"] = float(np.mean([r["success_global"] for r in rs]))
+            out["mean_keypoint_error_root_relative"] = float(np.mean([r["mean_keypoint_error_root_relative"]
+                                                                      for r in rs]))
+        return out
 
     return {k: summ(v) for k, v in rows.items()}

@@ -35,8 +35,9 @@ from motiongen.core.training import (
     rename_keys,
     with_defaults,
 )
+from motiongen.core.robot import G1Kinematics, joint_mirror
 from tracker.env import EnvConfig, TrackingEnv, build_sim_spec
-from tracker.motion_lib import MotionLibrary, clips_from_split
+from tracker.motion_lib import MotionLibrary, clips_from_split, mirror_clip
 from tracker.policy import (
     CKPT_PREFIX,
     list_checkpoints,
@@ -81,6 +82,18 @@ class TrackerConfig(with_defaults(
     extra_corpora: list = option([], "more corpus folders whose `split` clips are added to the training clips "
                                      "(e.g. data/references from `motiongen references`: IK-retargeted references)")
     max_clips: int | None = option(None, "limit the clips (smoke runs)")
+    # Left-right mirror augmentation (issue 25): every training clip is added once more mirrored through the x-z
+    # plane (joints by motiongen.core.robot.joint_mirror), so that left and right see the same motions.
+    mirror: bool = option(False, "add the mirrored copy of every training clip")
+    # Warm start (issue 25): a new run may start from another run's networks although the observation changed:
+    # columns of observation terms both layouts name are copied, new terms start with zero input weights (the
+    # policy acts as before until it learns to use them), and the normalisers' sample count is capped so that they
+    # follow the new data.
+    init_from: str | None = option(None, "checkpoint or run folder whose actor and critic start a new run (ignored "
+                                         "when the run folder has a checkpoint to resume)")
+    init_normalizer_count: int = option(2_000_000, "init_from: cap of the observation normalisers' sample count")
+    eval_corpora: list = option([], "validation corpora, eval_clips of each (default: the training corpus only); "
+                                    "each is logged on its own (val/<folder name>/...) and all together")
     keep_checkpoints: int = option(3, "newest checkpoints kept")
     torch_threads: int = option(1, "torch CPU threads")
     # The GPU backend (issue 26): env.stepper warp steps the physics on MuJoCo Warp, and PPO runs on `device`.
@@ -134,21 +147,39 @@ def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
 
 
 def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = None) -> MotionLibrary:
-    from motiongen.core.robot import G1Kinematics
     from motiongen.data.schema import load_corpus
 
+    model = build_sim_spec(cfg["env"]["sim_dt"]).compile()
     dd = load_corpus(cfg["corpus"])
     clips = clips_from_split(dd[split or cfg["split"]], max_clips=max_clips if split else cfg.get("max_clips"),
                              seed=cfg["seed"])
     if split is None:  # the training clips: the extra corpora come after the main one (their order is the run's)
+        mirror = joint_mirror(model) if cfg.get("mirror") else None
+        groups = [clips]
         for extra in cfg.get("extra_corpora") or []:
             if not Path(extra).exists():
-                raise MotionGenError(f"extra corpus {extra} not found: build the IK-retargeted references with "
-                                     f"`motiongen references --out {extra}` (see configs/tracker.yaml), or set "
-                                     "extra_corpora=[]")
-            clips += clips_from_split(load_corpus(extra)[cfg["split"]], max_clips=cfg.get("max_clips"), seed=cfg["seed"])
-    kin = G1Kinematics(build_sim_spec(cfg["env"]["sim_dt"]).compile())
-    return MotionLibrary.from_clips(clips, 1.0 / cfg["env"]["ctrl_dt"], kin)
+                raise MotionGenError(f"extra corpus {extra} not found: build it first (data/references: "
+                                     f"`motiongen references --out {extra}`; a real corpus: `motiongen data "
+                                     "import-bvh`; see configs/tracker.yaml), or leave it out of extra_corpora")
+            groups.append(clips_from_split(load_corpus(extra)[cfg["split"]], max_clips=cfg.get("max_clips"),
+                                           seed=cfg["seed"]))
+        # each corpus followed by its mirrored copy: a corpus added to extra_corpora later appends clips, which a
+        # resumed run takes (tracker.env.TrackingEnv.set_run_state)
+        clips = [c for g in groups for c in (g + [mirror_clip(x, *mirror) for x in g] if mirror else g)]
+    return MotionLibrary.from_clips(clips, 1.0 / cfg["env"]["ctrl_dt"], G1Kinematics(model))
+
+
+def build_eval_motions(cfg: dict) -> dict[str, MotionLibrary]:
+    """The validation libraries: {name: library} of eval_clips clips of each eval_corpora folder's eval_split
+    (default: the training corpus), never mirrored."""
+    folders = cfg.get("eval_corpora") or [cfg["corpus"]]
+    out = {}
+    for folder in folders:
+        if not Path(folder).exists():
+            raise MotionGenError(f"validation corpus {folder} not found (eval_corpora)")
+        out[Path(folder).name] = build_motions({**cfg, "corpus": folder}, split=cfg["eval_split"],
+                                               max_clips=int(cfg["eval_clips"]))
+    return out
 
 
 def build_env(cfg: dict, num_envs: int | None = None, randomize: bool | None = None, split: str | None = None,
@@ -168,6 +199,16 @@ def _model_config(config: dict) -> dict:
            "num_actions": config.get("num_actions")}
     if config.get("obs_layout") is not None:  # recorded since the observation terms have names
         out["obs_layout"] = config["obs_layout"]
+    return out
+
+
+def _layout_columns(layout: list[dict], groups) -> dict[str, tuple[int, int]]:
+    """{term name: (first column, size)} of the observation terms of `groups` in layout order."""
+    out, col = {}, 0
+    for d in layout:
+        if d["group"] in groups:
+            out[d["name"]] = (col, int(d["size"]))
+            col += int(d["size"])
     return out
 
 
@@ -196,7 +237,7 @@ class TrackerRunner(OnPolicyRunner):
                          log_dir=str(run_dir), device=str(cfg.get("device") or "cpu"))
         self.val_motions = None
         if int(cfg.get("eval_interval") or 0) > 0:
-            self.val_motions = build_motions(cfg, split=cfg["eval_split"], max_clips=int(cfg["eval_clips"]))
+            self.val_motions = build_eval_motions(cfg)
         self._std_hi = float(self.alg.actor.distribution.std_range[1])
         self.set_std_bound(0)
         self.iteration_callbacks.append(lambda runner, it, *_: runner.set_std_bound(it + 1))
@@ -237,9 +278,19 @@ class TrackerRunner(OnPolicyRunner):
             return actor(TensorDict({"actor": a}, batch_size=[a.shape[0]])).cpu().numpy()
 
         t = time.time()
-        table = category_table(run_clips(self.full_cfg["env"], self.val_motions, policy=policy))
-        out = {f"val/success_{k}": table[k].get("success_rate") for k in ("non_jump", "jump", "all")}
+        out, every = {}, []
+        for name, motions in self.val_motions.items():
+            results = run_clips(self.full_cfg["env"], motions, policy=policy)
+            every += results
+            table = category_table(results)
+            if len(self.val_motions) > 1:
+                out.update({f"val/{name}/success_{k}": table[k].get("success_rate") for k in ("non_jump", "all")})
+                out[f"val/{name}/fall_rate"] = table["all"].get("fall_rate")
+        table = category_table(every)
+        out.update({f"val/success_{k}": table[k].get("success_rate") for k in ("non_jump", "jump", "all")})
+        out["val/fall_rate"] = table["all"].get("fall_rate")
         out["val/mean_keypoint_error_m"] = table["all"].get("mean_keypoint_error")
+        out["val/mean_keypoint_error_root_relative_m"] = table["all"].get("mean_keypoint_error_root_relative")
         out["val/seconds"] = time.time() - t
         return out
 
@@ -278,6 +329,52 @@ class TrackerRunner(OnPolicyRunner):
             shutil.rmtree(old, ignore_errors=True)
         if self.max_seconds is not None and time.time() - self.t_start > self.max_seconds:
             raise _StopTraining
+
+    def init_from(self, source) -> Path:
+        """Start this (new) run's actor and critic from the checkpoint or run folder `source` (see TrackerConfig
+        init_from): weights mapped by observation term names; the optimiser starts fresh. -> the checkpoint used."""
+        from tracker.policy import resolve_checkpoint
+
+        ck = resolve_checkpoint(source)
+        saved = json.loads((ck / "config.json").read_text())
+        old_layout = saved.get("obs_layout")
+        if old_layout is None:  # a checkpoint from before layouts were recorded: its env config's layout
+            old_layout = TrackingEnv(saved["env"], self.vec.env.motions, num_envs=1, randomize=False).observation_layout()
+        new_layout = self.vec.env.observation_layout()
+        tensors = load_tensors(ck)
+        cap = int(self.full_cfg["init_normalizer_count"])
+        for net, groups in (("actor", ("actor",)), ("critic", ("actor", "critic"))):
+            old_cols, new_cols = _layout_columns(old_layout, groups), _layout_columns(new_layout, groups)
+            src = sub_state(tensors, net)
+            if not src:
+                raise MotionGenError(f"init_from {ck}: it has no {net} weights (a release folder has the actor only; "
+                                     "use a training checkpoint, e.g. state/tracker)")
+            model = getattr(self.alg, net)
+            dst = {k: v.clone() for k, v in model.state_dict().items()}
+            d_old, d_new = sum(n for _, n in old_cols.values()), sum(n for _, n in new_cols.values())
+            first = next(k for k, v in src.items() if v.ndim == 2 and v.shape[1] == d_old and k.endswith("weight"))
+            for k, v in src.items():
+                if k not in dst:
+                    raise MotionGenError(f"init_from {ck}: {net}.{k} is not in the new network (another architecture)")
+                if k == first or (v.ndim == 2 and v.shape[-1] == d_old and "normalizer" in k):
+                    out = torch.zeros_like(dst[k]) if k == first else dst[k]
+                    for name, (a, n) in new_cols.items():
+                        if name in old_cols and old_cols[name][1] == n:
+                            b = old_cols[name][0]
+                            out[..., a:a + n] = v[..., b:b + n]
+                    dst[k] = out
+                elif k.endswith("normalizer.count"):
+                    dst[k] = torch.clamp(v, max=cap)
+                elif v.shape != dst[k].shape:
+                    raise MotionGenError(f"init_from {ck}: {net}.{k} has shape {tuple(v.shape)}, the new network "
+                                         f"{tuple(dst[k].shape)} (another architecture)")
+                else:
+                    dst[k] = v
+            model.load_state_dict(dst, strict=True)
+        kept = [n for n in _layout_columns(new_layout, ("actor", "critic")) if n in _layout_columns(old_layout, ("actor", "critic"))]
+        print(f"started from {ck}: observation terms {', '.join(kept)} carried over; new terms start at zero weight",
+              flush=True)
+        return ck
 
     def resume(self) -> int | None:
         """Load the latest checkpoint of the run folder; -> its iteration, or None when there is none."""
@@ -357,6 +454,8 @@ def train(cfg: dict, run_dir=None, resume: bool | None = None, max_minutes: floa
     start = runner.resume() if resume else None
     if start is not None:
         print(f"resuming from iteration {start} ({run_dir})", flush=True)
+    elif cfg.get("init_from"):
+        runner.init_from(cfg["init_from"])
     done = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
     remaining = int(cfg["max_steps"]) - done
     try:

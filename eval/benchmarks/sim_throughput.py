@@ -3,7 +3,8 @@
 N environments of the training config (feet-only G1, 5 physics substeps per 50 Hz step, domain randomisation on,
 automatic resets), stepped on --threads cores by --stepper (env.stepper: `rollout`, mujoco.rollout from the state
 rows, or `batch`, a mujoco.batch.Batch holding them; the same physics bit for bit; or `warp`, MuJoCo Warp on
---warp-device, the GPU backend, with the share of the time its physics call takes), actions from the config's MLP
+--warp-device, the GPU backend), with the share of the time the physics call takes and everything else (policy,
+observations, rewards, terminations, resets) as a share of the physics time (issue 25: <= 0.15), actions from the config's MLP
 actor batched over all environments (a trained checkpoint with --policy, else a freshly initialised one of the same
 size), observation building, rewards and terminations included. Also reports physics-only steps/s (zero actions,
 no policy). Prints JSON; several steppers (`--stepper rollout batch rollout batch`) run one after another in one
@@ -82,16 +83,6 @@ def _run(args, stepper: str) -> dict:
 
         policy_desc = f"untrained MLPModel {cfg['ppo']['actor']['hidden_dims']} (stochastic)"
 
-    t_phys = [0.0]
-    if env._warp is not None:  # the GPU backend: how much of a step is the engine, how much our NumPy env
-        step = env._warp.step
-
-        def timed(*a):
-            tp = time.perf_counter()
-            step(*a)
-            t_phys[0] += time.perf_counter() - tp
-        env._warp.step = timed
-
     def run(with_policy: bool, steps: int):
         nonlocal obs
         zeros = np.zeros((env.num_envs, env.action.shape[1]))
@@ -108,9 +99,9 @@ def _run(args, stepper: str) -> dict:
         return time.perf_counter() - t0, t_pol
 
     run(True, 5)  # warm-up
-    t_phys[0] = 0.0
+    env.physics_seconds = 0.0
     wall, t_pol = run(True, args.steps)
-    phys_share = t_phys[0] / wall if env._warp is not None else None
+    t_phys = env.physics_seconds  # inside the stepper's physics call (TrackingEnv.step)
     wall_phys, _ = run(False, args.steps)
     n = env.num_envs * args.steps
     out = {
@@ -118,7 +109,9 @@ def _run(args, stepper: str) -> dict:
         "env_steps_per_s_with_policy": n / wall,
         "env_steps_per_s_no_policy": n / wall_phys,
         "physics_steps_per_s_with_policy": n * env.n_substeps / wall,
-        "policy_share_of_time": t_pol / wall, "warp_physics_share_of_time": phys_share,
+        "policy_share_of_time": t_pol / wall, "physics_share_of_time": t_phys / wall,
+        # issue 25: the policy, observations, rewards and bookkeeping together, as a share of the physics time
+        "overhead_vs_physics": (wall - t_phys) / t_phys, "overhead_target": 0.15,
         "target_env_steps_per_s": TARGET,
         "meets_target": n / wall >= TARGET,
         "stepper": stepper, "batch_persistent": bool(args.persistent and stepper == "batch"),

@@ -85,7 +85,13 @@ def load_g1_spec(sim: bool = False) -> mujoco.MjSpec:
     path = playground_scene_path() if sim else menagerie_scene_path()
     if not path.exists():
         raise MotionGenError(f"G1 model not found at {path}")
-    return add_keypoint_sites(mujoco.MjSpec.from_file(str(path)))
+    spec = mujoco.MjSpec.from_file(str(path))
+    if sim:
+        # Playground's feet-only xml gives right_hip_roll_joint the left's range (-0.52, 2.97): the right leg could
+        # cross 2.97 rad inwards but not abduct past 0.52. The robot's (Menagerie's) is the mirror of the left's.
+        left, right = spec.joint("left_hip_roll_joint"), spec.joint("right_hip_roll_joint")
+        right.range = [-float(left.range[1]), -float(left.range[0])]
+    return add_keypoint_sites(spec)
 
 
 @lru_cache(maxsize=2)
@@ -97,6 +103,36 @@ def load_g1_model(sim: bool = False) -> mujoco.MjModel:
     """Menagerie G1 (rendering, kinematics) or, with sim=True, Playground's feet-only G1 (fast physics).
     Returns a fresh copy each time so callers may modify it (e.g. domain randomisation)."""
     return _compiled(sim).__copy__()
+
+
+def joint_mirror(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """The left-right mirror of G1 joint angles (actuator order): q_mirrored = sign * q[perm]. Derived from the
+    joint axes at the zero pose: a reflection y -> -y turns a rotation about axis a into one about -M a (M =
+    diag(1, -1, 1)), so a joint keeps its angle's sign where the other side's axis is -M a and flips it where it
+    is M a (roll and yaw joints). Checked by FK in the tests."""
+    from motiongen.core.skeleton import mirror_name
+
+    d = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, d)
+    ids = model.actuator_trnid[:, 0]
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ids]
+    perm = np.array([names.index(mirror_name(n)) for n in names], dtype=np.int64)
+    reflect = np.array([-1.0, 1.0, -1.0])  # -M
+    sign = np.array([np.sign(np.dot(reflect * d.xaxis[ids[i]], d.xaxis[ids[perm[i]]])) for i in range(len(ids))])
+    if np.any(sign == 0):
+        raise MotionGenError("joint_mirror: a joint has no mirrored counterpart on the other side")
+    return perm, sign
+
+
+def mirror_root(root_pos: np.ndarray, root_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Root positions (..., 3) and wxyz quaternions (..., 4) mirrored through the x-z plane: y -> -y and
+    R -> M R M, i.e. (w, x, y, z) -> (w, -x, y, -z)."""
+    pos = np.array(root_pos, dtype=np.float64, copy=True)
+    pos[..., 1] *= -1
+    quat = np.array(root_quat, dtype=np.float64, copy=True)
+    quat[..., 1] *= -1
+    quat[..., 3] *= -1
+    return pos, quat
 
 
 def keypoint_site_ids(model: mujoco.MjModel) -> np.ndarray:

@@ -6,6 +6,8 @@ Units are metres, z up, x forward, 20 fps.
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
@@ -55,6 +57,24 @@ SKELETON_EDGES: tuple[tuple[int, int], ...] = (
     (0, 12), (12, 13), (13, 14),
     (9, 12),
 )
+
+
+
+def mirror_name(name: str) -> str:
+    """left_* <-> right_* (and a `left`/`right` word inside a category name); other names unchanged."""
+    return re.sub(r"left|right", lambda m: "right" if m.group(0) == "left" else "left", name)
+
+
+# Keypoint index of the other side's keypoint (the pelvis is its own): a left-right mirror swaps them.
+MIRROR_INDEX = np.array([KP[mirror_name(n)] for n in KEYPOINT_NAMES], dtype=np.int64)
+
+
+def mirror_keypoints(keypoints: np.ndarray) -> np.ndarray:
+    """(..., 15, 3) keypoints mirrored through the x-z plane (y -> -y, left and right swapped)."""
+    out = np.asarray(keypoints)[..., MIRROR_INDEX, :].copy()
+    out[..., 1] *= -1
+    return out
+
 
 # What a body in metres looks like, for rejecting input in other units (or garbage) before IK or physics: every
 # G1 and adult human bone of SKELETON_EDGES is 0.05-0.5 m long, so a median length outside BONE_LENGTH_RANGE_M

@@ -1,0 +1,33 @@
+# Tracker, third round (issue 25): real human motion beside the scripted clips, BeyondMimic-style anchor-relative
+# goals, rewards and terminations, left-right mirror augmentation, warm-started from the second round's run state.
+#   motiongen train-tracker --config configs/tracker3.yaml            (resumable; --max-minutes to stop in time)
+# Needs data/corpus (motiongen data build), data/references (motiongen references --max-train 1200 --max-val 100
+# --max-test 100 --out data/references) and data/bandai_g1 (motiongen data import-bvh --bvh .../dataset
+# --out data/bandai_g1): the Bandai-Namco real corpus, read from where you keep it, never committed.
+base: tracker.yaml
+output_dir: runs/tracker3
+extra_corpora: [data/bandai_g1, data/references]
+mirror: true
+# The second round's policy and critic (iteration 6725) start this run: what it knows of balance carries over (the
+# observation is the same; a goal that carries more than 0.5 m of drift is clipped, see env.max_goal_drift).
+init_from: state/tracker
+init_normalizer_count: 2000000
+max_steps: 8000
+save_every: 25
+eval_interval: 50
+eval_corpora: [data/corpus, data/bandai_g1]
+eval_clips: 100
+# New motions to explore: the std bound starts where the second round's was at 3825 (0.15), and halves later.
+std_schedule: [[0, 0.15], [1500, 0.075]]
+env:
+  max_goal_drift: 0.5
+  termination:
+    max_keypoint_error: 0.0              # no global-error termination: a robot a little behind its reference goes on
+    max_anchor_height_error: 0.25        # BeyondMimic's three
+    max_anchor_gravity_error: 0.8
+    max_end_effector_height_error: 0.25
+  reward:
+    # keypoints -> keypoints_local (the anchor-relative body positions); root_pos / root_ori stay the looser global
+    # anchor terms (sigma 0.3 m / 0.4 rad)
+    weights: {keypoints: 0.0, keypoints_local: 0.3}
+    params: {keypoints_local: {sigma: 0.1}}

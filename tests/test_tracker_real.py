@@ -1,0 +1,239 @@
+"""Tracker, third round (issue 25): left-right mirroring, anchor-relative rewards and terminations, the goal's
+drift cap, warm starts across observation changes, and the root-relative success rule."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from motiongen.core.errors import MotionGenError
+
+torch.set_num_threads(1)
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "configs" / "tracker_tiny.yaml"
+
+
+@pytest.fixture(scope="module")
+def tiny_cfg(tiny_corpus):
+    from tracker.train import load_config
+
+    return load_config(TINY, {"corpus": str(tiny_corpus)})
+
+
+@pytest.mark.parametrize("sim", [False, True])
+def test_joint_mirror_gives_the_mirrored_keypoints_by_forward_kinematics(sim):
+    from motiongen.core.robot import G1Kinematics, joint_mirror, load_g1_model, mirror_root
+    from motiongen.core.skeleton import mirror_keypoints
+
+    m = load_g1_model(sim=sim)
+    kin = G1Kinematics(m)
+    perm, sign = joint_mirror(m)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(kin.lower, kin.upper, size=(40, 29))
+    root = rng.normal(size=(40, 3))
+    quat = rng.normal(size=(40, 4))
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    mp, mq = mirror_root(root, quat)
+    got = kin.keypoints(sign * q[:, perm], mp, mq)
+    assert np.abs(got - mirror_keypoints(kin.keypoints(q, root, quat))).max() < 1e-4
+    assert np.array_equal(perm[perm], np.arange(29)) and np.array_equal(sign[perm] * sign, np.ones(29))
+    # roll and yaw joints change sign, pitch joints keep it
+    names = kin.joint_names
+    assert sign[names.index("left_hip_roll_joint")] == -1 and sign[names.index("waist_yaw_joint")] == -1
+    assert sign[names.index("left_knee_joint")] == 1 and sign[names.index("waist_pitch_joint")] == 1
+    # the mirrored joint ranges are the robot's (Playground's xml gives the right hip roll the left's range)
+    lo, hi = sign * kin.lower[perm], sign * kin.upper[perm]
+    assert np.allclose(np.minimum(lo, hi), kin.lower) and np.allclose(np.maximum(lo, hi), kin.upper)
+
+
+def test_mirrored_clips_follow_each_corpus_and_turn_the_other_way(tiny_cfg, tiny_corpus):
+    from tracker.env import yaw_of
+    from tracker.train import build_motions
+
+    plain = build_motions({**tiny_cfg, "extra_corpora": [str(tiny_corpus)]})
+    ml = build_motions({**tiny_cfg, "mirror": True, "extra_corpora": [str(tiny_corpus)]})
+    n = plain.num_clips // 2
+    assert ml.num_clips == 2 * plain.num_clips
+    # corpus, its mirror, the extra corpus, its mirror: a corpus added later only appends clips
+    assert ml.ids[:n] == plain.ids[:n] and ml.ids[n:2 * n] == [i + "~mirror" for i in plain.ids[:n]]
+    assert ml.ids[2 * n:3 * n] == plain.ids[n:]
+    for c in range(n):
+        m = n + c
+        assert ml.categories[m] == ml.categories[c].replace("left", "@").replace("right", "left").replace("@", "right")
+        a, b = ml.start[c], ml.start[m]
+        L = ml.length[c]
+        kp, kpm = ml.keypoints[a:a + L], ml.keypoints[b:b + L]
+        assert np.abs(kpm[..., 1] + kp[..., 1][:, [0, 5, 6, 7, 8, 1, 2, 3, 4, 12, 13, 14, 9, 10, 11]]).max() < 1e-3
+        turn = np.unwrap(yaw_of(ml.root_quat[a:a + L].astype(np.float64)))
+        turn_m = np.unwrap(yaw_of(ml.root_quat[b:b + L].astype(np.float64)))
+        assert np.allclose(turn_m - turn_m[0], -(turn - turn[0]), atol=1e-3)
+
+
+def test_anchor_terminations_end_falls_of_the_anchor_but_not_a_robot_behind_its_reference(tiny_cfg):
+    from tracker.env import TrackingEnv
+    from tracker.train import build_motions
+
+    term = {"max_keypoint_error": 0.0, "max_anchor_height_error": 0.25, "max_anchor_gravity_error": 0.8,
+            "max_end_effector_height_error": 0.25}
+    env = TrackingEnv({**tiny_cfg["env"], "termination": term}, build_motions(tiny_cfg), num_envs=6, randomize=False)
+    env.reset()
+    s = env.physics_state()
+    bad = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in s.items()}
+    bad["root_pos"][:, :2] += 0.6  # every robot 0.6 m off its reference horizontally: tracking, not failing
+    bad["keypoints"][:, :, :2] += 0.6
+    bad["keypoint_error"][:] = 0.6
+    fell, fail = env._terminations(bad)
+    assert not fell.any() and not fail.any()
+    bad["root_pos"][1, 2] += 0.3  # anchor 30 cm above its reference
+    bad["ref_torso_up_z"][2], bad["torso_up_z"][2] = 0.1, 1.0  # upright where the reference bows deeply
+    bad["keypoints"][3, 11, 2] += 0.3  # the left hand 30 cm too high
+    bad["keypoints"][4, 3, 2] += 0.2  # an ankle 20 cm too high: within the bound
+    fell, fail = env._terminations(bad)
+    assert fail.tolist() == [False, True, True, True, False, False]
+    env.close()
+
+
+def test_anchor_relative_keypoint_reward_ignores_drift_and_heading_but_the_global_terms_do_not(tiny_cfg):
+    from tracker import rewards as R
+    from tracker.env import TrackingEnv
+    from tracker.train import build_motions
+
+    env = TrackingEnv(tiny_cfg["env"], build_motions(tiny_cfg), num_envs=4, randomize=False)
+    env.reset()
+    s0 = env.physics_state()
+    assert R.keypoints_local(s0).min() > 0.99 and s0["local_keypoint_error"].max() < 0.01
+    root_on_reference = R.root_pos(s0).min()  # (s0 holds views of the state, which changes below)
+    # turn every robot 30 degrees about its pelvis and move it 0.4 m sideways
+    v0 = 1 + env.model.nq
+    yaw = np.deg2rad(30)
+    qz = np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
+    st = env.state.copy()
+    w1, v1 = qz[0], qz[1:]
+    for i in range(4):
+        w2, v2 = st[i, 4], st[i, 5:8]
+        st[i, 4], st[i, 5:8] = w1 * w2 - v1 @ v2, w1 * v2 + w2 * v1 + np.cross(v1, v2)
+    st[:, 2] += 0.4
+    st[:, v0:] = 0
+    env.set_physics_state(np.arange(4), st)
+    s = env.physics_state()
+    assert s["local_keypoint_error"].max() < 0.01 and R.keypoints_local(s).min() > 0.99
+    assert s["keypoint_error"].min() > 0.3 and R.root_pos(s).max() < root_on_reference
+    assert R.keypoints(s).max() < 0.9  # the second round's term: world-oriented, so the heading enters it
+    env.close()
+
+
+def test_goal_drift_cap_keeps_the_goal_near_the_reference_and_clips_it_far_away(tiny_cfg):
+    from tracker.env import TrackingEnv
+    from tracker.train import build_motions
+
+    ml = build_motions(tiny_cfg)
+    envs = [TrackingEnv({**tiny_cfg["env"], "max_goal_drift": cap}, ml, num_envs=3, randomize=False)
+            for cap in (0.0, 0.5)]
+    for e in envs:
+        e.set_fixed_clips(np.arange(3))
+        e.reset()
+    layout = envs[0].observation_layout()
+    a = sum(d["size"] for d in layout[:[d["name"] for d in layout].index("goal")])
+    goal = slice(a, a + next(d["size"] for d in layout if d["name"] == "goal"))
+    g0, g1 = (e.observations()["actor"][:, goal] for e in envs)
+    assert np.allclose(g0, g1, atol=1e-5)  # on the reference: the same goal
+    for e, shift in zip(envs, (0.3, 2.0)):
+        st = e.state.copy()
+        st[:, 1] -= shift  # the robots fall behind their references by `shift` along x
+        e.set_physics_state(np.arange(3), st)
+    near = envs[0].observations()["actor"][:, goal]  # uncapped, 0.3 m behind
+    far = envs[1].observations()["actor"][:, goal]  # capped at 0.5, 2 m behind
+    kp = slice(29, 29 + 45)  # the first future frame's keypoints
+    d_near = (near[:, kp] - g0[:, kp]).reshape(3, 15, 3)
+    d_far = (far[:, kp] - g0[:, kp]).reshape(3, 15, 3)
+    assert np.allclose(np.linalg.norm(d_near, axis=-1), 0.3, atol=0.02)
+    assert np.allclose(np.linalg.norm(d_far, axis=-1), 0.5, atol=0.02)
+    for e in envs:
+        e.close()
+
+
+def test_init_from_starts_a_new_run_with_the_source_networks(tiny_cfg, tmp_path):
+    from tensordict import TensorDict
+
+    from tracker.policy import list_checkpoints, load_tensors, sub_state
+    from tracker.train import train
+
+    src = tmp_path / "src"
+    train({**tiny_cfg, "max_steps": 1}, src)
+    ck = list_checkpoints(src)[-1]
+    dst = tmp_path / "dst"
+    train({**tiny_cfg, "max_steps": 1, "init_from": str(src), "init_normalizer_count": 5, "save_every": 1,
+           "ppo": {**tiny_cfg["ppo"], "algorithm": {**tiny_cfg["ppo"]["algorithm"], "learning_rate": 0.0}}}, dst)
+    a, b = load_tensors(ck), load_tensors(list_checkpoints(dst)[0])
+    for net in ("actor", "critic"):
+        sa, sb = sub_state(a, net), sub_state(b, net)
+        for k in sa:
+            if "normalizer" not in k:  # with learning rate 0 the weights are the source's
+                assert torch.equal(sa[k], sb[k]), k
+    # the normalisers restart from the source's statistics with their count capped, then follow the new data
+    assert int(sub_state(b, "actor")["obs_normalizer.count"]) < int(sub_state(a, "actor")["obs_normalizer.count"]) + 5 + 10_000
+    with pytest.raises(MotionGenError, match="has no critic weights"):
+        from tracker.policy import export_policy
+
+        release = export_policy(ck, tmp_path / "release", metrics={})
+        train({**tiny_cfg, "max_steps": 1, "init_from": str(release)}, tmp_path / "dst2")
+
+
+def test_success_is_judged_on_the_root_relative_error_and_the_global_error_is_kept(tiny_cfg):
+    from tracker.rollouts import SUCCESS_ERROR, category_table, run_clips
+    from tracker.train import build_motions
+
+    ml = build_motions({**tiny_cfg, "max_clips": 4})
+    res = run_clips(tiny_cfg["env"], ml, policy=None)
+    for r in res:
+        assert r["success"] == (not r["fell"] and r["mean_keypoint_error_root_relative"] <= SUCCESS_ERROR)
+        assert r["success_global"] == (not r["fell"] and r["mean_keypoint_error"] <= SUCCESS_ERROR)
+    t = category_table(res)["all"]
+    assert {"success_rate", "success_rate_global", "mean_keypoint_error_root_relative"} <= set(t)
+    assert json.dumps(t)  # plain numbers
+
+
+def test_window_clips_start_mid_motion_and_the_eval_reports_them(tiny_corpus, tmp_path):
+    from eval.tracker_eval import main
+    from motiongen.data.schema import load_corpus
+    from tracker.motion_lib import clips_from_split, window_clip
+
+    clip = clips_from_split(load_corpus(tiny_corpus)["test"], max_clips=1)[0]
+    T = len(clip.joint_pos)
+    w = window_clip(clip, 0.33, 2.0, min_seconds=0.5)
+    a = int(round(0.33 * (T - 1)))
+    assert w.id == f"{clip.id}@{a}" and np.array_equal(w.joint_pos, clip.joint_pos[a:a + 41])
+    assert window_clip(clip, 0.99, 10.0) is None  # less than 2 s left
+    out = tmp_path / "eval.json"
+    assert main(["--corpus", str(tiny_corpus), "--split", "test", "--max-clips", "3", "--ik-clips", "0",
+                 "--threads", "1", "--window-start", "0.33", "--window-seconds", "2", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["window"] == {"start_fraction": 0.33, "max_seconds": 2.0}
+    assert all("@" in c["id"] and c["duration_s"] <= 2.0 + 1e-9 for c in res["replay"]["clips"])
+    with pytest.raises(MotionGenError, match="window-start"):
+        main(["--corpus", str(tiny_corpus), "--window-start", "1.5"])
+
+
+def test_acceptance_holds_scripted_and_real_clips_to_their_targets():
+    from eval.tracker_eval import acceptance
+
+    def table(rows, jump=None):
+        t = {k: {"n": 10, "success_rate": s, "fall_rate": f} for k, (s, f) in rows.items()}
+        n = sum(r["n"] for r in t.values())
+        t["all"] = {"n": n, "success_rate": sum(r["success_rate"] for r in t.values()) / len(rows),
+                    "fall_rate": sum(r["fall_rate"] for r in t.values()) / len(rows)}
+        t["non_jump"] = dict(t["all"])
+        t["jump"] = {"n": 0} if jump is None else {"n": 10, "success_rate": jump}
+        return t
+
+    good = acceptance(table({"walk_forward": (0.96, 0.0), "wave": (1.0, 0.0)}, jump=0.9), real=False)
+    assert good["meets_targets"]
+    one_low = acceptance(table({"walk_forward": (0.84, 0.1), "wave": (1.0, 0.0), "squat": (1.0, 0.0),
+                                "bow": (1.0, 0.0)}, jump=0.95), real=False)
+    assert one_low["non_jump_success"] >= 0.95 and not one_low["meets_targets"]
+    assert one_low["worst_category"] == "walk_forward"
+    real = acceptance(table({"bvh-walk": (0.85, 0.05), "bvh-kick": (0.95, 0.0)}), real=True)
+    assert real["success"] >= 0.85 and real["walk_success"] == pytest.approx(0.85) and not real["meets_targets"]
+    assert acceptance(table({"bvh-walk": (0.95, 0.05), "bvh-kick": (0.95, 0.0)}), real=True)["meets_targets"]
