@@ -104,11 +104,9 @@ def test_grpo_accelerate_two_processes(tiny_corpus, tiny_models, tmp_path):
            str(REPO / "grpo_finetune.py"), "--config", str(REPO / "configs/grpo_tiny.yaml"),
            *_overrides(tiny_corpus, vq_dir, lm_dir, out, max_steps=2)]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env=_env(), timeout=900)
-    # Known, rare (1 of ~7 runs seen): a rank aborts in C++ teardown at interpreter exit ("terminate called without
-    # an active exception") after every output is written and the gloo group is destroyed. Only that exact case
-    # is let through, to the output checks below; any other non-zero exit fails here.
-    teardown_abort = "terminate called without an active exception" in r.stderr and (out / "final" / "MANIFEST.json").exists()
-    assert r.returncode == 0 or teardown_abort, r.stderr[-3000:]
+    # every rank leaves the gloo group together before exit (motiongen.grpo.run._leave_process_group): a C++
+    # abort at teardown ("terminate called without an active exception") is a failure like any other
+    assert r.returncode == 0 and "terminate called" not in r.stderr, r.stderr[-3000:]
     rows = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
     steps = [row for row in rows if "reward" in row]
     assert len(steps) == 2 and all(row["invalid_rate"] == 0.0 for row in steps)

@@ -65,6 +65,7 @@ def main(argv=None, description: str = "") -> int:
                     help="after training, copy the last checkpoint before a reward-hacking surge to OUTPUT/best")
     ap.add_argument("--no-train", action="store_true", help="only analyse an existing run's logs (with --select-before-surge)")
     args = ap.parse_args(argv)
+    finished = False
     try:
         run = run_arguments(args)  # the run flags, as GRPOConfig / MotionArgs keys
         cfg = load_config(args.config, args.overrides, {RUN_KEYS.get(k, k): v for k, v in run.items()})
@@ -72,21 +73,37 @@ def main(argv=None, description: str = "") -> int:
             raise MotionGenError(f"config {args.config}: set output_dir")
         out = check_output_dir(cfg["output_dir"], "run folder")
         out.mkdir(parents=True, exist_ok=True)
-        return _run(cfg, out, args)
+        rc = _run(cfg, out, args)
+        finished = True
+        return rc
     except MotionGenError as exc:
         print(f"grpo_finetune: error: {exc}", file=sys.stderr)
         return 2
     finally:
-        _close_process_group()
+        _leave_process_group(together=finished)
 
 
-def _close_process_group():
-    """Tear the gloo group down before the interpreter exits: a rank leaving with the group alive aborts in C++
-    ("terminate called without an active exception") when its worker threads are destroyed unjoined."""
+def _leave_process_group(together: bool):
+    """Leave the torch.distributed group (if any) while the interpreter is whole, every rank at the same point.
+
+    Under `accelerate launch` each rank used to destroy the gloo group on its own and exit (rank 1 as soon as
+    rank 0 had written final/, rank 0 after its plots), with the trainer's DDP wrapper and its gloo work objects
+    still alive until interpreter shutdown; now and then a rank then aborted in C++ at exit ("terminate called
+    without an active exception"). In the order accelerate's `wait_for_everyone()` + `end_training()` uses:
+    free what still holds the group (the trainer is garbage by now, in reference cycles: collect it), meet at a
+    barrier so that no rank tears down while another still talks to it, then destroy the group. The barrier only
+    after a finished run (`together`): after an error another rank may never reach it; then only the local
+    teardown, and the launcher stops the rest."""
+    import gc
+
     import torch.distributed as dist
 
-    if dist.is_available() and dist.is_initialized():
-        dist.destroy_process_group()
+    if not (dist.is_available() and dist.is_initialized()):
+        return
+    gc.collect()
+    if together:
+        dist.barrier()
+    dist.destroy_process_group()
 
 
 def _run(cfg: dict, out: Path, args) -> int:
@@ -116,7 +133,7 @@ def _run(cfg: dict, out: Path, args) -> int:
         else:
             trainer.train(resume_from_checkpoint=str(resume) if resume is not None else None)
         if not trainer.accelerator.is_main_process:
-            trainer.accelerator.wait_for_everyone()  # stay in the group until rank 0 has written the outputs
+            trainer.accelerator.wait_for_everyone()  # rank 0 has written the outputs; main() then leaves the group
             return 0
         manifest = {
             "command": command, "config": cfg, "seed": trainer.args.seed, "git_commit": git_commit(),
