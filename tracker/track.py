@@ -19,7 +19,8 @@ import numpy as np
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import atomic_path, check_output_path, write_atomic_file
-from motiongen.core.robot import NUM_JOINTS, G1Kinematics, g1_kinematics, load_g1_model
+from motiongen.core.render_model import load_g1_render_model
+from motiongen.core.robot import NUM_JOINTS, G1Kinematics, g1_kinematics
 from motiongen.core.skeleton import KEYPOINT_NAMES, SKELETON_EDGES, check_plausible_keypoints
 
 DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "checkpoints" / "tracker"
@@ -169,6 +170,64 @@ def check_offscreen_rendering():
                    8, 8).close()
 
 
+class ReferencePanel:
+    """The reference stick figure of `render_video`: a (height, width) matplotlib 3-D panel of keypoints `kp`
+    (T, 15, 3) with one title line per frame.
+
+    The reference's artists are made once and only moved each frame (clearing and rebuilding the axes, what this
+    did first, cost most of a frame and drew the same picture). The axes (panes, grid, ticks) are the same in
+    every frame, so they are drawn once without the bones and the title and kept; `draw` paints the bones and
+    then the title over that picture, in the order a full draw paints them: the same pixels as `draw_full`
+    (tests/test_render.py compares the two), in a fraction of the time."""
+
+    def __init__(self, kp: np.ndarray, width: int, height: int):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.kp = kp
+        self.fig = Figure(figsize=(width / 80, height / 80), dpi=80)
+        self.canvas = FigureCanvasAgg(self.fig)
+        self.ax = ax = self.fig.add_subplot(projection="3d")
+        lo, hi = kp.reshape(-1, 3).min(0), kp.reshape(-1, 3).max(0)
+        c, r = (lo + hi) / 2, max((hi - lo).max() / 2, 0.9)
+        colors = {"left": "tab:blue", "right": "tab:red"}
+        self.bones = [ax.plot(*kp[0, [a, b]].T, color=colors.get(KEYPOINT_NAMES[b].split("_")[0], "0.3"), lw=2)[0]
+                      for a, b in SKELETON_EDGES]
+        ax.set_xlim(c[0] - r, c[0] + r), ax.set_ylim(c[1] - r, c[1] + r), ax.set_zlim(0, 2 * r)
+        # matplotlib places a title at a draw only when it has a text (and a visible one: a hidden text has no
+        # extent): placed by a draw with a text, then drawn empty, which keeps the place and paints nothing
+        self.title = ax.set_title("reference  t=0.0s", fontsize=8)
+        for line in self.bones:
+            line.set_visible(False)
+        self.canvas.draw()
+        self.title.set_text("")
+        self.canvas.draw()
+        self.background = self.canvas.copy_from_bbox(self.fig.bbox)
+        for line in self.bones:
+            line.set_visible(True)
+
+    def _pose(self, j: int, text: str):
+        for line, (a, b) in zip(self.bones, SKELETON_EDGES):
+            line.set_data_3d(*self.kp[j, [a, b]].T)
+        self.title.set_text(text)
+
+    def draw(self, j: int, text: str) -> np.ndarray:
+        """Frame j of the reference titled `text`: (height, width, 3) uint8, a view of the canvas (copy it to keep
+        it past the next call)."""
+        self._pose(j, text)
+        self.canvas.restore_region(self.background)
+        for line in self.bones:
+            self.ax.draw_artist(line)
+        self.ax.draw_artist(self.title)
+        return np.asarray(self.canvas.buffer_rgba())[..., :3]
+
+    def draw_full(self, j: int, text: str) -> np.ndarray:
+        """The same frame by a full redraw of the figure (what `draw` must equal)."""
+        self._pose(j, text)
+        self.canvas.draw()
+        return np.asarray(self.canvas.buffer_rgba())[..., :3]
+
+
 def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(320, 240), progress: bool = True,
                  captions: list[str] | None = None):
     """Simulated G1 (left) beside the reference stick figure (right); captions: one per reference frame (e.g.
@@ -176,14 +235,12 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
     # matplotlib, imageio and MuJoCo's GL only when a video is asked for (seconds of import, a GL context)
     import imageio.v2 as iio
     import mujoco
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
 
     from motiongen.core.render import check_animation_path
 
     path = check_animation_path(path)
     ext = path.suffix.lower()
-    m = load_g1_model(sim=False)
+    m = load_g1_render_model()  # the G1 with its meshes simplified for drawing (about 10x fewer faces)
     d = mujoco.MjData(m)
     W, H = size
     renderer = _open_renderer(m, H, W)
@@ -195,17 +252,7 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
     kp = motion["keypoints"]
     dur = min(len(qs) / rate, (len(kp) - 1) / motion["fps"] + extras["lead_frames"] / motion["fps"])
     times = np.arange(0, dur, 1.0 / fps_out)
-    fig = Figure(figsize=(W / 80, H / 80), dpi=80)
-    canvas = FigureCanvasAgg(fig)
-    ax = fig.add_subplot(projection="3d")
-    lo, hi = kp.reshape(-1, 3).min(0), kp.reshape(-1, 3).max(0)
-    c, r = (lo + hi) / 2, max((hi - lo).max() / 2, 0.9)
-    # The reference's artists are made once and only moved each frame: clearing and rebuilding the axes (what
-    # this did before) cost most of a frame and drew the same picture.
-    colors = {"left": "tab:blue", "right": "tab:red"}
-    bones = [ax.plot(*kp[0, [a, b]].T, color=colors.get(KEYPOINT_NAMES[b].split("_")[0], "0.3"), lw=2)[0]
-             for a, b in SKELETON_EDGES]
-    ax.set_xlim(c[0] - r, c[0] + r), ax.set_ylim(c[1] - r, c[1] + r), ax.set_zlim(0, 2 * r)
+    panel = ReferencePanel(kp, W, H)
     frames = []
     it = times
     if progress:
@@ -218,12 +265,8 @@ def render_video(path, motion: dict, extras: dict, fps_out: float = 10.0, size=(
         renderer.update_scene(d, cam)
         sim_img = renderer.render()
         j = int(np.clip(round(t * motion["fps"]) - extras["lead_frames"], 0, len(kp) - 1))
-        for line, (a, b) in zip(bones, SKELETON_EDGES):
-            line.set_data_3d(*kp[j, [a, b]].T)
         cap = f"{captions[j]}\n" if captions else ""
-        ax.set_title(f"{cap}reference  t={t:.1f}s", fontsize=8)
-        canvas.draw()
-        ref_img = np.asarray(canvas.buffer_rgba())[..., :3]
+        ref_img = panel.draw(j, f"{cap}reference  t={t:.1f}s")
         h = min(ref_img.shape[0], sim_img.shape[0])
         frames.append(np.concatenate([sim_img[:h], ref_img[:h, :W]], axis=1))
     renderer.close()
