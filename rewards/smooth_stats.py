@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
+from motiongen.core.io import check_output_path, git_commit, write_atomic_file
 from rewards.functions import smoothness
 
 
@@ -52,9 +53,8 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="train", help="split measured (default train: the split GRPO prompts use)")
     ap.add_argument("--out", required=True, help="JSON file written")
     args = ap.parse_args(argv)
-    from motiongen.core.io import git_commit, write_atomic_file
-
     try:
+        check_output_path(args.out, what="result")  # fails now, not after reading the corpus
         stats = corpus_smooth_stats(args.corpus, args.split)
     except MotionGenError as exc:
         print(f"smooth_stats: error: {exc}", file=sys.stderr)

@@ -433,6 +433,12 @@ def _run_simulated(gen, args, start) -> int:
         from tracker.track import render_video
 
         motion = {"keypoints": extras["keypoints"], "fps": float(FPS)}
-        render_video(args.video, motion, extras, captions=extras["captions"])
+        try:
+            render_video(args.video, motion, extras, captions=extras["captions"])
+        except (MotionGenError, OSError, RuntimeError) as exc:  # as motiongen track: one line, the rest is kept
+            why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            print(f"motiongen generate: error: video not written: {why} ({args.out}"
+                  f"{' and ' + args.json if args.json else ''} written)", file=sys.stderr)
+            return 2
         print(f"wrote {args.video}")
     return 0

@@ -17,8 +17,10 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def check_output_path(path, suffixes: tuple[str, ...] = (), what: str = "output") -> Path:
-    """Fail before any work on an output file that could not be written afterwards: a wrong extension, a path
-    that is a folder, or a parent that is not (and cannot be made) a writable folder."""
+    """Fail before any work on an output file that could not be written afterwards: a wrong extension (the
+    message names the allowed ones), a format with no writer installed (.mp4 without ffmpeg), a path that is a
+    folder, or a parent that is not (and cannot be made) a writable folder. A parent that does not exist yet is
+    fine when it can be made: every writer here makes it (`atomic_path`, `write_atomic_dir`)."""
     path = Path(path)
     if suffixes and path.suffix.lower() not in suffixes:
         raise MotionGenError(f"{path}: the {what} must be a {' or '.join(suffixes)} file")
@@ -27,7 +29,21 @@ def check_output_path(path, suffixes: tuple[str, ...] = (), what: str = "output"
     _check_writable_folder(path.parent, path, what)
     if path.exists() and not os.access(path, os.W_OK):
         raise MotionGenError(f"{path}: exists and is not writable")
+    if path.suffix.lower() == ".mp4":
+        _check_mp4_writer(path)
     return path
+
+
+def _check_mp4_writer(path: Path) -> None:
+    """imageio writes MP4 through imageio-ffmpeg's ffmpeg: the package and an ffmpeg executable must be there."""
+    try:
+        import imageio_ffmpeg  # only an .mp4 output needs it: not loaded by every command that imports io
+
+        imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError) as exc:
+        raise MotionGenError(f"{path}: writing .mp4 needs an ffmpeg writer (pip install imageio-ffmpeg; "
+                             f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}); "
+                             "use a .gif path instead") from None
 
 
 def check_output_dir(path, what: str = "output folder") -> Path:

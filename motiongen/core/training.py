@@ -561,7 +561,10 @@ class TrainerCLI:
         from motiongen.core.io import check_output_dir
 
         cfg = trainer_config(self.schema, args, self.flags, self.section)
-        check_output_dir((cfg[self.section] if self.section else cfg)["output_dir"], "run folder")
+        run_cfg = cfg[self.section] if self.section else cfg
+        check_output_dir(run_cfg["output_dir"], "run folder")
+        if run_cfg.get("export_dir"):  # written at the end of the run: checked now, not after the training
+            check_output_dir(run_cfg["export_dir"], "export folder")
         rc = self.train_fn(cfg, command_line(self.name), not args.no_progress, args)
         return rc if isinstance(rc, int) else 0
 

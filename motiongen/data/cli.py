@@ -123,7 +123,28 @@ def _preview_bvh(args) -> int:
     return 0
 
 
+def _check_outputs(args) -> None:
+    """Every folder and file the action writes, checked before any work (`check_output_dir`/`check_output_path`):
+    a corpus folder that is a file or sits where nothing can be written fails now, not after the build or import."""
+    from motiongen.core.io import check_output_dir, check_output_path
+
+    if args.action == "build":
+        check_output_dir(args.out, "corpus folder")
+        if args.bvh:
+            check_output_dir(f"{args.out}-scripted", "scripted corpus folder")
+            check_output_dir(args.bvh_corpus or f"{args.out}-bvh", "imported corpus folder")
+    elif args.action in ("combine", "import-humanml3d", "import-bvh"):
+        check_output_dir(args.out, "corpus folder")
+    elif args.action == "stats" and args.json:
+        check_output_path(args.json, what="result")
+    elif args.action == "preview":
+        from motiongen.core.render import check_animation_path
+
+        check_animation_path(args.out)
+
+
 def run(args) -> int:
+    _check_outputs(args)  # fails now, not after the build, the import or the physics checks
     if args.action == "build":
         from motiongen.data.corpus import DEFAULT_CLIPS, DEFAULT_EXTRA_TEST, build_corpus
 
@@ -155,19 +176,16 @@ def run(args) -> int:
     if args.action == "stats":
         from motiongen.data.schema import load_corpus
         from motiongen.data.stats import corpus_stats
-        from motiongen.core.io import check_output_path, print_json
+        from motiongen.core.io import print_json
 
-        if args.json:
-            check_output_path(args.json, what="result")  # fails now, not after the physics checks
         print_json(corpus_stats(load_corpus(args.dir), physics=not args.no_physics), args.json, indent=1)
         return 0
     if args.action == "preview":
         import numpy as np
 
         from motiongen.data.schema import load_corpus
-        from motiongen.core.render import check_animation_path, render_stick_figures
+        from motiongen.core.render import render_stick_figures
 
-        check_animation_path(args.out)
         if args.bvh:
             return _preview_bvh(args)
         if args.dir is None:
