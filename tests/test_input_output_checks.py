@@ -1,9 +1,11 @@
-"""Issue 28, item 7: every output path is checked before any work. Each command runs with a bad output and its
-expensive step replaced by one that fails the test if it is called: the error must be one line, and no work done."""
+"""Issue 28, item 7: every output path is checked before any work, and implausible keypoints are one line before
+the IK. Each command runs with a bad output (or bad keypoints) and its expensive step replaced by one that fails
+the test if it is called: the error must be one line, and no work done."""
 import json
 import sys
 from pathlib import Path
 
+import mink
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ from motiongen.apps.cli import main
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import check_output_dir, check_output_path
 from motiongen.core.robot import stand_keypoints
+from motiongen.core.skeleton import G1_BONE_LENGTHS_M, SKELETON_EDGES, check_plausible_keypoints
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -157,6 +160,64 @@ def test_generate_simulate_video_failure_is_one_line_and_keeps_the_results(tmp_p
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "error: video not written: disk full" in err
     assert json.loads((tmp_path / "r.json").read_text())["command"] == "wave" and (tmp_path / "m.npz").is_file()
+
+
+# ------------------------------------------------------------------------------------------------ keypoints
+def test_g1_bone_lengths_are_the_mjcf_ones():
+    kp = stand_keypoints()
+    e = np.array(SKELETON_EDGES)
+    np.testing.assert_allclose(np.linalg.norm(kp[e[:, 0]] - kp[e[:, 1]], axis=-1), G1_BONE_LENGTHS_M, atol=1e-4)
+
+
+@pytest.mark.parametrize("scale, needle", [
+    (1e6, "a position 1.08e+06 m from the origin"),
+    (100.0, "the pelvis-left_hip bone is 12.1 m long, outside 0.0364-0.364 m (0.3-3x the G1's 0.121 m; 15 of 15"),
+    (0.2, "bone is 0.0242 m long"),
+])
+def test_implausible_keypoints_name_the_bone_and_the_range(scale, needle):
+    stand = np.repeat(stand_keypoints()[None], 3, axis=0)
+    with pytest.raises(MotionGenError) as err:
+        check_plausible_keypoints(stand * scale, "m.npz keypoints")
+    msg = str(err.value)
+    assert needle in msg and "\n" not in msg and msg.endswith("are the keypoints in metres?")
+
+
+def test_one_long_bone_is_named():
+    kp = np.repeat(stand_keypoints()[None], 3, axis=0)
+    kp[:, 11] += [0.0, 0.0, -1.0]  # the left hand a metre below the elbow: an arm no body has
+    with pytest.raises(MotionGenError, match=r"left_elbow-left_hand bone is [\d.]+ m long.*1 of 15 bones outside"):
+        check_plausible_keypoints(kp)
+    for scale in (0.5, 1.0, 1.9):  # a small robot, the G1, a tall human (scaled about the floor)
+        check_plausible_keypoints(np.repeat(stand_keypoints()[None], 3, axis=0) * scale)
+
+
+def test_the_ik_refuses_implausible_keypoints_before_solving(monkeypatch):
+    from tracker.retarget import Retargeter
+
+    rt = Retargeter()
+    monkeypatch.setattr(mink, "solve_ik", _must_not_run)
+    kp = np.repeat(stand_keypoints()[None], 3, axis=0)
+    with pytest.raises(MotionGenError, match="retarget keypoints: a position"):
+        rt(kp * 1e6)
+    with pytest.raises(MotionGenError, match="retarget keypoints: the .* bone is"):
+        rt(kp * 1e-3)
+
+    def no_solution(*a, **k):
+        raise mink.NoSolutionFound("daqp")
+
+    monkeypatch.setattr(mink, "solve_ik", no_solution)
+    with pytest.raises(MotionGenError, match=r"retarget: the IK found no solution at frame 0 of 3") as err:
+        rt(kp)
+    assert "\n" not in str(err.value)
+
+
+def test_track_with_huge_keypoints_is_one_line_before_the_ik(tmp_path, capsys, monkeypatch):
+    path = tmp_path / "big.npz"
+    np.savez(path, keypoints=np.repeat(stand_keypoints()[None], 10, axis=0) * 1e6, fps=20)
+    monkeypatch.setattr(mink, "solve_ik", _must_not_run)
+    monkeypatch.setattr("tracker.track.track_motion", _must_not_run)
+    assert main(["track", str(path), "--replay"]) == 2
+    _one_line_error(capsys, "big.npz keypoints: a position", "are the keypoints in metres?")
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ import numpy as np
 from motiongen.core.errors import MotionGenError
 from motiongen.core.geometry import heading
 from motiongen.core.robot import FOOT_BODIES, SITE_PREFIX, G1Kinematics, g1_kinematics, load_g1_model
-from motiongen.core.skeleton import FPS, KEYPOINT_NAMES, check_keypoints
+from motiongen.core.skeleton import FPS, KEYPOINT_NAMES, check_plausible_keypoints
 
 
 @dataclass
@@ -91,8 +91,11 @@ class Retargeter:
         return err
 
     def __call__(self, keypoints, fps: float = FPS, progress: bool = False, foot_rotations=None) -> RetargetResult:
-        """`foot_rotations`: optional (T, 2, 3, 3) world orientations of the left and right ankle-roll links."""
-        kp = check_keypoints(keypoints, "retarget keypoints").astype(np.float64)
+        """`foot_rotations`: optional (T, 2, 3, 3) world orientations of the left and right ankle-roll links.
+        Keypoints that cannot be a body in metres (`check_plausible_keypoints`), and a frame the solver finds no
+        solution for, are one-line MotionGenErrors."""
+        # every IK of the project comes through here: implausible input stops before the solver, with one line
+        kp = check_plausible_keypoints(keypoints, "retarget keypoints").astype(np.float64)
         T = len(kp)
         if foot_rotations is not None:
             foot_rotations = np.asarray(foot_rotations, dtype=np.float64)
@@ -111,14 +114,18 @@ class Retargeter:
             from tqdm import tqdm
             it = tqdm(it, desc="retarget", unit="frame")
         for t in it:
-            if t == 0:
-                # Free convergence: the stand pose may be far from the first frame.
-                res[t] = self._solve_frame(kp[t], 0.05, self.first_iters, self.config_limit_only,
-                                           None if foot_rotations is None else foot_rotations[t])
-            else:
-                # dt per iteration = frame time / iterations: the velocity limits then bound the whole frame's motion.
-                res[t] = self._solve_frame(kp[t], 1.0 / (fps * self.iters), self.iters, self.limits,
-                                           None if foot_rotations is None else foot_rotations[t])
+            try:
+                if t == 0:
+                    # Free convergence: the stand pose may be far from the first frame.
+                    res[t] = self._solve_frame(kp[t], 0.05, self.first_iters, self.config_limit_only,
+                                               None if foot_rotations is None else foot_rotations[t])
+                else:
+                    # dt per iteration = frame time / iterations: the velocity limits then bound the frame's motion.
+                    res[t] = self._solve_frame(kp[t], 1.0 / (fps * self.iters), self.iters, self.limits,
+                                               None if foot_rotations is None else foot_rotations[t])
+            except mink.NoSolutionFound as exc:
+                why = str(exc).splitlines()[0] if str(exc) else "no solution"
+                raise MotionGenError(f"retarget: the IK found no solution at frame {t} of {T} ({why})") from None
             out_q[t] = self.config.q
         root_quat = out_q[:, 3:7] / np.linalg.norm(out_q[:, 3:7], axis=1, keepdims=True)
         return RetargetResult(joint_pos=out_q[:, self.kin.qpos_adr].astype(np.float64), root_pos=out_q[:, :3].copy(),

@@ -56,11 +56,21 @@ SKELETON_EDGES: tuple[tuple[int, int], ...] = (
     (9, 12),
 )
 
-# What a body in metres looks like, for rejecting input in other units (or garbage) before IK or physics: every
-# G1 and adult human bone of SKELETON_EDGES is 0.05-0.5 m long, so a median length outside BONE_LENGTH_RANGE_M
-# is not a body in metres (millimetres give 50-500); no motion leaves a few hundred metres around the origin.
-BONE_LENGTH_RANGE_M = (0.02, 1.5)
-MAX_ABS_POSITION_M = 500.0
+# What a body in metres looks like, for rejecting input in other units (or garbage) before IK or physics. The G1's
+# length of each bone of SKELETON_EDGES (metres, forward kinematics of its stand keyframe; tests/test_skeleton_robot.py
+# checks them against the MJCF). The median bone lengths of every clip of the scripted corpus and of the Bandai-Namco
+# import are 0.87-1.13x these, of generated motions 0.92-1.05x, of human (not retargeted) HumanML3D keypoints
+# 0.7-1.8x, so a bone whose median length is outside BONE_RATIO_RANGE times the G1's is not a body in metres
+# (centimetres give 100x, millimetres 1000x).
+G1_BONE_LENGTHS_M: tuple[float, ...] = (
+    0.1212, 0.3409, 0.3000, 0.1356,
+    0.1212, 0.3409, 0.3000, 0.1356,
+    0.3085, 0.2003, 0.2542,
+    0.3085, 0.2003, 0.2542,
+    0.2004,
+)
+BONE_RATIO_RANGE = (0.3, 3.0)
+MAX_ABS_POSITION_M = 500.0  # no motion leaves a few hundred metres around the origin
 
 
 def segment_lengths(keypoints: np.ndarray) -> np.ndarray:
@@ -88,8 +98,8 @@ def check_keypoints(keypoints, what: str = "keypoints", min_frames: int = 1) -> 
 
 def check_plausible_keypoints(keypoints, what: str = "keypoints") -> np.ndarray:
     """`check_keypoints`, then a one-line MotionGenError for a motion that cannot be a G1 or human body in metres:
-    a position beyond MAX_ABS_POSITION_M, or a bone whose median length over the frames is outside
-    BONE_LENGTH_RANGE_M (e.g. keypoints in millimetres)."""
+    a position beyond MAX_ABS_POSITION_M, or a bone whose median length over the frames is outside BONE_RATIO_RANGE
+    times the G1's (e.g. keypoints in millimetres). The message names the bone, its length and the range."""
     arr = check_keypoints(keypoints, what)
     far = float(np.abs(arr).max())
     if far > MAX_ABS_POSITION_M:
@@ -97,11 +107,13 @@ def check_plausible_keypoints(keypoints, what: str = "keypoints") -> np.ndarray:
                              "are the keypoints in metres?")
     edges = np.array(SKELETON_EDGES)
     lengths = np.median(np.linalg.norm(arr[:, edges[:, 0]] - arr[:, edges[:, 1]], axis=-1), axis=0)
-    lo, hi = BONE_LENGTH_RANGE_M
-    bad = [(KEYPOINT_NAMES[a], KEYPOINT_NAMES[b], float(v)) for (a, b), v in zip(SKELETON_EDGES, lengths)
-           if not lo <= v <= hi]
-    if bad:
-        a, b, v = bad[0]
-        raise MotionGenError(f"{what}: the {a}-{b} bone is {v:.3g} m long ({len(bad)} of {len(lengths)} bones outside "
-                             f"{lo}-{hi} m, the range of any G1 or human bone); are the keypoints in metres?")
+    g1 = np.array(G1_BONE_LENGTHS_M)
+    lo, hi = BONE_RATIO_RANGE
+    bad = np.flatnonzero((lengths < lo * g1) | (lengths > hi * g1))
+    if len(bad):
+        k = int(bad[0])
+        a, b = (KEYPOINT_NAMES[i] for i in SKELETON_EDGES[k])
+        raise MotionGenError(f"{what}: the {a}-{b} bone is {lengths[k]:.3g} m long, outside {lo * g1[k]:.3g}-"
+                             f"{hi * g1[k]:.3g} m ({lo:g}-{hi:g}x the G1's {g1[k]:.3g} m; {len(bad)} of {len(lengths)} "
+                             "bones outside); are the keypoints in metres?")
     return arr
