@@ -158,7 +158,7 @@ def main(argv=None):
 
     kw = sampling_kwargs(args)
     used = gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"})
-    from rewards import skeleton_batch
+    from rewards.functions import skeleton_batch
 
     preds, lengths, skeletons = [], [], []
     t_gen = time.time()

@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     from motiongen.core.geometry import canonicalize
     from motiongen.lm.checkpoint import resolve_path
     from motiongen.lm.data import encode_corpus
-    from rewards import consistency_error_mm, skeleton, smoothness
+    from rewards.functions import consistency_error_mm, skeleton, smoothness
 
     torch.set_num_threads(args.threads)
     t0 = time.time()

@@ -88,7 +88,7 @@ def _text_emb(evaluator, texts: list[str], text_table: dict | None) -> np.ndarra
 
 
 def _motion_scores(motions) -> tuple[float, float]:
-    from rewards import skeleton_batch, smoothness_batch
+    from rewards.functions import skeleton_batch, smoothness_batch
 
     return float(np.mean(skeleton_batch(motions))), float(np.mean(smoothness_batch(motions)))
 
@@ -223,7 +223,7 @@ def evaluate_generator(generator, evaluator, test: dict, reference_emb: np.ndarr
         for k in ("rp", "mm_dist", "fid", "diversity", "skeleton", "smooth"):
             raw[k].append(sc[k])
         if with_start_pose:
-            from rewards import consistency_error_mm_batch
+            from rewards.functions import consistency_error_mm_batch
 
             raw["consistency_mm"].append(float(np.mean(consistency_error_mm_batch(motions, start))))
         if r < mm_repeats and mm_n:
@@ -310,7 +310,7 @@ def evaluate_executed(kept: list[dict], evaluator, reference_emb: np.ndarray, po
                             **{k: v for k, v in x.items() if k != "executed"}})
     n = len(records)
     falls = sum(x["fell"] for x in records)
-    from eval.deploy_table import wilson
+    from eval.metrics import wilson
 
     return {"metrics": _metrics_from_raw(raw), "kinematic": _metrics_from_raw(kin), "raw": raw,
             "counts": {"repeats": len(kept), "clips": n // max(len(kept), 1), "executed": n, "falls": int(falls),

@@ -82,7 +82,8 @@ def test_any_frame_prompts_start_from_the_drawn_frame(split, vq):
     # the prompt of an any-frame row is written from its start pose's tokens
     r = anyf[0]
     tokens = vq.pose_tokens(np.asarray(r["pose"], np.float32).reshape(15, 3))[0]
-    from motiongen.lm.prompt import MOTION, POSE, pose_string
+    from motiongen.lm.prompt import pose_string
+    from motiongen.lm.vocab import MOTION, POSE
 
     assert r["prompt"].endswith(f"{POSE} {pose_string(tokens)} {MOTION}")
 

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from motiongen.data.humanml3d import H3D_TO_Z_UP, SMPL_TO_OURS, convert_joints, import_humanml3d
+from motiongen.data.humanml3d import H3D_TO_Z_UP, convert_joints, import_humanml3d
+from motiongen.data.mocap import SMPL_TO_OURS
 from motiongen.data.schema import load_corpus
 from motiongen.core.errors import MotionGenError
 from motiongen.core.geometry import heading

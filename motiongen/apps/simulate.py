@@ -50,7 +50,7 @@ def simulate_command(generator, text: str, policy_dir=None, replay: bool = False
     generator: a MotionGenerator (its `generate(step, start_pose=..., seed=...)` is called once per step, with
     the same per-step seeds as a kinematic `generate` of the whole command)."""
     from motiongen.lm.prompt import split_command
-    from rewards import consistency_error_mm
+    from rewards.functions import consistency_error_mm
     from tracker.track import track_motion
 
     if not isinstance(text, str) or not text.strip():
