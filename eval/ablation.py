@@ -25,8 +25,8 @@ from pathlib import Path
 
 from eval.tables import Column, print_written, scatter_plot, write_table
 from motiongen.core.errors import MotionGenError
-from motiongen.core.io import write_atomic_file
-from motiongen.core.training import add_config_arguments, config_to_dict, option
+from motiongen.core.io import check_output_path, write_atomic_file
+from motiongen.core.training import add_config_arguments, config_to_dict, load_config as load, option, read_yaml
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -84,8 +84,6 @@ class AblationConfig:
 
 def load_config(path, overrides=()) -> dict:
     """configs/ablation.yaml + `overrides` (["eval.repeats=3", ...]) -> a dict (AblationConfig's defaults filled in)."""
-    from motiongen.core.training import load_config as load, read_yaml
-
     path = Path(path)
     if not path.is_file():
         raise MotionGenError(f"{path}: ablation config not found")
@@ -203,7 +201,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     cfg = load_config(_resolve(args.config), args.overrides)
-    from motiongen.core.io import check_output_path
 
     # fails now, not after the trainings
     check_output_path(_resolve(args.out or cfg.get("out", "eval/results/table2")).with_suffix(".json"), what="table")

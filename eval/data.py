@@ -3,14 +3,13 @@ eval.fid_floor): a corpus split as the evaluator's inputs."""
 from __future__ import annotations
 
 import numpy as np
+from tqdm import tqdm
 
 from eval.evaluator import motion_features
 
 
 def load_split(split, max_clips: int | None = None, progress: bool = True, what: str = "") -> dict:
     """A corpus split -> {"features": [(T, F)], "keypoints": [(T, 15, 3)], "texts": [[str]], "category": [str]}."""
-    from tqdm import tqdm
-
     n = len(split) if max_clips is None else min(len(split), int(max_clips))
     kps = split["keypoints"][:n] if n == len(split) else split.select(range(n))["keypoints"]
     texts = split["texts"][:n]

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
+from motiongen.core.io import read_json
 
 DEFAULT_EDGES_MM = (40.0, 80.0, 120.0)
 
@@ -82,8 +83,6 @@ def main(argv=None) -> int:
                    "matched comparison is the first against the last")
     p.add_argument("--threshold-mm", type=float, default=80.0, help="large transition error (default 80 mm)")
     args = p.parse_args(argv)
-
-    from motiongen.core.io import read_json
 
     if not Path(args.deploy_json).is_file():
         raise MotionGenError(f"{args.deploy_json}: no such file (write it with python -m eval.deploy_table)")

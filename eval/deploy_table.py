@@ -44,7 +44,13 @@ import numpy as np
 
 from eval.metrics import BOOTSTRAP_RESAMPLES, bootstrap_mean, wilson
 from eval.tables import Column, bar_plot, write_table
+from motiongen.apps.generate import MotionGenerator
+from motiongen.apps.simulate import TRANSITION_WINDOW_S, simulate_command
 from motiongen.core.errors import MotionGenError
+from motiongen.core.io import check_output_path, git_commit
+from motiongen.core.render import check_animation_path
+from motiongen.core.skeleton import FPS
+from motiongen.data.schema import load_corpus
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MODELS = {"base": "checkpoints/lm-base", "pose-sft": "checkpoints/lm-pose-sft", "r0": "checkpoints/lm-r0"}
@@ -68,8 +74,6 @@ MEASURES = [
 
 def _window(window_s: float | None) -> float:
     if window_s is None:
-        from motiongen.apps.simulate import TRANSITION_WINDOW_S
-
         return TRANSITION_WINDOW_S
     return window_s
 
@@ -184,16 +188,12 @@ def _init_worker(threads: int) -> None:
 
 def _generator(path: str):
     if path not in _GENERATORS:
-        from motiongen.apps.generate import MotionGenerator
-
         _GENERATORS[path] = MotionGenerator.from_pretrained(path, threads=_THREADS, sampler_threads=_THREADS)
     return _GENERATORS[path]
 
 
 def run_sequence(task: dict) -> dict:
     """One sequence of one row through simulate_command -> its record (the sequence, the outcome, the steps)."""
-    from motiongen.apps.simulate import simulate_command
-
     gen = _generator(task["model"])
     t0 = time.time()
     res, _ = simulate_command(gen, task["command"], policy_dir=task["policy"], replay=task["replay"],
@@ -277,8 +277,6 @@ def render_example(path, seq: dict, rows: dict[str, dict], policy: str, threads:
                    sampling: dict | None = None) -> dict:
     """Re-run the pair for the base and R0 rows (same seed: the same run) and render both with the video code of
     `motiongen track` (simulated G1 beside the reference stick figure, the current command as caption)."""
-    from motiongen.apps.simulate import simulate_command
-    from motiongen.core.skeleton import FPS
     from tracker.track import render_video
 
     out = {"pair": seq["index"], "command": seq["command"], "seed": seq["seed"], "videos": {}}
@@ -360,7 +358,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from motiongen.core.io import check_output_path, git_commit
 
     if args.pairs < 1:
         raise MotionGenError(f"--pairs must be >= 1, got {args.pairs}")
@@ -385,8 +382,6 @@ def main(argv=None) -> int:
     if not policy.exists():
         raise MotionGenError(f"no tracker policy at {args.policy}")
     if args.example_video:
-        from motiongen.core.render import check_animation_path
-
         if "base" not in models or "r0" not in models:
             raise MotionGenError("--example-video needs rows named base and r0")
         from tracker.track import check_offscreen_rendering
@@ -398,7 +393,6 @@ def main(argv=None) -> int:
     import torch
 
     from eval.data import load_split
-    from motiongen.data.schema import load_corpus
 
     torch.set_num_threads(args.threads)
     t0 = time.time()

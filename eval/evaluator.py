@@ -25,6 +25,8 @@ import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import write_atomic_dir
@@ -285,9 +287,6 @@ class Evaluator:
 
     @classmethod
     def from_pretrained(cls, path) -> "Evaluator":
-        from safetensors import SafetensorError
-        from safetensors.torch import load_file
-
         path = Path(path)
         if not path.is_dir():
             raise MotionGenError(f"{path}: evaluator checkpoint folder not found (train one with "
@@ -309,8 +308,6 @@ class Evaluator:
         return cls(model, path, manifest)
 
     def save_pretrained(self, path, manifest: dict | None = None) -> Path:
-        from safetensors.torch import save_file
-
         manifest = self.manifest if manifest is None else manifest
 
         def write(tmp: Path):

@@ -18,6 +18,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from motiongen.apps.references import init_retarget_worker, retarget_job
 from motiongen.core.errors import MotionGenError
 from motiongen.core.skeleton import FPS, NUM_KEYPOINTS
 
@@ -59,8 +60,6 @@ def retarget_pool(workers: int):
     if workers <= 1:
         return None
 
-    from motiongen.apps.references import init_retarget_worker
-
     return ProcessPoolExecutor(int(workers), mp_context=mp.get_context("spawn"), initializer=init_retarget_worker)
 
 
@@ -72,8 +71,6 @@ def retarget_motions(motions: list[np.ndarray], fps: float = FPS, pool=None, pro
 
     jobs = [(np.asarray(m, dtype=np.float32), float(fps)) for m in motions]
     if pool is not None:
-        from motiongen.apps.references import retarget_job
-
         it = pool.map(retarget_job, jobs)  # one motion per task: their lengths differ, so this balances
     else:
         from tracker.retarget import Retargeter

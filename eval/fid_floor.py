@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from motiongen.data.schema import load_corpus
+
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(prog="python -m eval.fid_floor", description=__doc__.split("\n")[0])
@@ -25,7 +27,6 @@ def main(argv=None) -> dict:
     from eval.data import load_split
     from eval.evaluator import Evaluator
     from eval.metrics import fid
-    from motiongen.data.schema import load_corpus
 
     torch.set_num_threads(1)
     ev = Evaluator.from_pretrained(args.evaluator)

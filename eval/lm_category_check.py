@@ -23,15 +23,15 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs
+from motiongen.apps.generate import MotionGenerator, add_sampling_arguments, sampling_kwargs
+from motiongen.core.geometry import canonicalize, heading
+from motiongen.core.io import check_output_path, print_json
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def descriptor(kp: np.ndarray) -> np.ndarray:
     """(T, 15, 3) canonical motion -> fixed-length vector (see module docstring)."""
-    from motiongen.core.geometry import heading
-
     kp = np.asarray(kp, dtype=np.float64)
     yaw = np.unwrap(heading(kp))
     pelvis = kp[:, 0]
@@ -82,7 +82,6 @@ class NearestNeighbour:
 def _load(model, vqvae, corpus, cache_dir, split):
     """The generator, the token-encoded train and `split` splits and the 1-NN judge, cached so that repeated
     checks of one checkpoint (eval/select_sampling.py's grid) load and decode the corpus once."""
-    from motiongen.apps.generate import MotionGenerator
     from motiongen.lm.checkpoint import resolve_path
     from motiongen.lm.data import encode_corpus
 
@@ -113,8 +112,6 @@ def add_check_arguments(p) -> None:
 def parse_check_arguments(p, argv):
     args = p.parse_args(argv)
     if args.out:
-        from motiongen.core.io import check_output_path
-
         check_output_path(args.out, what="result")  # fails now, not after the work
     return args
 
@@ -179,7 +176,6 @@ def main(argv=None):
             parts = test.categories[i].split("+")
             res = gen.generate(text, seed=args.seed + k, **kw)
             segs = [res.keypoints[a:b] for a, b in res.segments]
-            from motiongen.core.geometry import canonicalize
 
             got = judge.predict([canonicalize(s)[0] for s in segs])
             if len(got) == len(parts):
@@ -203,7 +199,6 @@ def main(argv=None):
         "judge": "1-NN over VQ-decoded single-category train motions (descriptor in eval/lm_category_check.py)",
         "generation_s": round(gen_s, 1), "total_s": round(time.time() - t0, 1),
     }
-    from motiongen.core.io import print_json
 
     print_json(result, args.out)
     return result

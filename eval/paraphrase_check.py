@@ -22,16 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.lm_category_check import add_check_arguments, match_breakdown, parse_check_arguments
+from eval.lm_category_check import _load, add_check_arguments, match_breakdown, parse_check_arguments
 from motiongen.apps.generate import sampling_kwargs
+from motiongen.core.io import print_json
+from motiongen.data.schema import load_corpus
+from motiongen.data.texts import HELD_OUT, held_out_texts
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def paraphrase_texts(categories: list[str], seed: int) -> list[str]:
     """The held-out paraphrase of each category, its side (where free) drawn from `seed`."""
-    from motiongen.data.texts import held_out_texts
-
     rng = np.random.default_rng([seed, 31])
     return [held_out_texts(c, rng) for c in categories]
 
@@ -46,7 +47,6 @@ def encoder_nn_match(corpus, texts: list[str], labels: list[str]) -> dict:
       conditioning adds to its token states."""
     from sklearn.linear_model import LogisticRegression
 
-    from motiongen.data.schema import load_corpus
     from motiongen.lm.textlm import text_encoder
 
     train = load_corpus(corpus)["train"]
@@ -97,9 +97,6 @@ def main(argv=None):
     import torch
     from tqdm.auto import tqdm
 
-    from eval.lm_category_check import _load
-    from motiongen.data.texts import HELD_OUT
-
     torch.set_num_threads(args.threads)
     t0 = time.time()
     gen, _, split, judge = _load(args.model, args.vqvae, args.corpus, args.cache_dir, args.split)
@@ -141,7 +138,6 @@ def main(argv=None):
         "judge": "1-NN over VQ-decoded single-category train motions (eval/lm_category_check.py)",
         "generation_s": round(time.time() - t_gen, 1), "total_s": round(time.time() - t0, 1),
     }
-    from motiongen.core.io import print_json
 
     print_json(result, args.out)
     return result

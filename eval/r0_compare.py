@@ -19,7 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs
+from eval.lm_category_check import NearestNeighbour
+from motiongen.apps.generate import MotionGenerator, add_sampling_arguments, sampling_kwargs
+from motiongen.core.geometry import canonicalize
+from motiongen.core.io import check_output_path, print_json, write_atomic_file
+from motiongen.data.schema import load_corpus
 
 ROOT = Path(__file__).resolve().parents[1]
 MID_MOTION_CATEGORIES = ("squat", "lunge", "bow", "reach_down", "reach_forward", "reach_up")
@@ -42,16 +46,11 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", default=str(ROOT / "eval" / "results" / "r0_compare"))
     args = p.parse_args(argv)
-    from motiongen.core.io import check_output_path
 
     check_output_path(Path(args.out).with_suffix(".json"), what="result")  # fails now, not after the work
 
     import torch
 
-    from eval.lm_category_check import NearestNeighbour
-    from motiongen.data.schema import load_corpus
-    from motiongen.apps.generate import MotionGenerator
-    from motiongen.core.geometry import canonicalize
     from motiongen.lm.checkpoint import resolve_path
     from motiongen.lm.data import encode_corpus
     from rewards.functions import consistency_error_mm, skeleton, smoothness
@@ -122,7 +121,6 @@ def main(argv=None) -> int:
                                                               - b["consistency_error_mm_mid_motion"]) / b["consistency_error_mm_mid_motion"],
             "category_match_change_points": 100 * (r["category_match"] - b["category_match"]),
         }
-    from motiongen.core.io import print_json, write_atomic_file
 
     out = Path(args.out)
     lines = ["| model | Smooth s ↓ | Skeleton ↑ | consistency error, rest-like start (mm) ↓ | consistency error, "

@@ -23,6 +23,8 @@ import json
 import sys
 from pathlib import Path
 
+from motiongen.core.io import check_output_path, print_json, write_atomic_file
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -45,12 +47,9 @@ def main(argv=None):
     p.add_argument("--out", help="also write the JSON here")
     args = p.parse_args(argv)
     if args.out:
-        from motiongen.core.io import check_output_path
-
         check_output_path(args.out, what="result")  # fails now, not after the work
 
     from eval.lm_category_check import main as category_check
-    from motiongen.core.io import write_atomic_file
 
     def check(model, sampling):
         return category_check(["--model", model, "--corpus", args.corpus, "--cache-dir", args.cache_dir, "--split", "val",
@@ -91,7 +90,6 @@ def main(argv=None):
         meta["generation"] = result["chosen"]
         meta["generation_selected_by"] = f"python -m eval.select_sampling (val split, {rule})"
         write_atomic_file(meta_path, json.dumps(meta, indent=2) + "\n")
-    from motiongen.core.io import print_json
 
     print_json(result, args.out)
     return result

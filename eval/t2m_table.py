@@ -43,12 +43,18 @@ import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from eval.metrics import diversity, fid, matching_stats, mean_ci, multimodality
+from eval.executed import execute_motions, retarget_pool
+from eval.metrics import diversity, fid, matching_stats, mean_ci, multimodality, wilson
 from eval.tables import Column, bar_plot, print_written, write_table
+from motiongen.apps.references import select_rows
 from motiongen.core.geometry import canonicalize
 from motiongen.core.errors import MotionGenError
 from motiongen.apps.generate import SAMPLING_FLAGS, add_sampling_arguments, sampling_kwargs
+from motiongen.core.io import check_output_path
+from motiongen.core.skeleton import check_keypoints
+from motiongen.data.schema import load_corpus
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -113,7 +119,6 @@ def load_eval_data(corpus, evaluator, max_clips: int | None = None, progress: bo
     "test") and the evaluator embeddings of the train motions (FID reference). `corpus` is a path or a loaded
     DatasetDict."""
     from eval.data import load_split
-    from motiongen.data.schema import load_corpus
 
     dd = load_corpus(corpus) if isinstance(corpus, (str, Path)) else corpus
     if split not in dd or split == "train":
@@ -165,8 +170,6 @@ def _flat_to_metrics(flat: dict) -> dict:
 
 
 def _generate(generator, texts, seed: int, batch_size: int, gen_kwargs: dict, start_poses=None, bar=None):
-    from motiongen.core.skeleton import check_keypoints
-
     out = []
     for b, s in enumerate(range(0, len(texts), batch_size)):
         chunk = texts[s : s + batch_size]
@@ -192,8 +195,6 @@ def evaluate_generator(generator, evaluator, test: dict, reference_emb: np.ndarr
     {"metrics": {key: {"mean", "ci"}}, "raw": per-repetition values, "counts": ..., "timing_s": ...}, and with
     `keep_motions` = R also "motions": the first R repetitions' [{"texts", "motions"}] (one per test clip, in
     order), e.g. for `evaluate_executed`."""
-    from tqdm import tqdm
-
     gen_kwargs = dict(gen_kwargs or {})
     mm_repeats = repeats if mm_repeats is None else min(int(mm_repeats), repeats)
     n = len(test["texts"])
@@ -276,8 +277,6 @@ def evaluate_executed(kept: list[dict], evaluator, reference_emb: np.ndarray, po
     MIN_EXECUTED_FRAMES executed frames is left out of the quality scores (counted in "unscored"). Returns
     {"metrics", "kinematic" (the same motions, same clips, scored as generated), "raw", "counts", "timing_s",
     "clips" (one record per executed motion)}."""
-    from eval.executed import execute_motions
-
     raw = {k: [] for k in (*QUALITY_KEYS, "fall_rate", "tracking_error_m")}
     kin = {k: [] for k in QUALITY_KEYS}
     records, t_rt, t_ph, unscored = [], 0.0, 0.0, 0
@@ -310,7 +309,6 @@ def evaluate_executed(kept: list[dict], evaluator, reference_emb: np.ndarray, po
                             **{k: v for k, v in x.items() if k != "executed"}})
     n = len(records)
     falls = sum(x["fell"] for x in records)
-    from eval.metrics import wilson
 
     return {"metrics": _metrics_from_raw(raw), "kinematic": _metrics_from_raw(kin), "raw": raw,
             "counts": {"repeats": len(kept), "clips": n // max(len(kept), 1), "executed": n, "falls": int(falls),
@@ -432,7 +430,6 @@ def main(argv=None) -> int:
     from eval.evaluator import Evaluator
 
     args = build_parser().parse_args(argv)
-    from motiongen.core.io import check_output_path
 
     check_output_path(Path(args.out).with_suffix(".json"), what="table")  # fails now, not after the evaluation
     if args.names and len(args.names) != len(args.models):
@@ -470,14 +467,10 @@ def main(argv=None) -> int:
     n_test = len(data["test"]["texts"])
     exec_clips = None
     if args.executed:
-        from motiongen.apps.references import select_rows
-
         exec_clips = select_rows(n_test, args.executed_max_clips, args.seed)
     with contextlib.ExitStack() as stack:
         pool = None
         if args.executed and args.workers > 1:
-            from eval.executed import retarget_pool
-
             pool = stack.enter_context(retarget_pool(args.workers))
         if args.executed:
             # Real motions through the same retarget -> track -> score path: what physics alone does to real

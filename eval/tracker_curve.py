@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 from motiongen.core.errors import MotionGenError
+from motiongen.core.io import check_output_path
 
 
 def read_progress(run) -> list[dict]:
@@ -30,7 +31,6 @@ def read_progress(run) -> list[dict]:
 
 
 def plot_curve(rows: list[dict], out, title: str = "") -> Path:
-    from motiongen.core.io import check_output_path
     from eval.tables import _figure, _save_png
 
     out = check_output_path(out, (".png",), "plot")

@@ -15,6 +15,9 @@ import sys
 
 import numpy as np
 
+from motiongen.core.io import check_output_path, write_atomic_file
+from motiongen.data.schema import load_corpus
+
 
 def ik_round_trip(split, n: int, seed: int = 0) -> dict:
     from tracker.motion_lib import clips_from_split
@@ -66,7 +69,6 @@ def main(argv=None) -> int:
     p.add_argument("--sampled-actions", action="store_true", help="also run the policy with actions sampled at "
                    "its training std (a diagnostic of how much success depends on exploration noise)")
     args = p.parse_args(argv)
-    from motiongen.core.io import check_output_path, write_atomic_file
 
     if args.out:
         check_output_path(args.out, what="result")  # fails now, not after the evaluation
@@ -74,7 +76,6 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from motiongen.data.schema import load_corpus
     from motiongen.core.robot import G1Kinematics
     from tracker.env import build_sim_spec, merge_config
     from tracker.rollouts import category_table, run_clips

@@ -18,6 +18,12 @@ import time
 
 import numpy as np
 
+from motiongen.apps.generate import MotionGenerator
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import check_output_path, git_commit, write_atomic_file
+from motiongen.core.skeleton import FPS
+from motiongen.data.schema import load_corpus
+
 
 def pick_texts(split, n: int, seed: int) -> list[tuple[str, str]]:
     """-> n (text, category) pairs, round-robin over the categories of the split (seeded)."""
@@ -54,11 +60,6 @@ def main(argv=None) -> int:
 
     from tqdm import tqdm
 
-    from motiongen.data.schema import load_corpus
-    from motiongen.core.errors import MotionGenError
-    from motiongen.apps.generate import MotionGenerator
-    from motiongen.core.io import check_output_path, git_commit, write_atomic_file
-    from motiongen.core.skeleton import FPS
     from motiongen.core.robot import G1Kinematics
     from tracker.env import build_sim_spec
     from tracker.rollouts import category_table, run_clips

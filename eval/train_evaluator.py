@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from eval.data import load_split
 from eval.evaluator import (
@@ -35,11 +36,13 @@ from eval.evaluator import (
     sentence_embedder,
 )
 from eval.metrics import matching_stats, mean_ci
+from eval.t2m_table import real_reference
 from motiongen.core.io import atomic_path, git_commit, load_rng_state, save_rng_state, write_atomic_dir
 from motiongen.core.training import (
     RunFolder, SupervisedConfig, TrainerCLI, deprecation_note, load_optimizer, lr_at, optimizer_step, option, save_optimizer,
     with_defaults,
 )
+from motiongen.data.schema import load_corpus
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -207,10 +210,6 @@ def _load_resume(run_folder: RunFolder, model, optimizer, cfg: dict, rng):
 def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = False) -> dict:
     """Train per `cfg` (from load_config); writes the best model to <train.output_dir>/best (and train.export_dir)
     and returns its MANIFEST (with the val and Real-row test metrics). `fresh`: as train.resume false."""
-    from tqdm import tqdm
-
-    from motiongen.data.schema import load_corpus
-
     t = cfg["train"]
     torch.set_num_threads(int(t["num_threads"]))
     torch.manual_seed(int(t["seed"]))
@@ -321,7 +320,6 @@ def train(cfg: dict, command: str = "", progress: bool = True, fresh: bool = Fal
     model.load_state_dict(best_state)
     model.eval()
     ev = Evaluator(model)
-    from eval.t2m_table import real_reference
 
     val = retrieval_scores(ev, data["val"], text_table, int(t["final_repeats"]), seed=int(t["seed"]) + 1,
                            batch_size=rp_bs["val"])

@@ -18,13 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
+from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import rot_z
+from motiongen.core.io import check_output_path, print_json
+from tokenizer_vqvae.metrics import codebook_metrics, reconstruction_metrics
+
 
 def invariance(vq, clips, dx=3.0, dy=-2.0, yaw=np.pi / 2) -> dict:
     """Tokens of each clip vs. the clip moved by (dx, dy) and turned by yaw about z. Reported twice: with the
     moved clip kept in float64 (the tokenizer's own invariance) and rounded to float32 (adds ~1e-7 m of input
     rounding, which can tip a rare near-tie between two codes)."""
-    from motiongen.core.geometry import rot_z
-
     R = rot_z(yaw)
     base = vq.encode_batch(clips)
     moved64 = [c.astype(np.float64) @ R.T + np.array([dx, dy, 0.0]) for c in clips]
@@ -43,7 +46,6 @@ def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, prog
 
     from tokenizer_vqvae import MotionVQVAE
     from tokenizer_vqvae.data import load_split_keypoints
-    from tokenizer_vqvae.metrics import codebook_metrics, reconstruction_metrics
 
     torch.set_num_threads(threads)
     t0 = time.time()
@@ -79,10 +81,7 @@ def main(argv=None) -> int:
     p.add_argument("--manifest", action="store_true", help="store the metrics in the checkpoint's MANIFEST.json")
     args = p.parse_args(argv)
     if args.out:
-        from motiongen.core.io import check_output_path
-
         check_output_path(args.out, what="result")  # fails now, not after the work
-    from motiongen.core.errors import MotionGenError
 
     try:
         res = evaluate(args.checkpoint, args.corpus, args.split, args.train_limit, args.threads,
@@ -90,7 +89,6 @@ def main(argv=None) -> int:
     except MotionGenError as exc:
         print(f"vqvae_eval: error: {exc}", file=sys.stderr)
         return 2
-    from motiongen.core.io import print_json
 
     print_json(res, args.out)
     if args.manifest:

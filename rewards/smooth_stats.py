@@ -20,6 +20,7 @@ import numpy as np
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import check_output_path, git_commit, write_atomic_file
+from motiongen.data.schema import load_corpus
 from rewards.functions import smoothness
 
 
@@ -37,8 +38,6 @@ def smoothness_stats(motions) -> dict:
 def corpus_smooth_stats(corpus, split: str = "train") -> dict:
     """`smoothness_stats` of every clip of the corpus split (the keypoints as stored: s is unchanged by moving or
     turning a motion, so canonicalising first would give the same numbers)."""
-    from motiongen.data.schema import load_corpus
-
     dd = load_corpus(corpus)
     if split not in dd:
         raise MotionGenError(f"{corpus}: no split {split!r} (splits: {', '.join(dd)})")

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import torch
 
-torch.set_num_threads(1)
+from motiongen.core.errors import MotionGenError
 
-from motiongen.core.errors import MotionGenError  # noqa: E402
+torch.set_num_threads(1)
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "tracker_tiny.yaml"

@@ -147,7 +147,7 @@ def test_generate_simulate_video_failure_is_one_line_and_keeps_the_results(tmp_p
                          "tracking_error_m": 0.01}]}
     extras = {"keypoints": kp, "sim_qpos": np.zeros((2, 36)), "captions": ["wave"] * 5, "rate": 50.0,
               "lead_frames": 0}
-    monkeypatch.setattr("motiongen.apps.simulate.simulate_command", lambda *a, **k: (result, extras))
+    monkeypatch.setattr(generate, "simulate_command", lambda *a, **k: (result, extras))
 
     def disk_full(*a, **k):
         raise OSError("disk full")

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.geometry import Placement, apply_placement, placement_of
@@ -27,7 +29,7 @@ from motiongen.core.skeleton import NUM_KEYPOINTS, NUM_PARTS, PART_NAMES, check_
 from tokenizer_vqvae.features import keypoints_to_features, features_to_keypoints
 from tokenizer_vqvae.model import DOWNSAMPLE, VQVAE, VQVAEConfig
 
-from tokenizer_vqvae.checkpoint import MODEL_TYPE
+from tokenizer_vqvae.checkpoint import MODEL_TYPE, load_state, save_checkpoint
 CONFIG_FILE, WEIGHTS_FILE = "config.json", "model.safetensors"
 
 
@@ -54,11 +56,6 @@ class MotionVQVAE:
     # ---------------------------------------------------------------- checkpoints
     @classmethod
     def from_pretrained(cls, path: str | os.PathLike, device="cpu") -> "MotionVQVAE":
-        from safetensors import SafetensorError
-        from safetensors.torch import load_file
-
-        from tokenizer_vqvae.checkpoint import load_state
-
         path = Path(path)
         cfg_path, w_path = path / CONFIG_FILE, path / WEIGHTS_FILE
         if not path.is_dir():
@@ -82,8 +79,6 @@ class MotionVQVAE:
 
     def save_pretrained(self, path: str | os.PathLike, manifest: dict | None = None, inference_only: bool = True) -> Path:
         """Atomic checkpoint folder; by default without the codebooks' EMA statistics (rebuilt on load)."""
-        from tokenizer_vqvae.checkpoint import save_checkpoint
-
         return save_checkpoint(path, self.model, manifest=manifest, inference_only=inference_only)
 
     # ---------------------------------------------------------------- validation

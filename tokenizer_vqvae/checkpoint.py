@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 
 import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import write_atomic_dir
@@ -42,8 +44,6 @@ def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, t
     """Save `model` (a tokenizer_vqvae.model.VQVAE) as a checkpoint folder; optionally the optimizer
     (as safetensors + JSON), a trainer state JSON and `extra(tmp)`'s files for resuming. `inference_only`
     drops the codebooks' EMA statistics (smaller file; they are rebuilt on load)."""
-    from safetensors.torch import save_file
-
     from motiongen.core.training import save_optimizer
 
     def write(tmp: Path):
@@ -62,9 +62,6 @@ def save_checkpoint(path, model, manifest: dict | None = None, optimizer=None, t
 
 
 def load_model_weights(model, folder: Path):
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
-
     try:
         load_state(model, load_file(str(Path(folder) / "model.safetensors")))
     except (SafetensorError, OSError, RuntimeError, KeyError) as exc:  # bad file, missing keys, wrong shapes

@@ -11,12 +11,11 @@ import torch
 
 from motiongen.core.geometry import canonicalize
 from motiongen.core.skeleton import check_keypoints
+from motiongen.data.schema import load_corpus
 from tokenizer_vqvae.features import keypoints_to_features
 
 
 def load_split_keypoints(corpus_path, split: str, limit: int | None = None) -> list[np.ndarray]:
-    from motiongen.data.schema import load_corpus
-
     ds = load_corpus(corpus_path)[split]
     n = len(ds) if limit is None else min(limit, len(ds))
     col = ds.select(range(n))["keypoints"]

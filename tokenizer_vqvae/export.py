@@ -11,10 +11,11 @@ import json
 import sys
 from pathlib import Path
 
+from motiongen.core.io import git_commit
+
 
 def export(src, dst) -> Path:
     from tokenizer_vqvae.api import MotionVQVAE
-    from motiongen.core.io import git_commit
 
     vq = MotionVQVAE.from_pretrained(src)
     mpath = Path(src) / "MANIFEST.json"

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from motiongen.core.skeleton import FPS
+from motiongen.data.schema import save_corpus_atomic
 
 
 def _yaw_quat(yaw: np.ndarray) -> np.ndarray:
@@ -43,8 +44,6 @@ def synthetic_clips(n: int, seed: int = 0, min_len: int = 40, max_len: int = 120
 
 def synthetic_corpus(out, n_train: int = 24, n_val: int = 6, n_test: int = 6, seed: int = 0):
     """Write a tiny corpus folder with the motiongen schema (keypoints only; joint columns empty)."""
-    from motiongen.data.schema import save_corpus_atomic
-
     splits = {}
     for k, (name, n) in enumerate((("train", n_train), ("val", n_val), ("test", n_test))):
         clips = synthetic_clips(n, seed=seed * 10 + k)

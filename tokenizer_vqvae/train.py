@@ -21,14 +21,20 @@ import numpy as np
 # spin on cores the scheduler has given to someone else); passive waiting keeps it near the ideal. Must be
 # set before torch initialises OpenMP.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-import torch  # noqa: E402  (after the OpenMP setting above)
+import torch  # after the OpenMP setting above (ruff allows imports after an os.environ setting)
+from safetensors.torch import load_file
+from tqdm.auto import tqdm
 
-from motiongen.core.io import git_commit, load_rng_state, save_rng_state  # noqa: E402
-from motiongen.core.skeleton import PART_NAMES  # noqa: E402
-from motiongen.core.training import (  # noqa: E402
+from motiongen.core.io import git_commit, load_rng_state, save_rng_state
+from motiongen.core.skeleton import PART_NAMES
+from motiongen.core.training import (
     RunFolder, SupervisedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, with_defaults,
 )
-from tokenizer_vqvae.model import LossWeights, VQVAEConfig  # noqa: E402
+from tokenizer_vqvae.api import MotionVQVAE
+from tokenizer_vqvae.checkpoint import load_model_weights, save_checkpoint
+from tokenizer_vqvae.data import WindowSampler, clip_features, feature_stats, load_split_keypoints
+from tokenizer_vqvae.metrics import reconstruction_metrics
+from tokenizer_vqvae.model import VQVAE, LossWeights, VQVAEConfig, reconstruction_loss
 
 
 @dataclass
@@ -60,13 +66,6 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     """Train (or resume) according to `cfg` (as returned by load_config); returns the last validation
     metrics. Importable so tests can train a tiny model in-process."""
     from accelerate import Accelerator
-    from tqdm.auto import tqdm
-
-    from tokenizer_vqvae.api import MotionVQVAE
-    from tokenizer_vqvae.checkpoint import load_model_weights, save_checkpoint
-    from tokenizer_vqvae.data import WindowSampler, clip_features, feature_stats, load_split_keypoints
-    from tokenizer_vqvae.metrics import reconstruction_metrics
-    from tokenizer_vqvae.model import VQVAE, reconstruction_loss
 
     t = cfg["train"]
     torch.set_num_threads(int(t["num_threads"]))
@@ -108,8 +107,6 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
             # other ranks (only the main one's state is saved) or a checkpoint from before RNG states were kept
             sampler.reseed(t["seed"] * 1000 + accelerator.process_index + 7919 * step)
         if (last / "code_counts.safetensors").is_file():
-            from safetensors.torch import load_file
-
             counts[:] = load_file(str(last / "code_counts.safetensors"))["counts"].numpy()
         metrics = state.get("metrics") or {}
 

@@ -23,6 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import check_output_path, write_atomic_dir
+from motiongen.data.schema import load_corpus
 
 MOTION_KEYS = ("joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "body_lin_vel_w", "body_ang_vel_w", "fps")
 
@@ -71,7 +72,6 @@ def export_motions(corpora: list, out, split: str = "train", max_clips: int | No
                    env_cfg: dict | None = None) -> dict:
     """Clips of `split` of each corpus folder (in order) -> out/<n>_<id>.npz + out/index.json, at the control rate
     of `env_cfg` (default: the tracker's). -> the index."""
-    from motiongen.data.schema import load_corpus
     from motiongen.core.robot import G1Kinematics
     from tracker.env import DEFAULT_ENV_CONFIG, build_sim_spec
     from tracker.motion_lib import MotionLibrary, clips_from_split

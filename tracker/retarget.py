@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import mink
 import numpy as np
+from tqdm import tqdm
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.geometry import heading
@@ -111,7 +112,6 @@ class Retargeter:
         res = np.zeros((T, len(KEYPOINT_NAMES)))
         it = range(T)
         if progress:
-            from tqdm import tqdm
             it = tqdm(it, desc="retarget", unit="frame")
         for t in it:
             try:

@@ -8,9 +8,10 @@ Success = no fall over the whole clip and mean keypoint error <= `success_error`
 from __future__ import annotations
 
 import numpy as np
+from tqdm import tqdm
 
 from tracker.env import TrackingEnv, merge_config
-from tracker.motion_lib import MotionLibrary
+from tracker.motion_lib import MotionLibrary, is_jump
 
 SUCCESS_ERROR = 0.1
 
@@ -44,7 +45,6 @@ def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: boo
     chunks = [np.arange(i, min(i + batch, motions.num_clips)) for i in range(0, motions.num_clips, batch)]
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=motions.num_clips, desc="evaluate" if policy is not None else "replay", unit="clip")
     for ci, ids in enumerate(chunks):
         env = TrackingEnv(cfg, motions, num_envs=len(ids), seed=seed + ci, randomize=randomize)
@@ -108,8 +108,6 @@ def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: boo
 
 def category_table(results: list[dict], group=None) -> dict:
     """{category: {n, success_rate, fall_rate, mean_keypoint_error}} plus 'non_jump' / 'jump' / 'all' rows."""
-    from tracker.motion_lib import is_jump
-
     group = group or (lambda c: "composition" if "+" in c else c)
     rows: dict[str, list] = {}
     for r in results:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.apps.generate import SAMPLING_FLAGS, add_sampling_arguments, sampling_kwargs
+from motiongen.apps.generate import SAMPLING_FLAGS, MotionGenerator, add_sampling_arguments, sampling_kwargs
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,8 +37,6 @@ def main(argv=None):
     args = p.parse_args(argv)
 
     import torch
-
-    from motiongen.apps.generate import MotionGenerator
 
     torch.set_num_threads(args.threads)
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae, sampler_threads=args.sampler_threads)

@@ -20,8 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
+from motiongen.apps.simulate import simulate_command, summary_line
 from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import apply_placement, placement_of
+from motiongen.core.io import atomic_path, check_output_path, write_atomic_file
+from motiongen.core.render import check_animation_path, render_stick_figures
 from motiongen.core.skeleton import FPS, check_keypoints, check_plausible_keypoints
+# torch and transformers (motiongen.lm, tokenizer_vqvae) and MuJoCo (tracker) are imported inside the functions that
+# use them: `motiongen generate --help`, and the scripts that take only the sampling flags from here, load none.
 
 DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[2] / "checkpoints" / "lm-r0"  # Humanoid-R0: pose-aware + GRPO
 MAX_COMMAND_STEPS = 8
@@ -40,8 +46,6 @@ class GenerationResult:
 
     def save_npz(self, path) -> Path:
         """Write keypoints, fps, texts, segments, tokens (atomically: temporary file then rename)."""
-        from motiongen.core.io import atomic_path
-
         path = Path(path)
         if path.suffix != ".npz":
             raise MotionGenError(f"{path}: the output must be a .npz file")
@@ -253,7 +257,6 @@ class MotionGenerator:
                  top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
                  guidance: float | None = None, guidance_start: int | None = None) -> GenerationResult:
         """A possibly multi-step command -> one world-frame motion (see the module docstring)."""
-        from motiongen.core.geometry import apply_placement, placement_of
         from motiongen.lm.prompt import check_text, split_command
 
         if not isinstance(text, str) or not text.strip():
@@ -342,11 +345,8 @@ def add_arguments(parser):
 
 
 def run(args):
-    from motiongen.core.io import check_output_path
-
     # Fail on an output that could not be written before loading or generating anything, not after.
     check_output_path(args.out, (".npz",), "motion")
-    from motiongen.core.render import check_animation_path
 
     if args.render:
         check_animation_path(args.render)
@@ -369,8 +369,6 @@ def run(args):
     print(f"wrote {args.out}: {len(res.keypoints)} frames ({secs:.1f} s) in {len(res.texts)} step(s): "
           + "; ".join(f"{t!r} frames {a}-{b}" for t, (a, b) in zip(res.texts, res.segments)))
     if args.render:
-        from motiongen.core.render import render_stick_figures
-
         captions = [""] * len(res.keypoints)
         for t, (a, b) in zip(res.texts, res.segments):
             captions[a:b] = [t] * (b - a)
@@ -407,10 +405,6 @@ def _text_notes(gen, text: str):
 
 
 def _run_simulated(gen, args, start) -> int:
-
-    from motiongen.apps.simulate import simulate_command, summary_line
-    from motiongen.core.io import write_atomic_file
-
     if start is not None:
         raise MotionGenError("--start-pose does not go with --simulate (the robot starts standing)")
     result, extras = simulate_command(gen, args.text, policy_dir=args.policy, replay=args.replay, seed=args.seed,

@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
+from motiongen.core.io import check_output_dir, git_commit, write_atomic_file
+from motiongen.data.schema import SPLITS, load_corpus, save_corpus_atomic
 
 SOURCES = ("ik", "vq_ik")
 DEFAULT_VQVAE_DIR = Path(__file__).resolve().parents[2] / "checkpoints" / "vqvae"  # the tokenizer the shipped LMs use
@@ -59,8 +61,6 @@ def build_references(corpus, out, vqvae=None, sources=SOURCES, max_clips: dict |
     """Write the reference corpus to `out` (atomically) -> summary {split: {source: n, mean_retarget_error_m}}."""
 
     from tqdm import tqdm
-
-    from motiongen.data.schema import SPLITS, load_corpus, save_corpus_atomic
 
     bad = [s for s in sources if s not in SOURCES]
     if bad or not sources:
@@ -126,9 +126,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-
-    from motiongen.core.io import check_output_dir, git_commit, write_atomic_file
-
     out = check_output_dir(args.out, "references corpus")
     if out.exists() and any(out.iterdir()):
         raise MotionGenError(f"{out} exists; remove it or pick another --out")

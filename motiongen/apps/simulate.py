@@ -18,6 +18,7 @@ import numpy as np
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.skeleton import FPS
+# MuJoCo and torch (tracker), transformers (motiongen.lm) only inside the functions: importing this module is cheap.
 
 # A fall this soon after a command starts counts as a fall at the transition.
 TRANSITION_WINDOW_S = 1.0

@@ -62,7 +62,7 @@ import typing
 from pathlib import Path
 
 from motiongen.core.errors import MotionGenError
-from motiongen.core.io import recover_atomic_dir, trim_jsonl
+from motiongen.core.io import check_output_dir, recover_atomic_dir, trim_jsonl
 
 # --------------------------------------------------------------------------------------------------
 # Learning-rate schedule
@@ -558,8 +558,6 @@ class TrainerCLI:
         return config_to_dict(load_config(self.schema, path, overrides, extra))
 
     def run(self, args) -> int:
-        from motiongen.core.io import check_output_dir
-
         cfg = trainer_config(self.schema, args, self.flags, self.section)
         run_cfg = cfg[self.section] if self.section else cfg
         check_output_dir(run_cfg["output_dir"], "run folder")

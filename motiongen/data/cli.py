@@ -3,6 +3,11 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
+
+from motiongen.core.errors import MotionGenError
+from motiongen.core.io import check_output_dir, check_output_path, print_json
+# Each action imports what it needs inside run() (datasets, MuJoCo, the IK): `motiongen data --help` loads none.
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -75,8 +80,6 @@ def _find_rows(dd, ids=None, categories=None, split=None, limit=8):
         found = {str(r["id"]) for r in rows}
         missing = [i for i in ids if i not in found]
         if missing:
-            from motiongen.core.errors import MotionGenError
-
             raise MotionGenError(f"clip id(s) not found: {', '.join(missing)}")
         return rows
     seen = set()
@@ -93,8 +96,6 @@ def _find_rows(dd, ids=None, categories=None, split=None, limit=8):
 
 
 def _preview_bvh(args) -> int:
-    from pathlib import Path
-
     from motiongen.data.real import BANDAI_NAME, source_keypoints
     from motiongen.data.retarget import G1Retargeter
     from motiongen.core.render import render_stick_figures
@@ -108,8 +109,6 @@ def _preview_bvh(args) -> int:
             a = int(args.window[0] * FPS)
             src = src[a:a + max(2, int(args.window[1] * FPS))]
             if len(src) < 2:
-                from motiongen.core.errors import MotionGenError
-
                 raise MotionGenError(f"{f}: --window starts after the clip's end")
         r = rt(src)
         m = BANDAI_NAME.match(Path(f).stem)
@@ -126,8 +125,6 @@ def _preview_bvh(args) -> int:
 def _check_outputs(args) -> None:
     """Every folder and file the action writes, checked before any work (`check_output_dir`/`check_output_path`):
     a corpus folder that is a file or sits where nothing can be written fails now, not after the build or import."""
-    from motiongen.core.io import check_output_dir, check_output_path
-
     if args.action == "build":
         check_output_dir(args.out, "corpus folder")
         if args.bvh:
@@ -150,8 +147,6 @@ def run(args) -> int:
 
         extra = args.extra_test if args.extra_test is not None else (0 if args.clips else DEFAULT_EXTRA_TEST)
         if args.bvh:
-            from pathlib import Path
-
             from motiongen.data.real import combine_corpora, find_bvh, import_bvh
 
             find_bvh(args.bvh)  # fails now on a wrong folder, not after the scripted build
@@ -176,7 +171,6 @@ def run(args) -> int:
     if args.action == "stats":
         from motiongen.data.schema import load_corpus
         from motiongen.data.stats import corpus_stats
-        from motiongen.core.io import print_json
 
         print_json(corpus_stats(load_corpus(args.dir), physics=not args.no_physics), args.json, indent=1)
         return 0
@@ -189,8 +183,6 @@ def run(args) -> int:
         if args.bvh:
             return _preview_bvh(args)
         if args.dir is None:
-            from motiongen.core.errors import MotionGenError
-
             raise MotionGenError("preview needs a corpus folder or --bvh FILE ...")
         dd = load_corpus(args.dir)
         rows = _find_rows(dd, args.ids, args.categories, args.split)

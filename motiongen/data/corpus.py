@@ -7,6 +7,7 @@ The same seed gives byte-identical clips: every clip draws from its own generato
 """
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from motiongen.core.errors import MotionGenError
 from motiongen.data import motions as M
 from motiongen.data.schema import SPLITS, save_corpus_atomic
 from motiongen.data.texts import describe, describe_sequence
@@ -175,8 +177,6 @@ class _ClipDraw:
         if categories is not None:  # a forced script (tests, previews)
             unknown = [c for c in categories if c not in M.CATEGORIES]
             if unknown:
-                from motiongen.core.errors import MotionGenError
-
                 raise MotionGenError(f"unknown motion categories: {', '.join(unknown)}")
             self.cats = list(categories)
         self.tries = 0
@@ -273,8 +273,6 @@ def generate_clips(n_clips: int, seed: int = 0, workers: int | None = None, prog
             clips += res
             bar.update(len(res))
     else:
-        import multiprocessing as mp
-
         with mp.get_context("spawn").Pool(workers) as pool:
             for res in pool.imap(_make_range, jobs):  # imap keeps order -> deterministic output
                 clips += res
@@ -310,12 +308,8 @@ def build_corpus(out: str | os.PathLike, n_clips: int = DEFAULT_CLIPS, seed: int
     """Generate, split (80/10/10) and save the corpus as a `datasets.DatasetDict` at `out` (atomically).
     `extra_test` more clips (indices n_clips ..) are appended to the test split, after its 80/10/10 clips."""
     if n_clips < 3:
-        from motiongen.core.errors import MotionGenError
-
         raise MotionGenError(f"--clips must be at least 3 (one per split), got {n_clips}")
     if extra_test < 0:
-        from motiongen.core.errors import MotionGenError
-
         raise MotionGenError(f"--extra-test must be >= 0, got {extra_test}")
     clips = generate_clips(n_clips, seed, workers, progress)
     splits = split_clips(clips, seed)

@@ -39,9 +39,11 @@ from pathlib import Path
 
 import numpy as np
 
+from motiongen.core.io import write_atomic_file
 from motiongen.data.mocap import SMPL_TO_OURS  # the one SMPL-22 mapping, shared with the mocap path
 from motiongen.core.errors import MotionGenError
 from motiongen.core.skeleton import FPS, KP, NUM_KEYPOINTS, check_keypoints
+from motiongen.data.schema import COLUMNS, SPLITS, save_corpus_atomic
 
 SMPL_NUM_JOINTS = 22
 assert len(SMPL_TO_OURS) == NUM_KEYPOINTS
@@ -152,8 +154,6 @@ def import_humanml3d(root, out, retarget: bool = True, workers: int = 2, progres
     MotionGenError."""
     from tqdm.auto import tqdm
 
-    from motiongen.data.schema import COLUMNS, SPLITS, save_corpus_atomic
-
     root, out = Path(root), Path(out)
     if not root.is_dir():
         raise MotionGenError(f"{root}: HumanML3D root folder not found")
@@ -198,8 +198,6 @@ def import_humanml3d(root, out, retarget: bool = True, workers: int = 2, progres
         columns, quality = _retarget_columns(columns, workers, progress)
     path = save_corpus_atomic(columns, out)
     if retarget:
-        from motiongen.core.io import write_atomic_file
-
         write_atomic_file(path / "quality.jsonl", "".join(json.dumps(q) + "\n" for q in quality))
     return path
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing as mp
 import re
 import time
 from dataclasses import dataclass
@@ -24,7 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
+from motiongen.core.geometry import heading
+from motiongen.core.io import write_atomic_file
 from motiongen.core.skeleton import FPS
+from motiongen.data.mocap import normalise, to_keypoints
+from motiongen.data.schema import COLUMNS, SPLITS, load_corpus, save_corpus_atomic
 
 MIN_FRAMES = 2
 BANDAI_NAME = re.compile(r"^(?P<dataset>dataset-\d+)_(?P<action>[a-z\-]+)_(?P<style>[a-z\-]+)_(?P<take>\d+)$")
@@ -100,7 +105,6 @@ def _init_worker(ik_kwargs):
 def source_keypoints(path: str, skeleton="auto", units=None, up=None) -> tuple[np.ndarray, dict]:
     """A BVH file -> (T, 15, 3) human keypoints in metres, z up, 20 fps, floor at 0, and the detection info."""
     from motiongen.data.bvh import read_bvh
-    from motiongen.data.mocap import normalise, to_keypoints
 
     b = read_bvh(path)
     kp = to_keypoints(b.joint_positions(), b.names, skeleton, what=path)
@@ -131,8 +135,6 @@ def import_one(job) -> dict:
 
 
 def _save_result(cache: Path, res: dict) -> None:
-    from motiongen.core.io import write_atomic_file
-
     arrays = res.pop("arrays", None)
     if arrays is not None:
         tmp = cache / f".{res['id']}.npz.tmp"
@@ -183,7 +185,6 @@ def split_of(items: list[dict], seed: int = 0) -> dict[str, str]:
 def rows_from_results(results: list[dict], seed: int = 0) -> dict[str, dict]:
     """Accepted results -> corpus columns per split (texts drawn per clip from its own seeded generator)."""
     from motiongen.data.real_texts import describe_real
-    from motiongen.data.schema import COLUMNS, SPLITS
 
     ok = [r for r in results if "reason" not in r]
     splits = split_of(ok, seed)
@@ -257,12 +258,7 @@ def summary_markdown(summary: dict) -> str:
 def import_bvh(bvh_dir, out, skeleton="auto", units=None, up=None, workers: int = 2, seed: int = 0,
                limit: int | None = None, progress: bool = True, ik_kwargs: dict | None = None) -> dict:
     """Import every BVH under `bvh_dir` into a corpus at `out`; resumable through `out/.import`. -> summary."""
-    import multiprocessing as mp
-
     from tqdm.auto import tqdm
-
-    from motiongen.data.schema import save_corpus_atomic
-    from motiongen.core.io import write_atomic_file
 
     out = Path(out)
     if workers < 1:
@@ -323,8 +319,6 @@ def _windows(row: dict, min_frames: int, max_frames: int) -> list[tuple[str, sli
     """How one real clip becomes corpus clips of min_frames..max_frames: (id, frames, pad before, pad after).
     A long clip is cut into equal consecutive windows; a walking turn keeps the window where it turns most; a
     short clip is padded by holding its first and last pose (the performer standing before and after)."""
-    from motiongen.core.geometry import heading
-
     T = int(row["length"])
     cid = str(row["id"])
     if T < min_frames:
@@ -350,8 +344,6 @@ def _cut(x, sl: slice, pre: int, post: int) -> np.ndarray:
 def combine_corpora(scripted, real, out, min_frames: int = 40, max_frames: int = 200) -> dict:
     """One corpus from the scripted one and an imported real one: same schema, `source` telling them apart, every
     clip min_frames..max_frames long (real clips windowed or padded, each window in its source clip's split)."""
-    from motiongen.data.schema import COLUMNS, SPLITS, load_corpus, save_corpus_atomic
-
     a, b = load_corpus(scripted), load_corpus(real)
     splits, counts = {}, {}
     for name in SPLITS:

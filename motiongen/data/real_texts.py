@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongen.data.texts import SUBJECTS, _fill, _template_words
+from motiongen.data.texts import FUNCTION_WORDS, SUBJECTS, _fill, _template_words
 
 # action -> (third-person, imperative, terse) templates; {subj} {adv} {tag} are filled from the style.
 ACTIONS: dict[str, tuple[list[str], list[str], list[str]]] = {
@@ -204,8 +204,6 @@ def real_training_vocabulary() -> set[str]:
 
 
 def real_held_out_content_words() -> set[str]:
-    from motiongen.data.texts import FUNCTION_WORDS
-
     words: set[str] = set()
     for t in [*HELD_OUT_ACTIONS.values(), *HELD_OUT_STYLES.values()]:
         words |= _template_words(t)

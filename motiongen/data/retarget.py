@@ -24,9 +24,11 @@ quality measured and the reason if it is out of tolerance (`TOLERANCE`).
 """
 from __future__ import annotations
 
+import multiprocessing as mp
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
+import mujoco
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
@@ -66,8 +68,6 @@ class G1Geometry:
 
 @lru_cache(maxsize=1)
 def g1_geometry() -> G1Geometry:
-    import mujoco
-
     kp = stand_keypoints().astype(np.float64)
     kin = g1_kinematics()
     pos, _ = kin.body_poses(kin.stand_joint_pos[None], kin.stand_root_pos[None], kin.stand_root_quat[None])
@@ -396,7 +396,6 @@ def retarget_batch(clips: list[np.ndarray], workers: int = 2, progress: bool = T
         _init_batch_worker()
         it = map(_retarget_job, clips)
         return [r for r in tqdm(it, total=len(clips), desc=desc, unit="clip", disable=not progress)]
-    import multiprocessing as mp
 
     with mp.get_context("spawn").Pool(workers, initializer=_init_batch_worker) as pool:
         it = pool.imap(_retarget_job, clips, chunksize=1)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 
 from motiongen.core.errors import MotionGenError
+from motiongen.core.io import write_atomic_dir
 from motiongen.core.skeleton import NUM_KEYPOINTS
 
 SPLITS = ("train", "val", "test")
@@ -47,7 +48,6 @@ def save_corpus_atomic(splits: dict, out: str | os.PathLike) -> Path:
     for name in SPLITS:
         if name not in splits or len(splits[name]["id"]) == 0:
             raise MotionGenError(f"{out}: split {name!r} is empty")
-    from motiongen.core.io import write_atomic_dir
 
     splits = {k: {**{c: [d] * len(v["id"]) for c, d in DEFAULTS.items() if c not in v}, **v}
               for k, v in splits.items()}

@@ -14,8 +14,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import torch
+
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import read_json, write_atomic_dir
+from motiongen.lm import textlm  # registers the text-conditioned model type
+from motiongen.lm.vocab import MotionVocab, load_tokenizer
 
 META_FILE = "motiongen.json"
 FORMAT = "motiongen-lm"
@@ -53,8 +57,6 @@ def resolve_path(p: str, model_dir) -> Path:
 def save_lm(path, model, tokenizer, meta: dict, manifest: dict | None = None, extra=None, fp16: bool = False) -> Path:
     """Save model + tokenizer + motiongen.json (+ MANIFEST, + `extra(tmp)` files) atomically.
     fp16 stores the weights in half precision (loaded back as float32 by `load_lm`)."""
-    import torch
-
     quiet_transformers()
 
     def write(tmp: Path):
@@ -91,11 +93,7 @@ def read_meta(path) -> dict:
 def load_lm(path, dtype=None):
     """(model in eval mode, tokenizer, MotionVocab, meta) from a checkpoint folder; clear errors when the
     folder is missing, incomplete or its weights do not fit its config/tokenizer."""
-    import torch
     from transformers import AutoModelForCausalLM
-
-    from motiongen.lm import textlm  # registers the text-conditioned model type
-    from motiongen.lm.vocab import MotionVocab, load_tokenizer
 
     quiet_transformers()
     path = Path(path)

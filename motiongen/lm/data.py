@@ -12,12 +12,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
+from tqdm.auto import tqdm
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import write_atomic_dir
+from motiongen.data.schema import load_corpus
 from motiongen.lm.prompt import completion_ids
 from motiongen.lm.vocab import MotionVocab, normalize_text
 from motiongen.core.skeleton import NUM_PARTS
+from tokenizer_vqvae.api import MotionVQVAE
 
 SPLITS = ("train", "val", "test")
 CACHE_VERSION = 1
@@ -57,11 +61,6 @@ def cache_key(corpus, vqvae_dir) -> str:
 
 def encode_corpus(corpus, vqvae_dir, cache_dir, progress: bool = True, batch: int = 256) -> dict[str, TokenSplit]:
     """Encode every clip of every split with the VQ-VAE (or read the cache made by an earlier call)."""
-    from tqdm.auto import tqdm
-
-    from motiongen.data.schema import load_corpus
-    from tokenizer_vqvae import MotionVQVAE
-
     corpus, vqvae_dir = Path(corpus), Path(vqvae_dir)
     if not corpus.exists():
         raise MotionGenError(f"{corpus}: corpus folder not found")
@@ -153,8 +152,6 @@ class PromptEncoder:
 
 def pad_batch(examples: list[tuple[list[int], list[int]]], pad_id: int):
     """Right-pad (causal attention never looks right, so no mask is needed; labels -100 on padding)."""
-    import torch
-
     n = max(len(e[0]) for e in examples)
     ids = torch.full((len(examples), n), pad_id, dtype=torch.long)
     labels = torch.full((len(examples), n), -100, dtype=torch.long)

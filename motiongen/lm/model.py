@@ -19,7 +19,10 @@ import math
 import torch
 import torch.nn.functional as F
 
+from motiongen.core.errors import MotionGenError
 from motiongen.core.skeleton import NUM_PARTS
+from motiongen.lm import textlm
+from motiongen.lm.textlm import MODEL_TYPE, TextConditionedEmbedding
 from motiongen.lm.vocab import MotionVocab
 
 DEFAULT_MODEL = {
@@ -38,35 +41,23 @@ def build_model(model_cfg: dict, tokenizer, vocab: MotionVocab):
     """A fresh GPT-2 sized by `model_cfg`, or the local checkpoint `init_from` with embeddings resized."""
     from transformers import AutoModelForCausalLM, GPT2Config, GPT2LMHeadModel
 
-    from motiongen.lm import textlm
-
     cfg = {**DEFAULT_MODEL, **model_cfg}
     minilm = cfg["text_encoder"] == "minilm"
     if cfg["text_encoder"] not in textlm.TEXT_ENCODERS:
-        from motiongen.core.errors import MotionGenError
-
         raise MotionGenError(f"model.text_encoder must be one of {', '.join(textlm.TEXT_ENCODERS)}, "
                              f"got {cfg['text_encoder']!r}")
     if cfg["text_word_embeddings"] and not minilm:
-        from motiongen.core.errors import MotionGenError
-
         raise MotionGenError("model.text_word_embeddings needs text_encoder: minilm")
     if minilm != (vocab.text_offset is not None):
-        from motiongen.core.errors import MotionGenError
-
         raise MotionGenError(f"model.text_encoder {cfg['text_encoder']!r} does not match the tokenizer's text tokens "
                              f"({'minilm' if vocab.text_offset is not None else 'words'})")
     if cfg["init_from"]:
         model = AutoModelForCausalLM.from_pretrained(cfg["init_from"], dtype=torch.float32, use_safetensors=True)
         if textlm.is_text_conditioned(model) != minilm:
-            from motiongen.core.errors import MotionGenError
-
             raise MotionGenError(f"{cfg['init_from']}: its text conditioning differs from model.text_encoder "
                                  f"{cfg['text_encoder']!r}")
         has_words = bool(getattr(model.config, "text_word_embeddings", False))
         if minilm and has_words != bool(cfg["text_word_embeddings"]):
-            from motiongen.core.errors import MotionGenError
-
             raise MotionGenError(f"{cfg['init_from']}: text_word_embeddings is {has_words}, the config says "
                                  f"{bool(cfg['text_word_embeddings'])}")
         n_emb = vocab.text_offset if minilm else len(tokenizer)
@@ -111,8 +102,6 @@ class _FastGPT2:
     """GPT-2 inference with a preallocated KV cache, reading the weights of a GPT2LMHeadModel."""
 
     def __init__(self, model):
-        from motiongen.lm.textlm import MODEL_TYPE, TextConditionedEmbedding
-
         c = model.config
         if c.model_type not in ("gpt2", MODEL_TYPE) or c.activation_function not in ("gelu_new", "gelu_pytorch_tanh") \
                 or not c.scale_attn_weights or c.scale_attn_by_inverse_layer_idx or c.add_cross_attention:
@@ -270,8 +259,6 @@ class MotionSampler:
         runner = fast or _HFStep(self.model)
         room = (runner.max_pos - P - 1) // NUM_PARTS  # whole steps that still fit the context
         if room < max(1, min_steps):
-            from motiongen.core.errors import MotionGenError
-
             raise MotionGenError(f"prompt ({P} tokens) leaves no room for {max(1, min_steps)} motion step(s) in the "
                                  f"model's context ({runner.max_pos} positions)")
         max_steps = min(max_steps, room)

@@ -17,6 +17,7 @@ import re
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
+from motiongen.data.texts import split_steps
 from motiongen.lm.vocab import (END_MOTION, MARKERS, MOTION, PAD, POSE, RESERVED_RE, MotionVocab, motion_token,
                                 normalize_text, parse_motion_token)
 from motiongen.core.skeleton import NUM_PARTS
@@ -179,8 +180,6 @@ def split_command(command: str) -> list[str]:
     while walking", "walk and wave at the same time"): the corpus has no simultaneous compositions, so such a step
     is generated from its whole text. The full rule is in `motiongen.data.texts` (shared with the corpus, whose
     composition texts are written only with connectors this function splits back into their parts)."""
-    from motiongen.data.texts import split_steps
-
     return split_steps(command)
 
 

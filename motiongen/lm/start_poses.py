@@ -25,8 +25,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+from tqdm.auto import tqdm
 
+from motiongen.core.io import write_atomic_dir
 from motiongen.core.skeleton import FPS
+from motiongen.data.schema import load_corpus
+from tokenizer_vqvae.api import MotionVQVAE
 
 VERSION = 1
 MIN_S, MAX_S, SPEED = 0.4, 1.2, 0.8  # transition duration bounds (s); mean keypoint speed it is sized for (m/s)
@@ -59,8 +64,6 @@ def blend(kin, src, dst, n: int | None = None):
     """Joint-space transition from the source frame `src` into the target frame `dst` (each (q (29,), root_pos
     (3,), root_quat (4,) wxyz)). Returns (keypoints (n, 15, 3) float32, n): frame 0 is the source pose placed at
     the target's position and heading; frame n would be the target (not included)."""
-    from scipy.spatial.transform import Rotation
-
     q_s, p_s, r_s = (np.asarray(a, dtype=np.float64) for a in src)
     q_d, p_d, r_d = (np.asarray(a, dtype=np.float64) for a in dst)
     dyaw = _yaw(r_d) - _yaw(r_s)
@@ -121,12 +124,7 @@ def transition_set(corpus, vqvae_dir, cache_dir, split: str = "train", n_clips: 
                    variants: int = 2, seed: int = 0, progress: bool = True, batch: int = 256) -> TransitionSet:
     """`variants` any-frame start pairs for each of the first `n_clips` clips of `split` (see the module
     docstring), deterministic in (corpus, VQ-VAE, split, n_clips, variants, seed), cached in `cache_dir`."""
-    from tqdm.auto import tqdm
-
-    from motiongen.data.schema import load_corpus
-    from motiongen.core.io import write_atomic_dir
     from motiongen.core.robot import g1_kinematics
-    from tokenizer_vqvae import MotionVQVAE
 
     corpus, vqvae_dir = Path(corpus), Path(vqvae_dir)
     ds = load_corpus(corpus)[split]

@@ -30,14 +30,23 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from accelerate import Accelerator
+from tqdm.auto import tqdm
 
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import git_commit, load_rng_state, save_rng_state
-from motiongen.lm.model import DEFAULT_MODEL
+from motiongen.lm.checkpoint import META_FILE, load_lm, portable_path, quiet_transformers, save_lm
+from motiongen.lm.data import PromptEncoder, encode_corpus, length_batches, pad_batch
+from motiongen.lm.model import DEFAULT_MODEL, build_model, motion_loss
 from motiongen.core.robot import stand_keypoints
 from motiongen.core.training import (
     RunFolder, SupervisedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, save_optimizer, with_defaults,
 )
+from motiongen.lm.start_poses import transition_set
+from motiongen.lm.textlm import text_encoder
+from motiongen.lm.vocab import (MotionVocab, extend_pretrained_tokenizer, minilm_tokenizer, text_words,
+                                train_text_tokenizer)
+from tokenizer_vqvae.api import MotionVQVAE
 
 
 @dataclass
@@ -112,10 +121,6 @@ def _tokenizer_and_model(cfg: dict, texts: list[str], code_num: int):
     extended with our tokens)."""
     from transformers import AutoTokenizer
 
-    from motiongen.lm.checkpoint import META_FILE
-    from motiongen.lm.model import build_model
-    from motiongen.lm.vocab import MotionVocab, extend_pretrained_tokenizer, minilm_tokenizer, train_text_tokenizer
-
     src = cfg["model"].get("init_from")
     if not src:
         tok = minilm_tokenizer(code_num) if cfg["model"].get("text_encoder") == "minilm" else \
@@ -139,16 +144,7 @@ def _tokenizer_and_model(cfg: dict, texts: list[str], code_num: int):
 def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     """Train (or resume) according to `cfg` (as returned by load_config); returns the best validation
     metrics. Importable so tests can train a tiny model in-process."""
-    from accelerate import Accelerator
-    from tqdm.auto import tqdm
     from transformers import AutoModelForCausalLM, AutoTokenizer
-
-    from motiongen.lm.checkpoint import portable_path, save_lm
-    from motiongen.lm.data import PromptEncoder, encode_corpus, length_batches, pad_batch
-    from motiongen.lm.model import motion_loss
-    from motiongen.lm.vocab import MotionVocab
-    from motiongen.lm.checkpoint import quiet_transformers
-    from tokenizer_vqvae import MotionVQVAE
 
     t = cfg["train"]
     if t["start_pose"] not in ("first_frame", "any_frame"):
@@ -221,15 +217,11 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     if vocab.text_offset is not None:
         # the frozen MiniLM's outputs for every train/val text, computed once in large batches and kept in memory
         # (~25 KB per text) instead of once per step
-        from motiongen.lm.textlm import text_encoder
-
         distinct = {x for split_, n in ((train_split, n_train), (val_split, n_val)) for ts in split_.texts[:n] for x in ts}
         text_encoder().preload([()] + [tuple(i - vocab.text_offset for i in enc.text_ids(x)) for x in sorted(distinct)])
     any_frame = t["start_pose"] == "any_frame"
     train_starts = val_any = None
     if any_frame:
-        from motiongen.lm.start_poses import transition_set
-
         train_starts = transition_set(t["corpus"], vqvae_dir, t["cache_dir"], "train", n_train,
                                       int(t["any_frame_variants"]), seed=0, progress=progress)
         vs = transition_set(t["corpus"], vqvae_dir, t["cache_dir"], "val", n_val, 1, seed=0, progress=progress)
@@ -241,7 +233,6 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         extra = {}
         if vocab.text_offset is not None:
             # the words of the training texts: `motiongen generate` notes the words it reads only through MiniLM
-            from motiongen.lm.vocab import text_words
 
             extra["train_words"] = sorted({w for ts in train_split.texts[:n_train] for x in ts
                                            for w in text_words(tok, x.lower()) if w.isalpha()})
@@ -393,8 +384,6 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
 
 def export(src: Path, dst: Path, fp16: bool = False):
     """Copy a checkpoint folder (model, tokenizer, motiongen.json, MANIFEST) to `dst`, optionally in fp16."""
-    from motiongen.lm.checkpoint import load_lm, save_lm
-
     model, tok, _, meta = load_lm(src)
     manifest = json.loads((src / "MANIFEST.json").read_text()) if (src / "MANIFEST.json").is_file() else {}
     manifest["exported_from"] = str(src)

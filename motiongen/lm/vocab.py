@@ -23,8 +23,13 @@ import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from tokenizers import AddedToken, Tokenizer, models, normalizers, pre_tokenizers
+from tokenizers.models import WordLevel
+from tokenizers.trainers import WordLevelTrainer
+
 from motiongen.core.errors import MotionGenError
 from motiongen.core.skeleton import NUM_PARTS, PART_NAMES, PART_PREFIX
+from motiongen.lm.textlm import minilm_path
 
 PAD, UNK = "<|pad|>", "<|unk|>"
 POSE, MOTION, END_MOTION = "<|pose|>", "<|motion|>", "<|endmotion|>"
@@ -111,8 +116,6 @@ WORDPIECE_PAD = "[PAD]"  # piece 0 of the MiniLM vocabulary: the first id of a `
 
 
 def _pre_tokenizer():
-    from tokenizers import pre_tokenizers
-
     # Whitespace splits words from punctuation ("side," -> "side", ","); digits one by one ("0.5" -> 0 . 5)
     return pre_tokenizers.Sequence([pre_tokenizers.Whitespace(), pre_tokenizers.Digits(individual_digits=True)])
 
@@ -121,10 +124,6 @@ def train_text_tokenizer(texts, code_num: int, min_frequency: int = 1):
     """Train the word-level text tokenizer on `texts`, add markers and the motion tokens, and wrap it as a
     PreTrainedTokenizerFast. Ids: markers 0..4, then words by frequency (the trainer's order, so retraining on
     the same texts gives the same ids), then the motion tokens."""
-    from tokenizers import Tokenizer, normalizers
-    from tokenizers.models import WordLevel
-    from tokenizers.trainers import WordLevelTrainer
-
     def fresh(model):
         tk = Tokenizer(model)
         tk.normalizer = normalizers.Sequence([normalizers.NFKC(), normalizers.Lowercase()])
@@ -145,7 +144,6 @@ def train_text_tokenizer(texts, code_num: int, min_frequency: int = 1):
 
 def wrap_tokenizer(tk, code_num: int):
     """Add the motion tokens to a raw `tokenizers.Tokenizer` (markers already in it) and wrap it."""
-    from tokenizers import AddedToken
     from transformers import PreTrainedTokenizerFast
 
     # Markers and motion tokens must be matched before normalisation/pre-tokenisation splits them.
@@ -164,10 +162,6 @@ def minilm_tokenizer(code_num: int):
     vocabulary shifted to start right after them, with MiniLM's own normaliser and pre-tokeniser, so the text ids
     minus `text_offset` are exactly what MiniLM's tokenizer gives (without [CLS]/[SEP]; tested). Wrapped as a
     PreTrainedTokenizerFast like the word-level one."""
-    from tokenizers import Tokenizer, models
-
-    from motiongen.lm.textlm import minilm_path
-
     src = Tokenizer.from_file(str(minilm_path() / "tokenizer.json"))
     pieces = src.get_vocab(with_added_tokens=True)
     if sorted(pieces.values()) != list(range(len(pieces))) or pieces.get(WORDPIECE_PAD) != 0:
@@ -191,8 +185,6 @@ def minilm_tokenizer(code_num: int):
 def extend_pretrained_tokenizer(tok, code_num: int):
     """A pretrained HF tokenizer (any local checkpoint) + our markers and motion tokens (ids appended at the
     end, contiguous). The caller resizes the model's embeddings to len(tok)."""
-    from tokenizers import AddedToken
-
     tok.add_special_tokens({"pad_token": PAD, "unk_token": UNK, "eos_token": END_MOTION})
     tok.add_tokens([AddedToken(m, normalized=False) for m in (POSE, MOTION)])
     tok.add_tokens([AddedToken(motion_token(p, c), normalized=False) for p in range(NUM_PARTS) for c in range(code_num)])
