@@ -18,6 +18,8 @@ import sys
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
+from motiongen.core.io import check_output_path, write_atomic_file
+from motiongen.data.schema import load_corpus
 
 
 def ik_round_trip(split, n: int, seed: int = 0) -> dict:
@@ -100,7 +102,6 @@ def main(argv=None) -> int:
     p.add_argument("--sampled-actions", action="store_true", help="also run the policy with actions sampled at "
                    "its training std (a diagnostic of how much success depends on exploration noise)")
     args = p.parse_args(argv)
-    from motiongen.core.io import check_output_path, write_atomic_file
 
     if args.out:
         check_output_path(args.out, what="result")  # fails now, not after the evaluation
@@ -108,11 +109,10 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from motiongen.data.schema import load_corpus
     from motiongen.core.robot import G1Kinematics
     from tracker.env import build_sim_spec, merge_config
     from tracker.rollouts import category_table, run_clips
-    from tracker.motion_lib import MotionLibrary, clips_from_split
+    from tracker.motion_lib import MotionLibrary, clips_from_split, window_clip
     from tracker.policy import TrackerPolicy
     from tracker.train import load_config
 
@@ -121,8 +121,6 @@ def main(argv=None) -> int:
     env_cfg = policy.config["env"] if policy else load_config(args.config)["env"]
     clips = clips_from_split(split, max_clips=args.max_clips, seed=args.seed)
     if args.window_start is not None:
-        from tracker.motion_lib import window_clip
-
         if not 0.0 <= args.window_start < 1.0:
             raise MotionGenError(f"--window-start must be in [0, 1), got {args.window_start}")
         clips = [w for w in (window_clip(c, args.window_start, args.window_seconds) for c in clips) if w is not None]

@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.core.errors import MotionGenError
+from motiongen.core.io import check_output_path, git_commit, write_atomic_file
+from motiongen.data.schema import load_corpus
 from rewards.functions import smoothness
 
 
@@ -36,8 +38,6 @@ def smoothness_stats(motions) -> dict:
 def corpus_smooth_stats(corpus, split: str = "train") -> dict:
     """`smoothness_stats` of every clip of the corpus split (the keypoints as stored: s is unchanged by moving or
     turning a motion, so canonicalising first would give the same numbers)."""
-    from motiongen.data.schema import load_corpus
-
     dd = load_corpus(corpus)
     if split not in dd:
         raise MotionGenError(f"{corpus}: no split {split!r} (splits: {', '.join(dd)})")
@@ -52,9 +52,8 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="train", help="split measured (default train: the split GRPO prompts use)")
     ap.add_argument("--out", required=True, help="JSON file written")
     args = ap.parse_args(argv)
-    from motiongen.core.io import git_commit, write_atomic_file
-
     try:
+        check_output_path(args.out, what="result")  # fails now, not after reading the corpus
         stats = corpus_smooth_stats(args.corpus, args.split)
     except MotionGenError as exc:
         print(f"smooth_stats: error: {exc}", file=sys.stderr)
