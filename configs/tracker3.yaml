@@ -13,6 +13,8 @@ mirror: true
 init_from: state/tracker
 init_normalizer_count: 2000000
 max_steps: 8000
+# The policy forward and the PPO update run while the physics threads wait: both cores (issue 25's step budget).
+torch_threads: 2
 save_every: 25
 eval_interval: 50
 eval_corpora: [data/corpus, data/bandai_g1]

@@ -30,6 +30,16 @@ def read_progress(run) -> list[dict]:
     return [rows[k] for k in sorted(rows)]
 
 
+def corpus_names(rows: list[dict]) -> list[str]:
+    """The validation corpora a run logged on their own (val/<name>/success_all), in first-seen order."""
+    names: list[str] = []
+    for r in rows:
+        for k in r:
+            if k.startswith("val/") and k.endswith("/success_all") and k.count("/") == 2 and k.split("/")[1] not in names:
+                names.append(k.split("/")[1])
+    return names
+
+
 def plot_curve(rows: list[dict], out, title: str = "") -> Path:
     from eval.tables import _figure, _save_png
 
@@ -40,6 +50,8 @@ def plot_curve(rows: list[dict], out, title: str = "") -> Path:
     for key, label, style in (("val/success_non_jump", "non-jump clips", "-o"), ("val/success_jump", "jump clips", "-s"),
                               ("val/success_all", "all", "--")):
         ax.plot(x, [100 * (r.get(key) or 0.0) for r in rows], style, ms=3, label=label)
+    for name in corpus_names(rows):  # a run validated on several corpora (eval_corpora): each on its own
+        ax.plot(x, [100 * (r.get(f"val/{name}/success_all") or 0.0) for r in rows], ":^", ms=3, label=f"{name} (all)")
     ax.axhline(90, color="0.6", lw=0.8, ls=":")
     ax.axhline(60, color="0.6", lw=0.8, ls=":")
     ax.set_xlabel("training samples (millions)")
@@ -64,7 +76,9 @@ def main(argv=None) -> int:
     last = rows[-1]
     print(json.dumps({"plot": str(path), "points": len(rows), "iteration": last["iteration"],
                       "samples": last["samples"], "train_hours": round(last["train_seconds"] / 3600, 2),
-                      "val_success_non_jump": last["val/success_non_jump"], "val_success_jump": last["val/success_jump"]}))
+                      "val_success_non_jump": last["val/success_non_jump"], "val_success_jump": last["val/success_jump"]}
+                     | {f"val_success_{n}": last.get(f"val/{n}/success_all") for n in corpus_names(rows)}
+                     | {f"val_fall_rate_{n}": last.get(f"val/{n}/fall_rate") for n in corpus_names(rows)}))
     return 0
 
 

@@ -102,7 +102,7 @@ def test_anchor_relative_keypoint_reward_ignores_drift_and_heading_but_the_globa
 
     env = TrackingEnv(tiny_cfg["env"], build_motions(tiny_cfg), num_envs=4, randomize=False)
     env.reset()
-    s0 = env.physics_state()
+    s0 = env.physics_state(anchored=True)
     assert R.keypoints_local(s0).min() > 0.99 and s0["local_keypoint_error"].max() < 0.01
     root_on_reference = R.root_pos(s0).min()  # (s0 holds views of the state, which changes below)
     # turn every robot 30 degrees about its pelvis and move it 0.4 m sideways
@@ -117,7 +117,7 @@ def test_anchor_relative_keypoint_reward_ignores_drift_and_heading_but_the_globa
     st[:, 2] += 0.4
     st[:, v0:] = 0
     env.set_physics_state(np.arange(4), st)
-    s = env.physics_state()
+    s = env.physics_state(anchored=True)
     assert s["local_keypoint_error"].max() < 0.01 and R.keypoints_local(s).min() > 0.99
     assert s["keypoint_error"].min() > 0.3 and R.root_pos(s).max() < root_on_reference
     assert R.keypoints(s).max() < 0.9  # the second round's term: world-oriented, so the heading enters it
@@ -237,3 +237,18 @@ def test_acceptance_holds_scripted_and_real_clips_to_their_targets():
     real = acceptance(table({"bvh-walk": (0.85, 0.05), "bvh-kick": (0.95, 0.0)}), real=True)
     assert real["success"] >= 0.85 and real["walk_success"] == pytest.approx(0.85) and not real["meets_targets"]
     assert acceptance(table({"bvh-walk": (0.95, 0.05), "bvh-kick": (0.95, 0.0)}), real=True)["meets_targets"]
+
+
+def test_learning_curve_plots_each_validation_corpus(tmp_path):
+    from eval.tracker_curve import corpus_names, main, read_progress
+
+    run = tmp_path / "run"
+    run.mkdir()
+    recs = [{"iteration": i, "samples": 1000 * i, "train_seconds": 10.0 * i, "val/success_non_jump": 0.5 + 0.1 * i,
+             "val/success_jump": 0.4, "val/success_all": 0.5, "val/corpus/success_all": 0.9,
+             "val/bandai_g1/success_all": 0.1 * i, "val/bandai_g1/fall_rate": 1 - 0.1 * i} for i in range(3)]
+    (run / "progress.jsonl").write_text("\n".join(json.dumps(r) for r in recs) + "\n{\"iteration\": 3}\n")
+    rows = read_progress(run)
+    assert [r["iteration"] for r in rows] == [0, 1, 2] and corpus_names(rows) == ["corpus", "bandai_g1"]
+    assert main(["--run", str(run), "--out", str(tmp_path / "curve.png")]) == 0
+    assert (tmp_path / "curve.png").stat().st_size > 1000

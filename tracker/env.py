@@ -341,6 +341,7 @@ class TrackingEnv:
         self.fixed_clips: np.ndarray | None = None  # evaluation: env i plays clip fixed_clips[i] from frame 0
         self.auto_reset = True
         self.term_names = list(c["reward"]["weights"])
+        self._anchored_reward = bool(c["reward"]["weights"].get("keypoints_local", 0))
         self.obs_sizes = None
         self.physics_seconds = 0.0  # wall time inside the physics call (the steppers), summed over steps
         self.reset()
@@ -639,8 +640,9 @@ class TrackingEnv:
             lo, hi = r["push_interval_s"]
             self.next_push[due] = self.episode_length_buf[due] + (self.rng.uniform(lo, hi, size=len(due)) / self.ctrl_dt).astype(np.int64)
 
-    def physics_state(self) -> dict:
-        """Current simulated and reference quantities the rewards and terminations read."""
+    def physics_state(self, anchored: bool = False) -> dict:
+        """Current simulated and reference quantities the rewards and terminations read (with `anchored`, or when
+        the keypoints_local reward is on, also anchored_ref_keypoints and local_keypoint_error)."""
         ml = self.motions
         st, sd = self.state, self.sensordata
         idx = ml.index(self.clip, self.t0 + self.episode_length_buf)
@@ -651,27 +653,29 @@ class TrackingEnv:
         tau = np.clip(self.kp_gain * strength * (self.q_target - q), -self.effort, self.effort)
         foot_vel = np.stack([sd[:, self.sens["left_foot_global_linvel"]], sd[:, self.sens["right_foot_global_linvel"]]], 1)
         foot_up_z = np.stack([sd[:, self.sens["left_foot_upvector"]][:, 2], sd[:, self.sens["right_foot_upvector"]][:, 2]], 1)
-        ref_kp, ref_root, root = ml.keypoints[idx], ml.root_pos[idx], st[:, 1:4]
-        # The reference pose placed at the robot (BeyondMimic's anchor-relative body targets): about the reference
-        # pelvis, turned to the robot's heading, at the robot's pelvis (x, y) and the reference pelvis height.
-        dyaw = yaw_of(st[:, 4:8]) - yaw_of(ml.root_quat[idx])
-        c, sn = np.cos(dyaw)[:, None], np.sin(dyaw)[:, None]
-        d = ref_kp - ref_root[:, None]
-        anchored = np.stack([root[:, None, 0] + c * d[..., 0] - sn * d[..., 1],
-                             root[:, None, 1] + sn * d[..., 0] + c * d[..., 1],
-                             ref_root[:, None, 2] + d[..., 2]], axis=-1)
-        rel_err = (kp - kp[:, :1]) - (ref_kp - ref_kp[:, :1])
-        return {
+        ref_kp = ml.keypoints[idx]
+        out = {
             "joint_pos": q, "joint_vel": qd, "ref_joint_pos": ml.joint_pos[idx], "ref_joint_vel": ml.joint_vel[idx],
-            "keypoints": kp, "ref_keypoints": ref_kp, "anchored_ref_keypoints": anchored,
-            "local_keypoint_error": np.mean(np.linalg.norm(kp - anchored, axis=-1), axis=1),
-            "root_relative_keypoint_error": np.mean(np.linalg.norm(rel_err, axis=-1), axis=1),
+            "keypoints": kp, "ref_keypoints": ref_kp,
             "root_pos": st[:, 1:4], "root_quat": st[:, 4:8], "ref_root_pos": ml.root_pos[idx], "ref_root_quat": ml.root_quat[idx],
             "foot_force": self.foot_force, "foot_vel": foot_vel, "foot_up_z": foot_up_z,
             "action": self.action, "last_action": self.last_action, "torque": tau,
             "torso_up_z": sd[:, self.sens["upvector_torso"]][:, 2], "ref_torso_up_z": ml.torso_up_z[idx],
             "keypoint_error": np.mean(np.linalg.norm(kp - ref_kp, axis=-1), axis=1),
         }
+        if anchored or self._anchored_reward:
+            # The reference pose placed at the robot (BeyondMimic's anchor-relative body targets): about the
+            # reference pelvis, turned to the robot's heading, at the robot's pelvis (x, y) and the reference pelvis
+            # height. Only computed when a reward reads it (the step budget, issue 25) or when asked.
+            ref_root, root = ml.root_pos[idx], st[:, 1:4]
+            dyaw = yaw_of(st[:, 4:8]) - yaw_of(ml.root_quat[idx])
+            c, sn = np.cos(dyaw)[:, None], np.sin(dyaw)[:, None]
+            d = ref_kp - ref_root[:, None]
+            out["anchored_ref_keypoints"] = a = np.stack([root[:, None, 0] + c * d[..., 0] - sn * d[..., 1],
+                                                          root[:, None, 1] + sn * d[..., 0] + c * d[..., 1],
+                                                          ref_root[:, None, 2] + d[..., 2]], axis=-1)
+            out["local_keypoint_error"] = np.mean(np.linalg.norm(kp - a, axis=-1), axis=1)
+        return out
 
     def _terminations(self, s):
         t = self.cfg["termination"]
@@ -706,15 +710,15 @@ class TrackingEnv:
         # all future frames in one gather (per-element arithmetic as one frame at a time: the same bits)
         fidx = ml.index(self.clip[None], steps[None] + self.future[:, None])  # (F, N)
         idx = ml.index(self.clip, steps)
+        anchor = root_p
         if self.max_goal_drift > 0:
-            # the reference about its own pelvis, plus the pelvis offset with its horizontal part clipped
-            ref_root = ml.root_pos[idx]
-            drift = ref_root - root_p
-            n = np.linalg.norm(drift[:, :2], axis=1, keepdims=True)
-            drift[:, :2] *= np.minimum(1.0, self.max_goal_drift / np.maximum(n, 1e-12))
-            rel = (ml.keypoints[fidx] - ref_root[None, :, None]) + drift[None, :, None]
-        else:
-            rel = ml.keypoints[fidx] - root_p[:, None]  # (F, N, K, 3)
+            # the reference seen from a point between the robot's pelvis and the reference's, at most
+            # max_goal_drift (horizontally) from the reference's: the drift the goal carries is clipped
+            drift = ml.root_pos[idx, :2] - root_p[:, :2]
+            n = np.linalg.norm(drift, axis=1, keepdims=True)
+            anchor = root_p.copy()
+            anchor[:, :2] += drift * np.maximum(0.0, 1.0 - self.max_goal_drift / np.maximum(n, 1e-12))
+        rel = ml.keypoints[fidx] - anchor[:, None]  # (F, N, K, 3)
         # R^T rel written out: einsum's own sum order (bit for bit), in under half its time on strided operands
         Rr = Rm[None, :, None]
         kp_local = rel[..., 0:1] * Rr[..., 0, :] + rel[..., 1:2] * Rr[..., 1, :] + rel[..., 2:3] * Rr[..., 2, :]

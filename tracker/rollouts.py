@@ -75,7 +75,8 @@ def run_clips(env_cfg: dict, motions: MotionLibrary, policy=None, randomize: boo
             live = alive.copy()
             kp_err_sum += np.where(live, s["keypoint_error"], 0)
             joint_err_sum += np.where(live, np.mean(np.abs(s["joint_pos"] - s["ref_joint_pos"]), axis=1), 0)
-            root_rel_sum += np.where(live, s["root_relative_keypoint_error"], 0)
+            rel = (s["keypoints"] - s["keypoints"][:, :1]) - (s["ref_keypoints"] - s["ref_keypoints"][:, :1])
+            root_rel_sum += np.where(live, np.mean(np.linalg.norm(rel, axis=-1), axis=1), 0)
             count += live
             newly = live & info["fell"]
             fell |= newly

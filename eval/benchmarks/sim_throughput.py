@@ -40,9 +40,6 @@ def main(argv=None) -> int:
     p.add_argument("--warp-device", default="cuda", help="stepper warp: env.warp_device (default %(default)s)")
     args = p.parse_args(argv)
 
-    import torch
-
-    torch.set_num_threads(1)  # the policy forward runs on the main thread while physics threads are idle
     runs = [_run(args, stepper) for stepper in args.stepper]
     print(json.dumps(runs[0] if len(runs) == 1 else {"benchmark": "tracker_sim_throughput", "runs": runs}, indent=1))
     return 0
@@ -65,6 +62,8 @@ def _run(args, stepper: str) -> dict:
     if args.corpus:
         over["corpus"] = args.corpus
     cfg = load_config(args.config, over)
+    # the policy forward runs while the physics threads wait, on the config's torch threads (as in training)
+    torch.set_num_threads(int(cfg["torch_threads"]))
     env = build_env(cfg, randomize=True)
     obs = env.reset()
     torch.manual_seed(0)  # the same untrained actor for every run
@@ -116,7 +115,7 @@ def _run(args, stepper: str) -> dict:
         "meets_target": n / wall >= TARGET,
         "stepper": stepper, "batch_persistent": bool(args.persistent and stepper == "batch"),
         "warp_device": args.warp_device if stepper == "warp" else None,
-        "num_envs": env.num_envs, "threads": args.threads, "steps": args.steps, "substeps": env.n_substeps,
+        "num_envs": env.num_envs, "threads": args.threads, "torch_threads": torch.get_num_threads(), "steps": args.steps, "substeps": env.n_substeps,
         "sim_dt": env.cfg["sim_dt"], "ctrl_dt": env.ctrl_dt, "policy": policy_desc,
         "cpu_count": os.cpu_count(), "load_average_1min_before": os.getloadavg()[0],
     }
