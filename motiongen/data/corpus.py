@@ -140,6 +140,30 @@ def _choose_categories(rng: np.random.Generator, names: list[str]) -> list[str]:
     return [names[int(rng.integers(len(names)))]]
 
 
+# The stream that gives a clip one of the categories added after the first corpus (motions.NEW_CATEGORIES): its own
+# generator per clip, seeded (seed, index, NEW_CATEGORY_STREAM), so the clip's main stream -- and with it every clip
+# it does not pick -- is drawn exactly as before they existed.
+NEW_CATEGORY_STREAM = 27
+
+
+def _draw_categories(seed: int, index: int, rng: np.random.Generator) -> list[str]:
+    """A clip's categories: drawn from the first corpus's categories by its own stream `rng`, as always; then,
+    with probability NEW_CATEGORY_RATE on the separate stream, replaced by one of the new categories (alone, or in
+    a two-part composition with an old one at the usual composition rate)."""
+    cats = _choose_categories(rng, list(M.BASE_CATEGORIES))
+    if not M.NEW_CATEGORIES:
+        return cats
+    extra = np.random.default_rng([seed, index, NEW_CATEGORY_STREAM])
+    if extra.random() >= M.NEW_CATEGORY_RATE:
+        return cats
+    new = M.NEW_CATEGORIES[int(extra.integers(len(M.NEW_CATEGORIES)))]
+    if extra.random() >= COMPOSITION_RATE:
+        return [new]
+    others = [c for c in M.BASE_CATEGORIES if c != "stand"]
+    other = others[int(extra.integers(len(others)))]
+    return [new, other] if extra.random() < 0.5 else [other, new]
+
+
 def _script_candidate(rng: np.random.Generator, cats: list[str]):
     """One random draw of a clip's script (or a reason it is unusable)."""
     rest = M.Rest.sample(rng)
@@ -171,7 +195,7 @@ class _ClipDraw:
     def __init__(self, seed: int, index: int, categories: list[str] | None = None):
         self.seed, self.index = seed, index
         self.rng = np.random.default_rng([seed, index])
-        self.cats = _choose_categories(self.rng, list(M.CATEGORIES))
+        self.cats = _draw_categories(seed, index, self.rng)
         if categories is not None:  # a forced script (tests, previews)
             unknown = [c for c in categories if c not in M.CATEGORIES]
             if unknown:
@@ -190,7 +214,9 @@ class _ClipDraw:
                 return seg, parts
             self.last_reason = reason
             if reason.startswith("length") and len(self.cats) > 1:
-                self.cats = self.cats[:-1] if len(self.cats) == 3 else _choose_categories(self.rng, list(M.CATEGORIES))
+                new = [c for c in self.cats if c in M.NEW_CATEGORIES]
+                self.cats = (self.cats[:-1] if len(self.cats) == 3 else new[:1]
+                             or _choose_categories(self.rng, list(M.BASE_CATEGORIES)))
         raise RuntimeError(f"clip {self.index} ({'+'.join(self.cats)}) failed {max_tries} tries: {self.last_reason}")
 
 

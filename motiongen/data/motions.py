@@ -720,5 +720,128 @@ def cat_jump_forward(rng, rest, state, short):
     return _jump(rng, rest, state, short, True)
 
 
+# The categories of the first corpus, in the order the corpus builder draws them from (do not reorder: a clip's
+# category is drawn by index into this list from the clip's own random stream, see motiongen/data/corpus.py).
+BASE_CATEGORIES = tuple(name[4:] for name in list(globals()) if name.startswith("cat_"))
+
+
+# -- curved walks and walking turns (issue 27) -------------------------------------------------------------
+# Walking along a path made of straight lines and circular arcs: each footstep lands on the path at a fixed arc
+# length past the other foot (the last one closes the stance), offset sideways by the stance half-width and turned
+# with the path's heading, so a planted foot never moves and the body's heading follows the path. Quarter and half
+# circles (walk_curve), a whole circle (walk_circle) and a walk with a corner in it (walk_turn), to either side
+# (left = counterclockwise seen from above, yaw increasing).
+
+def path_pose(segments, u: float) -> tuple[float, float, float]:
+    """(fwd, left, yaw) at arc length u along `segments`, each ("line", length) or ("arc", radius, angle, s) with
+    s = +1 turning left, -1 right; starts at the origin facing +x."""
+    x = y = yaw = 0.0
+    for seg in segments:
+        if u <= 0:
+            break
+        if seg[0] == "line":
+            d = min(u, seg[1])
+            x, y = x + d * np.cos(yaw), y + d * np.sin(yaw)
+        else:
+            _, r, ang, s = seg
+            d = min(u, r * ang)
+            cx, cy = x - s * r * np.sin(yaw), y + s * r * np.cos(yaw)  # the circle's centre, on the turning side
+            yaw = yaw + s * d / r
+            x, y = cx + s * r * np.sin(yaw), cy - s * r * np.cos(yaw)
+        u -= d
+    return float(x), float(y), float(yaw)
+
+
+def path_length(segments) -> float:
+    return float(sum(seg[1] if seg[0] == "line" else seg[1] * seg[2] for seg in segments))
+
+
+def _path_walk(rng, rest, state, short, segments, step_range=(0.2, 0.3), max_duration=9.5, speed=(0.8, 1.25)):
+    """Walk `segments` (see path_pose) with alternating steps; returns (Script, params without the path's own)."""
+    f, speed_word = _speed(rng, *speed)
+    step_time = rng.uniform(0.4, 0.6) / f
+    double = rng.uniform(0.08, 0.16) / f
+    hw, sp = rest.half_width, rest.splay
+    total = path_length(segments)
+    n = max(3, int(round(total / rng.uniform(*step_range))) + 1)  # n - 1 equal steps along the path, then close
+    lead_in, tail = 0.4, 0.5
+    per = step_time + double
+    if lead_in + n * per + tail > max_duration:  # a long path: a quicker cadence, never under 0.45 s a step
+        scale = max((max_duration - lead_in - tail) / (n * per), 0.45 / per)
+        step_time, double, per = step_time * scale, double * scale, per * scale
+    d = total / (n - 1)
+    first = int(rng.integers(2))
+    plan, at = [], [0.0, 0.0]
+    for k in range(n):
+        i = (first + k) % 2
+        at[i] = at[1 - i] + d if k < n - 1 else at[1 - i]
+        x, y, yaw = path_pose(segments, at[i])
+        ly = SIGN[SIDES[i]] * hw
+        plan.append((i, x - np.sin(yaw) * ly, y + np.cos(yaw) * ly, yaw + SIGN[SIDES[i]] * sp))
+    sc = Script(rest, state, lead_in + n * per + tail)
+    _steps(sc, plan, lead_in, step_time, double, rng.uniform(0.04, 0.08))
+    pelvis_follow_feet(sc, sway=rng.uniform(0.35, 0.6), sigma=0.12 * FPS)
+    t = sc.t
+    active = envelope(t, 0.1, sc.duration - 0.1, 0.4)
+    sc.pelvis[:, 2] -= rng.uniform(0.0, 0.02) * active
+    sc.arm_swing(np.pi * (t - lead_in) / per, rng.uniform(0.15, 0.4) * active)
+    sc.end_local = path_pose(segments, total)
+    return sc, {"steps": n, "distance": total, "speed": speed_word}
+
+
+def _walk_curve(rng, rest, state, short, s):
+    quarter = rng.random() < 0.5 or short
+    angle, radius = (90, rng.uniform(0.7, 1.5)) if quarter else (180, rng.uniform(0.5, 0.9))
+    sc, params = _path_walk(rng, rest, state, short, [("arc", radius, np.deg2rad(angle), s)])
+    return sc, {**params, "angle": angle, "arc": "quarter" if quarter else "half", "radius": radius}
+
+
+def _walk_circle(rng, rest, state, short, s):
+    radius = rng.uniform(0.4, 0.55)
+    sc, params = _path_walk(rng, rest, state, short, [("arc", radius, 2 * np.pi, s)], step_range=(0.26, 0.32),
+                            speed=(1.0, 1.25))
+    return sc, {**params, "angle": 360, "radius": radius}
+
+
+def _walk_turn(rng, rest, state, short, s):
+    angle = int(rng.choice([45, 90, 90, 90, 135]))
+    before = rng.uniform(0.3, 0.8) if not short else rng.uniform(0.2, 0.4)
+    after = rng.uniform(0.3, 0.8) if not short else rng.uniform(0.2, 0.4)
+    radius = rng.uniform(0.35, 0.5)
+    sc, params = _path_walk(rng, rest, state, short,
+                            [("line", before), ("arc", radius, np.deg2rad(angle), s), ("line", after)],
+                            step_range=(0.22, 0.28))
+    return sc, {**params, "angle": angle}
+
+
+def cat_walk_curve_left(rng, rest, state, short):
+    return _walk_curve(rng, rest, state, short, 1.0)
+
+
+def cat_walk_curve_right(rng, rest, state, short):
+    return _walk_curve(rng, rest, state, short, -1.0)
+
+
+def cat_walk_circle_left(rng, rest, state, short):
+    return _walk_circle(rng, rest, state, short, 1.0)
+
+
+def cat_walk_circle_right(rng, rest, state, short):
+    return _walk_circle(rng, rest, state, short, -1.0)
+
+
+def cat_walk_turn_left(rng, rest, state, short):
+    return _walk_turn(rng, rest, state, short, 1.0)
+
+
+def cat_walk_turn_right(rng, rest, state, short):
+    return _walk_turn(rng, rest, state, short, -1.0)
+
+
 CATEGORIES = {name[4:]: fn for name, fn in list(globals().items()) if name.startswith("cat_")}
+# The categories added after the first corpus. The corpus builder gives them only to the clips that its separate
+# stream picks (NEW_CATEGORY_RATE of them), so every other clip is drawn, scripted and described as before.
+NEW_CATEGORIES = tuple(c for c in CATEGORIES if c not in BASE_CATEGORIES)
+# One share per category: the new ones as frequent as the old ones on average.
+NEW_CATEGORY_RATE = len(NEW_CATEGORIES) / len(CATEGORIES)
 JUMP_CATEGORIES = ("jump_in_place", "jump_forward")  # both feet leave the floor (the tracker's harder class)

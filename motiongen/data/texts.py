@@ -386,6 +386,45 @@ for _c, _add in _MORE.items():
     for _reg, _extra in zip(T[_c], _add):
         _reg.extend(_extra)
 
+# Curved walks and walking turns (issue 27), written once with <side> for both sides. No template joins two verbs
+# with "and" or splits at a comma (a comma only before an -ing phrase), so `split_steps` reads each as one step
+# and `single_step_pairs` -- and with it how every older text splits -- stays as it was.
+_CURVED: dict[str, tuple[list[str], list[str], list[str], list[str]]] = {
+    "walk_curve": (
+        ["{subj} walks in a curve to the <side>", "{subj} walks along a curved path to the <side> {speed}",
+         "{subj} walks a {arc} circle to the <side>", "{subj} curves to the <side> while walking",
+         "{subj} follows a curved path, bending to the <side>", "{subj} walks on an arc toward the <side>"],
+        ["{subj} walks forward while gradually turning to the <side>, tracing a {arc} circle",
+         "{subj} walks along an arc that curves to their <side>"],
+        ["walk in a curve to the <side>", "walk a {arc} circle to the <side>", "curve <side> while walking",
+         "walk along an arc to your <side>", "follow a curved path to the <side>", "walk a curve to your <side> {speed}"],
+        ["curved walk <side>", "<side> curve walk", "walk curving <side>", "{arc} circle <side>"],
+    ),
+    "walk_circle": (
+        ["{subj} walks in a circle to the <side>", "{subj} walks a full circle to the <side>",
+         "{subj} walks around in a small circle, turning <side>", "{subj} circles to the <side> on foot",
+         "{subj} walks one lap of a circle to the <side>"],
+        ["{subj} walks all the way around a small circle, turning to their <side> the whole time",
+         "{subj} walks a complete loop to the <side>, ending where they started"],
+        ["walk in a circle to the <side>", "walk a full circle to your <side>", "walk around in a circle, turning <side>",
+         "circle to the <side>", "do a lap to the <side>", "walk a loop to the <side>"],
+        ["circle walk <side>", "walk circle <side>", "<side> circle", "loop <side>"],
+    ),
+    "walk_turn": (
+        ["{subj} turns <side> while walking", "{subj} takes a <side> turn while walking",
+         "{subj} walks forward, turning <side> at a corner", "{subj} makes a <side> turn without stopping",
+         "{subj} walks around a corner to the <side>", "{subj} turns {angle} degrees to the <side> while walking"],
+        ["{subj} walks a few steps forward, turning {angle} degrees to the <side> without stopping",
+         "{subj} walks straight ahead, rounding a corner to their <side> in stride"],
+        ["make a <side> turn while walking", "turn <side> while walking", "walk around the corner to the <side>",
+         "take a <side> turn while walking", "walk forward, turning <side> as you go"],
+        ["walking <side> turn", "<side> turn while walking", "walk-turn <side>", "corner <side>"],
+    ),
+}
+for _base, _regs in _CURVED.items():
+    for _side in ("left", "right"):
+        T[f"{_base}_{_side}"] = tuple([t.replace("<side>", _side) for t in reg] for reg in _regs)
+
 # The held-out paraphrase set: one template per category, never used for training and written with words that
 # no training template uses (apart from FUNCTION_WORDS). Slots: {side} ("left" / "right").
 HELD_OUT: dict[str, str] = {
@@ -419,6 +458,12 @@ HELD_OUT: dict[str, str] = {
     "balance_one_leg": "mimic a stork",
     "jump_in_place": "bounce repeatedly",
     "jump_forward": "vault across a puddle",
+    "walk_curve_left": "meander on a sweeping route bearing left",
+    "walk_curve_right": "meander on a sweeping route bearing right",
+    "walk_circle_left": "perambulate an entire orbit leftward",
+    "walk_circle_right": "perambulate an entire orbit rightward",
+    "walk_turn_left": "veer left mid-promenade",
+    "walk_turn_right": "veer right mid-promenade",
 }
 # Words the held-out set may share with training texts: articles, pronouns, prepositions, conjunctions and the side
 # words (which side is a parameter of the motion, not a paraphrase).
@@ -503,6 +548,7 @@ def _slots(params: dict, rng: np.random.Generator) -> dict:
         "punch_terse": {"left": "left", "right": "right"}.get(side, "double"),
         "deep": deep,
         "high": "high " if params.get("high") else "",
+        "arc": params.get("arc", "quarter"),
     }
 
 
@@ -600,7 +646,7 @@ def training_vocabulary() -> set[str]:
                   "above the head", "forward", "to the side", "upward", "the left arm", "the right arm", "both arms",
                   "the arm", "your left arm", "your right arm", "your arm", "the left fist", "the right fist",
                   "alternating fists", "the fist", "your left fist", "your right fist", "both fists, alternating",
-                  "your fist", "double", "deep", "high", "squat", "squats", "one", "degrees"])
+                  "your fist", "double", "deep", "high", "squat", "squats", "one", "degrees", "quarter", "half"])
     for f in fillers:
         vocab |= set(words_of(f))
     return vocab | set(CONNECTOR_WORDS)
