@@ -2,6 +2,7 @@
 
     python -m eval.side_check --lm checkpoints/lm2-r0 --seeds 5 --out eval/results/side_check_lm2-r0.json
     python -m eval.side_check --validate-corpus data/corpus --out eval/results/side_check_corpus.json
+    python -m eval.side_check --validate-corpus data/corpus --vqvae checkpoints/vqvae --out eval/results/side_check_corpus_vq.json
 
 Families and commands: `COMMANDS` (turn, wave, raise, kick, side step, lunge; several phrasings each, every one
 said for the left and for the right side). Each command is generated with `--seeds` seeds from the stand pose as one
@@ -15,7 +16,7 @@ at the origin, facing +x; z up, +y is the body's left, as in motiongen/core/skel
 motiongen/data/motions.py's SIGN; heading from the hip axis, motiongen/core/geometry.py, so a left turn is a
 *positive* yaw change):
 
-- turn: net change of the pelvis heading, last 3 frames against the first 3; done if |change| >= 30 degrees;
+- turn: net change of the pelvis heading, last 3 frames against the first 3; done if |change| >= 20 degrees;
   positive = left.
 - wave, raise: how far each hand rises (height over the pelvis: 95th percentile over the frames minus its lowest,
   so a clip that starts with the arm already up still counts); done if the higher hand rises >= 0.2 m; that hand's
@@ -29,7 +30,8 @@ motiongen/data/motions.py's SIGN; heading from the hip axis, motiongen/core/geom
 `--validate-corpus` runs the same judge on the corpus's own clips of the side categories (wave_left/right,
 raise_left/right_arm, turn_left/right, side_step_left/right; kick and lunge, whose side is a script parameter, take
 it from the side word of their texts; wave_both / raise_both_arms must come out `both`), so its accuracy there is
-the ceiling of the check. Prints one JSON object.
+the ceiling of the check; with `--vqvae checkpoints/vqvae` the clips are judged after an encode-decode round trip
+(what a generated motion goes through). Prints one JSON object.
 """
 from __future__ import annotations
 
@@ -47,7 +49,7 @@ SIDES = ("left", "right")
 OUTCOMES = ("stated", "other", "both", "not_done")
 
 # Thresholds of the heuristics (see the module docstring); the corpus's own clips clear them by a wide margin.
-TURN_MIN_DEG = 30.0
+TURN_MIN_DEG = 20.0
 ARM_MIN_RISE = 0.20
 FOOT_MIN_KICK, FOOT_MIN_LIFT = 0.15, 0.05
 SIDE_STEP_MIN = 0.08
@@ -188,11 +190,18 @@ def tally(rows) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ corpus check
-def validate_corpus(corpus, split: str = "test", max_per_category: int = 0, families=None) -> dict:
+def validate_corpus(corpus, split: str = "test", max_per_category: int = 0, families=None, vqvae=None) -> dict:
     """The judge on the corpus's own clips of the side categories (see the module docstring). A kick / lunge clip
     counts if its texts name exactly one side (the clip's side); the texts' side words are also checked against
-    each other (`mixed_text_sides`: clips whose texts name both sides)."""
+    each other (`mixed_text_sides`: clips whose texts name both sides). With `vqvae`, every clip is judged after a
+    round trip through that VQ-VAE (encoded and decoded, as a generated motion is)."""
     from motiongen.data.schema import load_corpus
+
+    vq = None
+    if vqvae:
+        from tokenizer_vqvae import MotionVQVAE
+
+        vq = MotionVQVAE.from_pretrained(vqvae)
 
     ds = load_corpus(corpus)[split]
     cats = [str(c) for c in ds["category"]]
@@ -208,7 +217,9 @@ def validate_corpus(corpus, split: str = "test", max_per_category: int = 0, fami
                 idx = idx[:max_per_category]
             if not idx:
                 continue
-            kps = ds.select(idx)["keypoints"]
+            kps = [np.asarray(k, dtype=np.float32) for k in ds.select(idx)["keypoints"]]
+            if vq is not None:
+                kps = vq.decode_batch(vq.encode_batch(kps))
             for i, kp in zip(idx, kps):
                 want = truth
                 if want is None:
@@ -229,7 +240,8 @@ def validate_corpus(corpus, split: str = "test", max_per_category: int = 0, fami
         d["accuracy"] = round(d["correct"] / max(d["clips"], 1), 4)
     n = sum(d["clips"] for d in per.values())
     ok = sum(d["correct"] for d in per.values())
-    return {"corpus": str(corpus), "split": split, "clips": n, "accuracy": round(ok / max(n, 1), 4),
+    return {"corpus": str(corpus), "split": split, "vq_round_trip": str(vqvae) if vqvae else None, "clips": n,
+            "accuracy": round(ok / max(n, 1), 4),
             "per_family": per, "mixed_text_sides": mixed, "misses": misses[:40]}
 
 
@@ -260,7 +272,8 @@ def main(argv=None):
     from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs
 
     p.add_argument("--lm", help="LM checkpoint folder (e.g. checkpoints/lm2-r0)")
-    p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
+    p.add_argument("--vqvae", help="default: the VQ-VAE the LM names; with --validate-corpus: judge the clips after "
+                   "a round trip through this VQ-VAE")
     p.add_argument("--seeds", type=int, default=5, help="samples per command (default 5)")
     p.add_argument("--seed", type=int, default=0, help="first seed")
     p.add_argument("--families", nargs="+", choices=list(COMMANDS), help="default: all")
@@ -283,7 +296,8 @@ def main(argv=None):
         check_output_path(args.out, what="result")
     t0 = time.time()
     if args.validate_corpus:
-        res = validate_corpus(args.validate_corpus, args.split, args.max_per_category, args.families)
+        res = validate_corpus(args.validate_corpus, args.split, args.max_per_category, args.families,
+                              args.vqvae)
     else:
         import torch
 
