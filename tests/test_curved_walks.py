@@ -68,7 +68,9 @@ def test_feet_do_not_skate_more_than_in_the_straight_walks(solver):
 
     straight = max(slide("walk_forward", i) for i in range(3))
     curved = max(slide(c, i) for c in M.NEW_CATEGORIES for i in range(2))
-    assert curved <= max(straight, 0.002) + 0.003 and curved < 0.02, (curved, straight)
+    # a curved-walk foot rises before it moves (motions.SWING_LEAD): no stance slide at all, where the straight
+    # walks' lift-off frames slide a few millimetres
+    assert curved <= straight and curved < 1e-4, (curved, straight)
 
 
 def test_every_old_clip_is_drawn_scripted_and_described_as_before(solver, monkeypatch):

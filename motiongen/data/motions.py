@@ -180,10 +180,12 @@ class Script:
 # Footstep machinery shared by walking, side steps, turning, marching, lunges and kicks.
 
 def swing_foot(sc: Script, i: int, t0: float, t1: float, start, end, lift: float, yaw0=None, yaw1=None,
-               pitch: float = 0.0):
-    """Move foot i from planar `start` to `end` (body frame) between t0 and t1 on a smooth arc."""
+               pitch: float = 0.0, lead: float = 0.0):
+    """Move foot i from planar `start` to `end` (body frame) between t0 and t1 on a smooth arc. `lead` > 0: the
+    foot only rises for that fraction of the swing before it moves over the floor (and only sinks for it at the
+    end), so a foot near the floor never slides or turns (the curved walks; 0 for every older category)."""
     t = sc.t
-    w = ramp(t, t0, t1)
+    w = ramp(t, t0, t1) if not lead else ramp(t, t0 + lead * (t1 - t0), t1 - lead * (t1 - t0))
     after = t >= t1
     during = (t > t0) & (t < t1)
     for k in range(2):
@@ -479,13 +481,13 @@ def cat_punch(rng, rest, state, short):
 
 # -- locomotion ------------------------------------------------------------------------------------------
 
-def _steps(sc: Script, plan, t_start: float, step_time: float, double: float, lift: float):
+def _steps(sc: Script, plan, t_start: float, step_time: float, double: float, lift: float, lead: float = 0.0):
     """Execute a footstep plan: list of (foot index, target fwd, target left, target yaw) in the body frame."""
     t = t_start
     for i, fx, fy, fyaw in plan:
         start = sc.feet[min(int(round(t * FPS)), sc.T - 1), i, :2].copy()
         yaw0 = sc.feet_rpy[min(int(round(t * FPS)), sc.T - 1), i, 2]
-        swing_foot(sc, i, t, t + step_time, start, (fx, fy), lift, yaw0, fyaw)
+        swing_foot(sc, i, t, t + step_time, start, (fx, fy), lift, yaw0, fyaw, lead=lead)
         t += step_time + double
     return t
 
@@ -732,6 +734,11 @@ BASE_CATEGORIES = tuple(name[4:] for name in list(globals()) if name.startswith(
 # circles (walk_curve), a whole circle (walk_circle) and a walk with a corner in it (walk_turn), to either side
 # (left = counterclockwise seen from above, yaw increasing).
 
+# The share of a curved-walk swing at each end in which the foot only rises or sinks (see swing_foot): with the
+# lowest lift, 4 cm, the foot is 5 mm up (the stance threshold of motiongen/data/stats.py) before it moves.
+SWING_LEAD = 0.15
+
+
 def path_pose(segments, u: float) -> tuple[float, float, float]:
     """(fwd, left, yaw) at arc length u along `segments`, each ("line", length) or ("arc", radius, angle, s) with
     s = +1 turning left, -1 right; starts at the origin facing +x."""
@@ -779,7 +786,7 @@ def _path_walk(rng, rest, state, short, segments, step_range=(0.2, 0.3), max_dur
         ly = SIGN[SIDES[i]] * hw
         plan.append((i, x - np.sin(yaw) * ly, y + np.cos(yaw) * ly, yaw + SIGN[SIDES[i]] * sp))
     sc = Script(rest, state, lead_in + n * per + tail)
-    _steps(sc, plan, lead_in, step_time, double, rng.uniform(0.04, 0.08))
+    _steps(sc, plan, lead_in, step_time, double, rng.uniform(0.04, 0.08), lead=SWING_LEAD)
     pelvis_follow_feet(sc, sway=rng.uniform(0.35, 0.6), sigma=0.12 * FPS)
     t = sc.t
     active = envelope(t, 0.1, sc.duration - 0.1, 0.4)
