@@ -252,3 +252,16 @@ def test_learning_curve_plots_each_validation_corpus(tmp_path):
     assert [r["iteration"] for r in rows] == [0, 1, 2] and corpus_names(rows) == ["corpus", "bandai_g1"]
     assert main(["--run", str(run), "--out", str(tmp_path / "curve.png")]) == 0
     assert (tmp_path / "curve.png").stat().st_size > 1000
+
+
+def test_diagnosis_reports_falls_first_terminations_and_stance(tiny_corpus, tmp_path):
+    from eval.tracker_diagnose import main
+
+    out = tmp_path / "diag.json"
+    assert main(["--policy", str(REPO / "checkpoints" / "tracker"), "--corpus", str(tiny_corpus), "--split", "test",
+                 "--max-clips", "3", "--threads", "1", "--compare", str(tiny_corpus), "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["clips"] == 3 and sum(v["n"] for v in d["falls_without_terminations"].values()) == 3
+    assert len(d["first_terminations"]) == 3 and all(e["why"] for e in d["first_terminations"])
+    st = d["stance"][str(tiny_corpus)]
+    assert st["clips"] == 3 and 0.0 < st["knee_rad_p5_p50_p95"][1] < 2.0 and 0.5 < st["pelvis_z_m_p5_p50_p95"][1] < 1.0
