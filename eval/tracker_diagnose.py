@@ -24,7 +24,10 @@ def stance(corpus: str, split: str, n: int, seed: int = 0) -> dict:
 
     clips = clips_from_split(load_corpus(corpus)[split], max_clips=n, seed=seed)
     first = np.array([c.joint_pos[0] for c in clips])
-    pct = (lambda x: [round(float(v), 3) for v in np.percentile(x, [5, 50, 95])])
+
+    def pct(x):
+        return [round(float(v), 3) for v in np.percentile(x, [5, 50, 95])]
+
     return {"clips": len(clips), "knee_rad_p5_p50_p95": pct(first[:, [3, 9]].ravel()),
             "hip_pitch_rad_p5_p50_p95": pct(first[:, [0, 6]].ravel()),
             "pelvis_z_m_p5_p50_p95": pct([c.root_pos[0][2] for c in clips])}

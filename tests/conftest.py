@@ -20,6 +20,17 @@ def tiny_corpus(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def tiny_cfg(tiny_corpus):
+    """configs/tracker_tiny.yaml on the tiny corpus (a handful of environments, small networks)."""
+    from pathlib import Path
+
+    from tracker.train import load_config
+
+    return load_config(Path(__file__).resolve().parents[1] / "configs" / "tracker_tiny.yaml",
+                       {"corpus": str(tiny_corpus)})
+
+
 @pytest.fixture
 def rejects_config_edits(tmp_path):
     """`check(load, ckpt, edits)`: copies the checkpoint folder `ckpt`, then for each (edit, match) in turn changes

@@ -18,7 +18,6 @@ from motiongen.core.errors import MotionGenError
 torch.set_num_threads(1)
 
 REPO = Path(__file__).resolve().parents[1]
-TINY = REPO / "configs" / "tracker_tiny.yaml"
 # mjlab's G1 (src/mjlab/asset_zoo/robots/unitree_g1/xmls/g1.xml, mujocolab/mjlab@0eda4e7): its bodies and hinge
 # joints in MuJoCo order, which its motion files index
 _SIDE = ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
@@ -42,13 +41,6 @@ def _has_warp() -> bool:
 
 
 needs_warp = pytest.mark.skipif(not _has_warp(), reason=NO_EXTRA)
-
-
-@pytest.fixture(scope="module")
-def tiny_cfg(tiny_corpus):
-    from tracker.train import load_config
-
-    return load_config(TINY, {"corpus": str(tiny_corpus)})
 
 
 def _warp_cfg(cfg, **env):

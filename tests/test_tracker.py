@@ -16,13 +16,6 @@ TINY = REPO / "configs" / "tracker_tiny.yaml"
 
 
 @pytest.fixture(scope="module")
-def tiny_cfg(tiny_corpus):
-    from tracker.train import load_config
-
-    return load_config(TINY, {"corpus": str(tiny_corpus)})
-
-
-@pytest.fixture(scope="module")
 def env(tiny_cfg):
     from tracker.train import build_env
 

@@ -12,14 +12,6 @@ from motiongen.core.errors import MotionGenError
 torch.set_num_threads(1)
 
 REPO = Path(__file__).resolve().parents[1]
-TINY = REPO / "configs" / "tracker_tiny.yaml"
-
-
-@pytest.fixture(scope="module")
-def tiny_cfg(tiny_corpus):
-    from tracker.train import load_config
-
-    return load_config(TINY, {"corpus": str(tiny_corpus)})
 
 
 @pytest.mark.parametrize("sim", [False, True])
@@ -155,8 +147,6 @@ def test_goal_drift_cap_keeps_the_goal_near_the_reference_and_clips_it_far_away(
 
 
 def test_init_from_starts_a_new_run_with_the_source_networks(tiny_cfg, tmp_path):
-    from tensordict import TensorDict
-
     from tracker.policy import list_checkpoints, load_tensors, sub_state
     from tracker.train import train
 

@@ -62,7 +62,10 @@ def window_clip(clip: Clip, start_fraction: float, seconds: float, min_seconds: 
     b = min(T, a + int(round(seconds * clip.fps)) + 1)
     if (b - a - 1) / clip.fps < min_seconds:
         return None
-    cut = (lambda x: None if x is None else np.asarray(x)[a:b])
+
+    def cut(x):
+        return None if x is None else np.asarray(x)[a:b]
+
     return Clip(joint_pos=cut(clip.joint_pos), root_pos=cut(clip.root_pos), root_quat=cut(clip.root_quat),
                 keypoints=cut(clip.keypoints), fps=clip.fps, id=f"{clip.id}@{a}", category=clip.category)
 

@@ -351,7 +351,7 @@ class TrackerRunner(OnPolicyRunner):
                                      "use a training checkpoint, e.g. state/tracker)")
             model = getattr(self.alg, net)
             dst = {k: v.clone() for k, v in model.state_dict().items()}
-            d_old, d_new = sum(n for _, n in old_cols.values()), sum(n for _, n in new_cols.values())
+            d_old = sum(n for _, n in old_cols.values())
             first = next(k for k, v in src.items() if v.ndim == 2 and v.shape[1] == d_old and k.endswith("weight"))
             for k, v in src.items():
                 if k not in dst:
