@@ -11,7 +11,9 @@ mirror: true
 # The second round's policy and critic (iteration 6725) start this run: what it knows of balance carries over (the
 # observation is the same; a goal that carries more than 0.5 m of drift is clipped, see env.max_goal_drift).
 init_from: state/tracker
-init_normalizer_count: 2000000
+# The normalisers keep the second round's statistics: a pilot that capped their sample count at 2M (so that they
+# follow the new data) lost scripted val 93% -> 81% over iterations 100-300 while real val stayed at 15-16%.
+init_normalizer_count: null
 max_steps: 8000
 # The policy forward and the PPO update run while the physics threads wait: both cores (issue 25's step budget).
 torch_threads: 2

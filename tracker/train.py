@@ -87,11 +87,12 @@ class TrackerConfig(with_defaults(
     mirror: bool = option(False, "add the mirrored copy of every training clip")
     # Warm start (issue 25): a new run may start from another run's networks although the observation changed:
     # columns of observation terms both layouts name are copied, new terms start with zero input weights (the
-    # policy acts as before until it learns to use them), and the normalisers' sample count is capped so that they
-    # follow the new data.
+    # policy acts as before until it learns to use them); the normalisers keep the source's statistics (capping their
+    # sample count lets them follow the new data, which cost 12 points of scripted val in 300 iterations: issue 25).
     init_from: str | None = option(None, "checkpoint or run folder whose actor and critic start a new run (ignored "
                                          "when the run folder has a checkpoint to resume)")
-    init_normalizer_count: int = option(2_000_000, "init_from: cap of the observation normalisers' sample count")
+    init_normalizer_count: int | None = option(None, "init_from: cap of the observation normalisers' sample count, so "
+                                                     "that they follow the new data (None: the source's count kept)")
     eval_corpora: list = option([], "validation corpora, eval_clips of each (default: the training corpus only); "
                                     "each is logged on its own (val/<folder name>/...) and all together")
     keep_checkpoints: int = option(3, "newest checkpoints kept")
@@ -342,7 +343,7 @@ class TrackerRunner(OnPolicyRunner):
             old_layout = TrackingEnv(saved["env"], self.vec.env.motions, num_envs=1, randomize=False).observation_layout()
         new_layout = self.vec.env.observation_layout()
         tensors = load_tensors(ck)
-        cap = int(self.full_cfg["init_normalizer_count"])
+        cap = self.full_cfg["init_normalizer_count"]
         for net, groups in (("actor", ("actor",)), ("critic", ("actor", "critic"))):
             old_cols, new_cols = _layout_columns(old_layout, groups), _layout_columns(new_layout, groups)
             src = sub_state(tensors, net)
@@ -364,7 +365,7 @@ class TrackerRunner(OnPolicyRunner):
                             out[..., a:a + n] = v[..., b:b + n]
                     dst[k] = out
                 elif k.endswith("normalizer.count"):
-                    dst[k] = torch.clamp(v, max=cap)
+                    dst[k] = v if cap is None else torch.clamp(v, max=int(cap))
                 elif v.shape != dst[k].shape:
                     raise MotionGenError(f"init_from {ck}: {net}.{k} has shape {tuple(v.shape)}, the new network "
                                          f"{tuple(dst[k].shape)} (another architecture)")
