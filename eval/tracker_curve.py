@@ -40,6 +40,19 @@ def corpus_names(rows: list[dict]) -> list[str]:
     return names
 
 
+def markdown_table(rows: list[dict]) -> str:
+    """Iteration, samples, and success / fall rate of every validation (per corpus when several were validated)."""
+    names = corpus_names(rows)
+    cols = [f"{n} success / falls" for n in names] or ["success non-jump / jump"]
+    lines = ["| iteration | samples (M) | " + " | ".join(cols) + " |", "|" + " --- |" * (2 + len(cols))]
+    for r in rows:
+        cells = [f"{100 * (r.get(f'val/{n}/success_all') or 0):.0f}% / {100 * (r.get(f'val/{n}/fall_rate') or 0):.0f}%"
+                 for n in names] or [f"{100 * (r.get('val/success_non_jump') or 0):.0f}% / "
+                                     f"{100 * (r.get('val/success_jump') or 0):.0f}%"]
+        lines.append(f"| {r['iteration']} | {r['samples'] / 1e6:.2f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def plot_curve(rows: list[dict], out, title: str = "") -> Path:
     from eval.tables import _figure, _save_png
 
@@ -70,9 +83,12 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", default="runs/tracker", help="train-tracker run folder (default %(default)s)")
     p.add_argument("--out", default="eval/results/tracker_curve.png", help="PNG to write (default %(default)s)")
+    p.add_argument("--markdown", action="store_true", help="also print every validation as a Markdown table row")
     args = p.parse_args(argv)
     rows = read_progress(args.run)
     path = plot_curve(rows, args.out)
+    if args.markdown:
+        print(markdown_table(rows))
     last = rows[-1]
     print(json.dumps({"plot": str(path), "points": len(rows), "iteration": last["iteration"],
                       "samples": last["samples"], "train_hours": round(last["train_seconds"] / 3600, 2),

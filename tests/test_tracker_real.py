@@ -242,6 +242,10 @@ def test_learning_curve_plots_each_validation_corpus(tmp_path):
     assert [r["iteration"] for r in rows] == [0, 1, 2] and corpus_names(rows) == ["corpus", "bandai_g1"]
     assert main(["--run", str(run), "--out", str(tmp_path / "curve.png")]) == 0
     assert (tmp_path / "curve.png").stat().st_size > 1000
+    from eval.tracker_curve import markdown_table
+
+    table = markdown_table(rows).splitlines()
+    assert table[0].startswith("| iteration") and "corpus success" in table[0] and table[-1].startswith("| 2 | 0.00 | 90% / 0% | 20% / 80% |")
 
 
 def test_diagnosis_reports_falls_first_terminations_and_stance(tiny_corpus, tmp_path):
