@@ -372,9 +372,10 @@ class TrackerRunner(OnPolicyRunner):
                 else:
                     dst[k] = v
             model.load_state_dict(dst, strict=True)
-        kept = [n for n in _layout_columns(new_layout, ("actor", "critic")) if n in _layout_columns(old_layout, ("actor", "critic"))]
-        print(f"started from {ck}: observation terms {', '.join(kept)} carried over; new terms start at zero weight",
-              flush=True)
+        old_names = {d["name"] for d in old_layout}
+        added = [d["name"] for d in new_layout if d["name"] not in old_names]
+        print(f"started from {ck}: {len(new_layout) - len(added)} observation terms carried over"
+              + (f"; {', '.join(added)} start at zero weight" if added else ""), flush=True)
         return ck
 
     def resume(self) -> int | None:
