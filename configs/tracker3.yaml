@@ -25,6 +25,10 @@ eval_clips: 100
 std_schedule: [[0, 0.15], [1500, 0.075]]
 env:
   max_goal_drift: 0.5
+  # From iteration 650: each corpus (scripted, real, IK references) keeps >= 20% of the sampling mass. By 600 the
+  # failure weights had put 82% on the real clips and 12% on the scripted ones (lunge 0.2%), and the scripted test
+  # split fell 90.8% -> 81.2% (lunge 100% -> 14%): forgetting.
+  sampling: {source_floor: 0.2}
   termination:
     max_keypoint_error: 0.0              # no global-error termination: a robot a little behind its reference goes on
     max_anchor_height_error: 0.25        # BeyondMimic's three

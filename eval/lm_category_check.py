@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from motiongen.apps.generate import MotionGenerator, add_sampling_arguments, sampling_kwargs
+from motiongen.core.errors import MotionGenError
 from motiongen.core.geometry import canonicalize, heading
 from motiongen.core.io import check_output_path, print_json
 
@@ -110,7 +111,11 @@ def add_check_arguments(p) -> None:
 
 
 def parse_check_arguments(p, argv):
+    """Parse, then refuse what would fail after the work: --seeds below 1 (where the check has it), an --out that
+    cannot be written."""
     args = p.parse_args(argv)
+    if getattr(args, "seeds", 1) < 1:
+        raise MotionGenError(f"--seeds must be >= 1, got {args.seeds}")
     if args.out:
         check_output_path(args.out, what="result")  # fails now, not after the work
     return args

@@ -284,16 +284,13 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", help="also write the JSON here")
     add_sampling_arguments(p)
-    args = p.parse_args(argv)
+    from eval.lm_category_check import parse_check_arguments
     from motiongen.core.errors import MotionGenError
-    from motiongen.core.io import check_output_path, print_json
+    from motiongen.core.io import print_json
 
+    args = parse_check_arguments(p, argv)
     if bool(args.lm) == bool(args.validate_corpus):
         raise MotionGenError("give either --lm or --validate-corpus")
-    if args.seeds < 1:
-        raise MotionGenError(f"--seeds must be >= 1, got {args.seeds}")
-    if args.out:
-        check_output_path(args.out, what="result")
     t0 = time.time()
     if args.validate_corpus:
         res = validate_corpus(args.validate_corpus, args.split, args.max_per_category, args.families,

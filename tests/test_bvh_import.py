@@ -26,8 +26,9 @@ JOINTS = [  # name, parent, offset (cm)
 ROT = "Zrotation Xrotation Yrotation"
 
 
-def bvh_text(frames: np.ndarray, fps: float = 30.0, joints=JOINTS) -> str:
-    """frames: (T, 3 + 3 * J) root position (cm) then per joint Z, X, Y rotation (degrees)."""
+def bvh_text(frames: np.ndarray, fps: float = 30.0, joints=JOINTS, positioned=()) -> str:
+    """frames: (T, 3 + 3 * J) root position (cm) then per joint Z, X, Y rotation (degrees); a joint named in
+    `positioned` also has position channels (its 3 positions before its rotations, one more column triple)."""
     children = {}
     for name, parent, _ in joints:
         children.setdefault(parent, []).append(name)
@@ -36,7 +37,7 @@ def bvh_text(frames: np.ndarray, fps: float = 30.0, joints=JOINTS) -> str:
     def block(name, depth):
         pad = "\t" * depth
         kind = "ROOT" if depth == 0 else "JOINT"
-        chans = f"6 Xposition Yposition Zposition {ROT}" if depth == 0 else f"3 {ROT}"
+        chans = f"6 Xposition Yposition Zposition {ROT}" if depth == 0 or name in positioned else f"3 {ROT}"
         s = f"{pad}{kind} {name}\n{pad}{{\n{pad}\tOFFSET {' '.join(map(str, offsets[name]))}\n{pad}\tCHANNELS {chans}\n"
         kids = children.get(name, [])
         for k in kids:
@@ -57,32 +58,11 @@ def standing(T: int, root_y: float = 94.0, walk_cm_per_frame: float = 0.0) -> np
 
 
 def test_fk_matches_hand_computed_positions():
-    text = """HIERARCHY
-ROOT A
-{
-	OFFSET 0 0 0
-	CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-	JOINT B
-	{
-		OFFSET 10 0 0
-		CHANNELS 3 Zrotation Xrotation Yrotation
-		JOINT C
-		{
-			OFFSET 0 10 0
-			CHANNELS 3 Zrotation Xrotation Yrotation
-			End Site
-			{
-				OFFSET 0 0 0
-			}
-		}
-	}
-}
-MOTION
-Frames: 2
-Frame Time: 0.05
-1 2 3 90 0 0 0 0 0 0 0 0
-0 0 0 90 90 0 0 0 0 0 0 0
-"""
+    # a chain A -> B (10 cm along x) -> C (10 cm along y); frame 0 turns the root 90 deg about z, frame 1 also
+    # 90 deg about x
+    chain = [("A", None, (0, 0, 0)), ("B", "A", (10, 0, 0)), ("C", "B", (0, 10, 0))]
+    text = bvh_text(np.array([[1, 2, 3, 90, 0, 0, 0, 0, 0, 0, 0, 0], [0, 0, 0, 90, 90, 0, 0, 0, 0, 0, 0, 0]]),
+                    fps=20.0, joints=chain)
     b = parse_bvh(text, "chain.bvh")
     P = b.joint_positions()
     # frame 0: root at (1,2,3) turned 90 deg about z: B = root + Rz(90)(10,0,0) = (1,12,3); C = B + Rz(90)(0,10,0)
@@ -93,26 +73,9 @@ Frame Time: 0.05
 
 
 def test_position_channels_on_a_joint_replace_its_offset():
-    text = """HIERARCHY
-ROOT A
-{
-	OFFSET 0 0 0
-	CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-	JOINT B
-	{
-		OFFSET 10 0 0
-		CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-		End Site
-		{
-			OFFSET 0 0 0
-		}
-	}
-}
-MOTION
-Frames: 1
-Frame Time: 0.0333333
-0 0 0 0 0 0 0 5 0 0 0 0
-"""
+    # B's offset is 10 cm along x, but its own position channels put it 5 cm along y
+    text = bvh_text(np.array([[0, 0, 0, 0, 0, 0, 0, 5, 0, 0, 0, 0]]), joints=[("A", None, (0, 0, 0)), ("B", "A", (10, 0, 0))],
+                    positioned=("B",))
     np.testing.assert_allclose(parse_bvh(text).joint_positions()[0, 1], [0, 5, 0], atol=1e-12)
 
 

@@ -259,3 +259,30 @@ def test_diagnosis_reports_falls_first_terminations_and_stance(tiny_corpus, tmp_
     assert len(d["first_terminations"]) == 3 and all(e["why"] for e in d["first_terminations"])
     st = d["stance"][str(tiny_corpus)]
     assert st["clips"] == 3 and 0.0 < st["knee_rad_p5_p50_p95"][1] < 2.0 and 0.5 < st["pelvis_z_m_p5_p50_p95"][1] < 1.0
+
+
+def test_source_floor_keeps_every_corpus_in_the_sampling_mix(tiny_cfg, tiny_corpus, tmp_path):
+    from tracker.env import TrackingEnv, floor_group_shares
+    from tracker.train import build_motions
+
+    real = tmp_path / "real"
+    real.symlink_to(tiny_corpus, target_is_directory=True)
+    cfg = {**tiny_cfg, "mirror": True, "extra_corpora": [str(real)]}
+    ml = build_motions(cfg)
+    first = np.array(ml.sources) == Path(tiny_corpus).name
+    assert first.sum() == ml.num_clips // 2 and set(ml.sources) == {Path(tiny_corpus).name, "real"}  # mirrors too
+    sampling = {**cfg["env"]["sampling"], "source_floor": 0.3}
+    env = TrackingEnv({**cfg["env"], "sampling": sampling}, ml, num_envs=2, seed=0)
+    # the first corpus solved, the real one failing: without the floor it would get almost nothing
+    env.rho[:] = np.where(first, 0.0, 50.0)
+    env.rho[~first] += np.arange((~first).sum())
+    w = env.sampling_weights()
+    assert w.sum() == pytest.approx(1.0) and w[first].sum() == pytest.approx(0.3)
+    raw = (env.rho + sampling["eps"]) ** sampling["alpha"]
+    assert raw[first].sum() / raw.sum() < 0.01
+    assert np.allclose(w[~first] / w[~first].sum(), raw[~first] / raw[~first].sum())  # ratios kept within a source
+    # a group raised to the floor can push another below it: every group ends at or above the floor
+    out = floor_group_shares(np.array([0.01, 0.01, 0.4, 0.5, 0.08]), np.array([0, 0, 1, 1, 2]), 1 / 3)
+    assert np.allclose(np.bincount([0, 0, 1, 1, 2], weights=out), 1 / 3)
+    with pytest.raises(MotionGenError, match="source_floor"):
+        TrackingEnv({**cfg["env"], "sampling": {**sampling, "source_floor": 0.6}}, ml, num_envs=2, seed=0)

@@ -87,6 +87,9 @@ class SamplingConfig:
     bin_s: float = option(0.0, "time-bin length (s) of failure-based start sampling; 0 turns it off")
     bin_eps: float = option(0.1, "floor of every time bin's weight")
     bin_lambda: float = option(0.8, "share of a bin's falls credited to the bin before it")
+    # Across sources (corpora: scripted, IK references, real), failure-based weights drift to whichever source
+    # fails most and the others are forgotten: each source keeps at least this share of the sampling mass.
+    source_floor: float = option(0.0, "least share of clip-sampling mass per source corpus (0 = off)")
 
 
 @dataclass
@@ -259,6 +262,21 @@ OBSERVATION_TERMS: tuple[ObservationTerm, ...] = (
 )
 
 
+def floor_group_shares(w: np.ndarray, group: np.ndarray, floor: float) -> np.ndarray:
+    """Probabilities `w` (sum 1) rescaled within groups so that every group's share is at least `floor`; groups
+    above it keep their relative shares. Within a group the weights keep their ratios."""
+    share = np.bincount(group, weights=w)
+    low = share < floor
+    for _ in range(len(share)):  # raising some groups lowers the others, which may then fall below the floor
+        rest = share[~low].sum()
+        target = np.where(low, floor, share * (1.0 - floor * low.sum()) / rest if rest > 0 else floor)
+        if ((low | (target < floor)) == low).all():
+            break
+        low |= target < floor
+    out = w * (target / np.maximum(share, 1e-300))[group]
+    return out / out.sum()
+
+
 class TrackingEnv:
     """N G1 environments tracking clips of a MotionLibrary. NumPy in, NumPy out."""
 
@@ -329,6 +347,11 @@ class TrackingEnv:
         self.next_push = np.zeros(N, dtype=np.int64)
         # Clip sampling by failure frequency (SMILE): rho_i <- eta rho_i + fail fraction of this round.
         self.rho = np.zeros(motions.num_clips)
+        sources = motions.sources if len(motions.sources) == motions.num_clips else [""] * motions.num_clips
+        self.source_names, self._source_index = np.unique(np.asarray(sources, dtype=str), return_inverse=True)
+        floor = float(c["sampling"].get("source_floor", 0.0))
+        if floor * len(self.source_names) > 1.0 + 1e-9:
+            raise MotionGenError(f"sampling.source_floor {floor} x {len(self.source_names)} sources exceeds 1")
         self._round_fail = np.zeros(motions.num_clips)
         self._round_tries = np.zeros(motions.num_clips)
         # Failure-based start sampling over time bins within each clip (flat over all clips).
@@ -410,7 +433,9 @@ class TrackingEnv:
     def sampling_weights(self) -> np.ndarray:
         s = self.cfg["sampling"]
         w = (self.rho + s["eps"]) ** s["alpha"]
-        return w / w.sum()
+        w = w / w.sum()
+        floor = float(s.get("source_floor", 0.0))
+        return floor_group_shares(w, self._source_index, floor) if floor > 0 and len(self.source_names) > 1 else w
 
     def end_round(self):
         """One SMILE update of the failure counts from the episodes that ended since the last call."""

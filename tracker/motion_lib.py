@@ -42,6 +42,7 @@ class Clip:
     fps: float = FPS
     id: str = ""
     category: str = ""
+    source: str = ""  # the corpus it came from (the sampler's source floor groups clips by it)
 
 
 def mirror_clip(clip: Clip, perm: np.ndarray, sign: np.ndarray) -> Clip:
@@ -51,7 +52,8 @@ def mirror_clip(clip: Clip, perm: np.ndarray, sign: np.ndarray) -> Clip:
     pos, quat = mirror_root(clip.root_pos, clip.root_quat)
     kp = None if clip.keypoints is None else mirror_keypoints(clip.keypoints).astype(np.float32)
     return Clip(joint_pos=np.asarray(clip.joint_pos)[:, perm] * sign, root_pos=pos, root_quat=quat, keypoints=kp,
-                fps=clip.fps, id=f"{clip.id}~mirror", category=mirror_name(clip.category))
+                fps=clip.fps, id=f"{clip.id}~mirror", category=mirror_name(clip.category),
+                source=clip.source)
 
 
 def window_clip(clip: Clip, start_fraction: float, seconds: float, min_seconds: float = 2.0) -> Clip | None:
@@ -67,7 +69,8 @@ def window_clip(clip: Clip, start_fraction: float, seconds: float, min_seconds: 
         return None if x is None else np.asarray(x)[a:b]
 
     return Clip(joint_pos=cut(clip.joint_pos), root_pos=cut(clip.root_pos), root_quat=cut(clip.root_quat),
-                keypoints=cut(clip.keypoints), fps=clip.fps, id=f"{clip.id}@{a}", category=clip.category)
+                keypoints=cut(clip.keypoints), fps=clip.fps, id=f"{clip.id}@{a}", category=clip.category,
+                source=clip.source)
 
 
 def resample_clip(clip: Clip, rate: float):
@@ -123,6 +126,7 @@ class MotionLibrary:
     length: np.ndarray
     ids: list = field(default_factory=list)
     categories: list = field(default_factory=list)
+    sources: list = field(default_factory=list)  # per clip, the corpus it came from
     source_keypoints: list = field(default_factory=list)  # per clip, the given keypoints at the source rate
     source_fps: list = field(default_factory=list)
 
@@ -163,7 +167,7 @@ class MotionLibrary:
             foot_z[sl] = corners[..., 2].min(axis=(1, 2))
         return cls(rate=rate, keypoints=kp, torso_up_z=up_z, foot_bottom_z=foot_z, start=starts, length=lengths,
                    ids=[c.id for c in clips], categories=[c.category for c in clips],
-                   source_keypoints=[c.keypoints for c in clips], source_fps=[c.fps for c in clips], **cat)
+                   sources=[c.source for c in clips], source_keypoints=[c.keypoints for c in clips], source_fps=[c.fps for c in clips], **cat)
 
 
 def foot_contact_points(model) -> tuple[np.ndarray, np.ndarray]:
@@ -188,8 +192,10 @@ def foot_contact_points(model) -> tuple[np.ndarray, np.ndarray]:
     return np.array(bodies), np.array(corners)
 
 
-def clips_from_split(split, max_clips: int | None = None, seed: int = 0, categories=None) -> list[Clip]:
-    """Corpus split (datasets, numpy format) -> Clips with joint data (imported clips without joints are skipped)."""
+def clips_from_split(split, max_clips: int | None = None, seed: int = 0, categories=None,
+                     source: str = "") -> list[Clip]:
+    """Corpus split (datasets, numpy format) -> Clips with joint data (imported clips without joints are skipped),
+    each marked as coming from `source`."""
     n = len(split)
     idx = np.arange(n)
     if max_clips is not None and max_clips < n:
@@ -204,7 +210,7 @@ def clips_from_split(split, max_clips: int | None = None, seed: int = 0, categor
             continue
         out.append(Clip(joint_pos=jp, root_pos=np.asarray(row["root_pos"]), root_quat=np.asarray(row["root_quat"]),
                         keypoints=np.asarray(row["keypoints"], dtype=np.float32), fps=float(row["fps"]),
-                        id=str(row["id"]), category=str(row["category"])))
+                        id=str(row["id"]), category=str(row["category"]), source=source))
     if not out:
         raise MotionGenError("corpus split has no clips with joint positions (retarget imported clips first)")
     return out

@@ -153,7 +153,7 @@ def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = N
     model = build_sim_spec(cfg["env"]["sim_dt"]).compile()
     dd = load_corpus(cfg["corpus"])
     clips = clips_from_split(dd[split or cfg["split"]], max_clips=max_clips if split else cfg.get("max_clips"),
-                             seed=cfg["seed"])
+                             seed=cfg["seed"], source=Path(cfg["corpus"]).name)
     if split is None:  # the training clips: the extra corpora come after the main one (their order is the run's)
         mirror = joint_mirror(model) if cfg.get("mirror") else None
         groups = [clips]
@@ -163,7 +163,7 @@ def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = N
                                      f"`motiongen references --out {extra}`; a real corpus: `motiongen data "
                                      "import-bvh`; see configs/tracker.yaml), or leave it out of extra_corpora")
             groups.append(clips_from_split(load_corpus(extra)[cfg["split"]], max_clips=cfg.get("max_clips"),
-                                           seed=cfg["seed"]))
+                                           seed=cfg["seed"], source=Path(extra).name))
         # each corpus followed by its mirrored copy: a corpus added to extra_corpora later appends clips, which a
         # resumed run takes (tracker.env.TrackingEnv.set_run_state)
         clips = [c for g in groups for c in (g + [mirror_clip(x, *mirror) for x in g] if mirror else g)]

@@ -70,6 +70,9 @@ class RslVecEnv(VecEnv):
         share = np.bincount(self._cat_index, weights=w, minlength=len(self._cat_names))
         log = {f"Sampling/{c}": float(s) for c, s in zip(self._cat_names, share)}
         log["Sampling/jump_share"] = float(w[self._jump].sum())
+        if len(self.env.source_names) > 1:
+            src = np.bincount(self.env._source_index, weights=w, minlength=len(self.env.source_names))
+            log.update({f"Sampling/source/{n}": float(v) for n, v in zip(self.env.source_names, src)})
         log["Sampling/max_weight_x_clips"] = float(w.max() * len(w))
         log["Sampling/entropy_ratio"] = float(-(w * np.log(w + 1e-12)).sum() / np.log(len(w))) if len(w) > 1 else 1.0
         self.last_sampling_log = log

@@ -439,6 +439,18 @@ class SupervisedConfig(RunConfig):
     max_minutes: float | None = option(None, "stop (and save) after this much wall time in this invocation")
 
 
+@dataclasses.dataclass
+class SteppedConfig(SupervisedConfig):
+    """SupervisedConfig plus the step-loop keys of the trainers that log and validate every so many optimizer
+    steps (VQ-VAE, LM)."""
+
+    batch_size: int = option(32, "examples per step")
+    log_every: int = option(20, "steps between log.jsonl records")
+    eval_every: int = option(250, "steps between validations (and best/ checks)")
+    val_clips: int | None = option(None, "val clips scored (null: all)")
+    train_clips: int | None = option(None, "limit the train clips (smoke runs)")
+
+
 def with_defaults(base, **defaults):
     """`base` (a config dataclass) with other defaults for some of its keys, each `value` or `(value, help)`: a
     trainer's config states only what differs, every key is declared once."""

@@ -22,33 +22,28 @@ from motiongen.core.skeleton import FPS, KEYPOINT_NAMES, KP, NUM_KEYPOINTS
 
 # Preset joint-name maps: our keypoint -> the source joint whose origin is that point. For the feet the source's
 # "toe" joint is the ball of the foot (Toes / ToeBase): the retargeting maps it to the G1's toe by direction.
-_CMU_STYLE = {
-    "pelvis": "Hips",
-    "left_hip": "LeftUpLeg", "left_knee": "LeftLeg", "left_ankle": "LeftFoot", "left_toe": "LeftToeBase",
-    "right_hip": "RightUpLeg", "right_knee": "RightLeg", "right_ankle": "RightFoot", "right_toe": "RightToeBase",
-    "left_shoulder": "LeftArm", "left_elbow": "LeftForeArm", "left_hand": "LeftHand",
-    "right_shoulder": "RightArm", "right_elbow": "RightForeArm", "right_hand": "RightHand",
-}
+def _preset(pelvis: str, leg: tuple[str, ...], arm: tuple[str, ...], sided) -> dict[str, str]:
+    """Our keypoint -> joint name, for a skeleton that names its joints `sided(part, "left" / "right")`: the leg's
+    hip, knee, ankle, toe and the arm's shoulder, elbow, hand parts."""
+    names = {"pelvis": pelvis}
+    for keypoints, parts in ((("hip", "knee", "ankle", "toe"), leg), (("shoulder", "elbow", "hand"), arm)):
+        for side in ("left", "right"):
+            names.update({f"{side}_{k}": sided(part, side) for k, part in zip(keypoints, parts)})
+    return names
+
+
+_CMU_STYLE = _preset("Hips", ("UpLeg", "Leg", "Foot", "ToeBase"), ("Arm", "ForeArm", "Hand"),
+                     lambda part, side: side.capitalize() + part)
 SKELETON_PRESETS: dict[str, dict[str, str]] = {
-    "bandai": {
-        "pelvis": "Hips",
-        "left_hip": "UpperLeg_L", "left_knee": "LowerLeg_L", "left_ankle": "Foot_L", "left_toe": "Toes_L",
-        "right_hip": "UpperLeg_R", "right_knee": "LowerLeg_R", "right_ankle": "Foot_R", "right_toe": "Toes_R",
-        "left_shoulder": "UpperArm_L", "left_elbow": "LowerArm_L", "left_hand": "Hand_L",
-        "right_shoulder": "UpperArm_R", "right_elbow": "LowerArm_R", "right_hand": "Hand_R",
-    },
+    "bandai": _preset("Hips", ("UpperLeg", "LowerLeg", "Foot", "Toes"), ("UpperArm", "LowerArm", "Hand"),
+                      lambda part, side: f"{part}_{side[0].upper()}"),
     # CMU in the MotionBuilder-friendly BVH release (cgspeed); Mixamo uses the same names behind "mixamorig:",
     # which is stripped before matching (any "namespace:" prefix is).
     "cmu": _CMU_STYLE,
     "mixamo": _CMU_STYLE,
     # CMU converted straight from ASF/AMC (joint names of the ASF skeleton).
-    "cmu-asf": {
-        "pelvis": "hip",
-        "left_hip": "lfemur", "left_knee": "ltibia", "left_ankle": "lfoot", "left_toe": "ltoes",
-        "right_hip": "rfemur", "right_knee": "rtibia", "right_ankle": "rfoot", "right_toe": "rtoes",
-        "left_shoulder": "lhumerus", "left_elbow": "lradius", "left_hand": "lwrist",
-        "right_shoulder": "rhumerus", "right_elbow": "rradius", "right_hand": "rwrist",
-    },
+    "cmu-asf": _preset("hip", ("femur", "tibia", "foot", "toes"), ("humerus", "radius", "wrist"),
+                       lambda part, side: side[0] + part),
 }
 # SMPL-22 (HumanML3D's new_joints): our keypoint -> joint index; SMPL's left joint of each pair has the smaller index.
 SMPL_TO_OURS = np.array([0, 1, 4, 7, 10, 2, 5, 8, 11, 16, 18, 20, 17, 19, 21], dtype=np.int64)

@@ -13,6 +13,7 @@ forward; left roll > 0 / right roll < 0 abducts.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -565,32 +566,11 @@ def _locomotion(rng, rest, state, short, kind):
     return sc, params
 
 
-def cat_walk_forward(rng, rest, state, short):
-    return _locomotion(rng, rest, state, short, "walk_forward")
-
-
-def cat_walk_backward(rng, rest, state, short):
-    return _locomotion(rng, rest, state, short, "walk_backward")
-
-
-def cat_side_step_left(rng, rest, state, short):
-    return _locomotion(rng, rest, state, short, "side_step_left")
-
-
-def cat_side_step_right(rng, rest, state, short):
-    return _locomotion(rng, rest, state, short, "side_step_right")
-
-
-def cat_turn_left(rng, rest, state, short):
-    return _locomotion(rng, rest, state, short, "turn_left")
-
-
-def cat_turn_right(rng, rest, state, short):
-    return _locomotion(rng, rest, state, short, "turn_right")
-
-
-def cat_march_in_place(rng, rest, state, short):
-    return _locomotion(rng, rest, state, short, "march_in_place")
+# Seven categories share one gait generator, told apart by kind; their order is part of BASE_CATEGORIES (below).
+for _kind in ("walk_forward", "walk_backward", "side_step_left", "side_step_right", "turn_left", "turn_right",
+              "march_in_place"):
+    globals()[f"cat_{_kind}"] = partial(_locomotion, kind=_kind)
+del _kind
 
 
 def _one_leg(sc: Script, i: int, t0: float, t1: float, shift_time: float):
@@ -821,28 +801,11 @@ def _walk_turn(rng, rest, state, short, s):
     return sc, {**params, "angle": angle}
 
 
-def cat_walk_curve_left(rng, rest, state, short):
-    return _walk_curve(rng, rest, state, short, 1.0)
-
-
-def cat_walk_curve_right(rng, rest, state, short):
-    return _walk_curve(rng, rest, state, short, -1.0)
-
-
-def cat_walk_circle_left(rng, rest, state, short):
-    return _walk_circle(rng, rest, state, short, 1.0)
-
-
-def cat_walk_circle_right(rng, rest, state, short):
-    return _walk_circle(rng, rest, state, short, -1.0)
-
-
-def cat_walk_turn_left(rng, rest, state, short):
-    return _walk_turn(rng, rest, state, short, 1.0)
-
-
-def cat_walk_turn_right(rng, rest, state, short):
-    return _walk_turn(rng, rest, state, short, -1.0)
+# left: counterclockwise (s = +1), right: clockwise (s = -1)
+for _name, _walk in (("walk_curve", _walk_curve), ("walk_circle", _walk_circle), ("walk_turn", _walk_turn)):
+    for _side, _s in (("left", 1.0), ("right", -1.0)):
+        globals()[f"cat_{_name}_{_side}"] = partial(_walk, s=_s)
+del _name, _walk, _side, _s
 
 
 CATEGORIES = {name[4:]: fn for name, fn in list(globals().items()) if name.startswith("cat_")}

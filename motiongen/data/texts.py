@@ -33,6 +33,13 @@ CONNECTORS = [" then ", " and then ", ", then ", ", after that ", ". after that,
               " then ", " after that "]
 FINAL_CONNECTORS = [" and finally ", ", finally ", ", and finally ", " and ", ", and "]
 
+def _both_sides(name: str, registers, sides=("left", "right")) -> dict:
+    """A side-specific category written once with <side>: {name per side: its registers with <side> filled in}.
+    Both sides get the same phrasings, so neither side's texts are richer than the other's."""
+    return {name.replace("<side>", side): tuple([t.replace("<side>", side) for t in reg] for reg in registers)
+            for side in sides}
+
+
 # Per category: (third-person, caption, imperative, terse) template lists. Slots: {subj} {side} {other} {reps}
 # {n} {speed} {dist} {angle} {dir} ... (see _slots). Empty slots are cleaned up afterwards.
 T: dict[str, tuple[list[str], list[str], list[str], list[str]]] = {
@@ -47,34 +54,20 @@ T: dict[str, tuple[list[str], list[str], list[str], list[str]]] = {
          "freeze in place", "keep still", "stay where you are", "just stand there", "wait"],
         ["standing", "idle stand", "stand still", "standing idle", "standing pose", "idle", "stand", "no motion"],
     ),
-    "wave_right": (
-        ["{subj} waves with the right hand {reps}", "{subj} raises the right hand and waves {speed}",
-         "{subj} {speed} waves their right arm", "{subj} lifts the right arm and waves hello",
-         "{subj} greets someone by waving the right hand", "{subj} waves hello with their right hand",
-         "with the right hand, {subj} waves {reps}", "{subj} says hi with a right-handed wave"],
-        ["{subj} lifts their right hand up to face level and waves it side to side",
-         "{subj} raises their right arm and waves at someone {reps}",
-         "{subj} holds up the right hand and {waves|moves} it back and forth to say hello"],
-        ["wave your right hand", "wave with the right hand {reps}", "raise your right hand and wave",
-         "say hello with your right hand", "give a {speed} wave with your right arm", "wave hi using your right hand",
-         "with your right hand, wave", "right hand: wave {reps}", "wave at me with the right hand", "greet me, right hand"],
-        ["right-hand wave", "wave right hand", "right arm wave", "waving, right hand", "right hand hello",
-         "wave (right hand)", "hello wave, right"],
-    ),
-    "wave_left": (
-        ["{subj} waves with the left hand {reps}", "{subj} raises the left hand and waves {speed}",
-         "{subj} {speed} waves their left arm", "{subj} lifts the left arm and waves hello",
-         "{subj} greets someone by waving the left hand", "{subj} waves hello with their left hand",
-         "with the left hand, {subj} waves {reps}", "{subj} says hi with a left-handed wave"],
-        ["{subj} lifts their left hand up to face level and waves it side to side",
-         "{subj} raises their left arm and waves at someone {reps}",
-         "{subj} holds up the left hand and {waves|moves} it back and forth to say hello"],
-        ["wave your left hand", "wave with the left hand {reps}", "raise your left hand and wave",
-         "say hello with your left hand", "give a {speed} wave with your left arm", "wave hi using your left hand",
-         "with your left hand, wave", "left hand: wave {reps}", "wave at me with the left hand", "greet me, left hand"],
-        ["left-hand wave", "wave left hand", "left arm wave", "waving, left hand", "left hand hello",
-         "wave (left hand)", "hello wave, left"],
-    ),
+    **_both_sides("wave_<side>", (
+        ["{subj} waves with the <side> hand {reps}", "{subj} raises the <side> hand and waves {speed}",
+         "{subj} {speed} waves their <side> arm", "{subj} lifts the <side> arm and waves hello",
+         "{subj} greets someone by waving the <side> hand", "{subj} waves hello with their <side> hand",
+         "with the <side> hand, {subj} waves {reps}", "{subj} says hi with a <side>-handed wave"],
+        ["{subj} lifts their <side> hand up to face level and waves it side to side",
+         "{subj} raises their <side> arm and waves at someone {reps}",
+         "{subj} holds up the <side> hand and {waves|moves} it back and forth to say hello"],
+        ["wave your <side> hand", "wave with the <side> hand {reps}", "raise your <side> hand and wave",
+         "say hello with your <side> hand", "give a {speed} wave with your <side> arm", "wave hi using your <side> hand",
+         "with your <side> hand, wave", "<side> hand: wave {reps}", "wave at me with the <side> hand", "greet me, <side> hand"],
+        ["<side>-hand wave", "wave <side> hand", "<side> arm wave", "waving, <side> hand", "<side> hand hello",
+         "wave (<side> hand)", "hello wave, <side>"],
+    ), sides=("right", "left")),
     "wave_both": (
         ["{subj} waves with both hands {reps}", "{subj} raises both arms and waves {speed}",
          "{subj} waves both arms above the shoulders", "{subj} enthusiastically waves with both hands",
@@ -86,30 +79,18 @@ T: dict[str, tuple[list[str], list[str], list[str], list[str]]] = {
         ["two-hand wave", "both hands wave", "double wave", "waving with both arms", "wave both arms",
          "two-handed hello"],
     ),
-    "raise_right_arm": (
-        ["{subj} raises the right arm {dir}", "{subj} {speed} lifts their right arm {dir}",
-         "{subj} puts the right hand up {dir}", "{subj} lifts the right hand {dir} and lowers it again",
-         "{subj} holds the right arm up {dir} for a moment", "{subj} sticks the right arm up {dir}"],
-        ["{subj} raises their right arm {dir} and then brings it back down to their side",
-         "{subj} lifts the right hand up {dir} as if asking a question, then lowers it",
-         "{subj} {slowly|steadily} raises their right arm {dir} and holds it there"],
-        ["raise your right arm {dir}", "lift the right arm {dir}", "put your right hand up {dir}",
-         "right arm up {dir}, then down", "lift your right hand {dir}", "hold your right arm up {dir}",
-         "with your right arm, reach up {dir} and hold", "hand up, the right one"],
-        ["right arm raise", "raise right arm", "right arm up", "lift right arm", "right hand up", "arm up (right)"],
-    ),
-    "raise_left_arm": (
-        ["{subj} raises the left arm {dir}", "{subj} {speed} lifts their left arm {dir}",
-         "{subj} puts the left hand up {dir}", "{subj} lifts the left hand {dir} and lowers it again",
-         "{subj} holds the left arm up {dir} for a moment", "{subj} sticks the left arm up {dir}"],
-        ["{subj} raises their left arm {dir} and then brings it back down to their side",
-         "{subj} lifts the left hand up {dir} as if asking a question, then lowers it",
-         "{subj} {slowly|steadily} raises their left arm {dir} and holds it there"],
-        ["raise your left arm {dir}", "lift the left arm {dir}", "put your left hand up {dir}",
-         "left arm up {dir}, then down", "lift your left hand {dir}", "hold your left arm up {dir}",
-         "with your left arm, reach up {dir} and hold", "hand up, the left one"],
-        ["left arm raise", "raise left arm", "left arm up", "lift left arm", "left hand up", "arm up (left)"],
-    ),
+    **_both_sides("raise_<side>_arm", (
+        ["{subj} raises the <side> arm {dir}", "{subj} {speed} lifts their <side> arm {dir}",
+         "{subj} puts the <side> hand up {dir}", "{subj} lifts the <side> hand {dir} and lowers it again",
+         "{subj} holds the <side> arm up {dir} for a moment", "{subj} sticks the <side> arm up {dir}"],
+        ["{subj} raises their <side> arm {dir} and then brings it back down to their side",
+         "{subj} lifts the <side> hand up {dir} as if asking a question, then lowers it",
+         "{subj} {slowly|steadily} raises their <side> arm {dir} and holds it there"],
+        ["raise your <side> arm {dir}", "lift the <side> arm {dir}", "put your <side> hand up {dir}",
+         "<side> arm up {dir}, then down", "lift your <side> hand {dir}", "hold your <side> arm up {dir}",
+         "with your <side> arm, reach up {dir} and hold", "hand up, the <side> one"],
+        ["<side> arm raise", "raise <side> arm", "<side> arm up", "lift <side> arm", "<side> hand up", "arm up (<side>)"],
+    ), sides=("right", "left")),
     "raise_both_arms": (
         ["{subj} raises both arms {dir}", "{subj} {speed} lifts both arms {dir}", "{subj} puts both hands up {dir}",
          "{subj} lifts both arms {dir} and brings them back down", "{subj} holds both arms up {dir}",
@@ -246,42 +227,24 @@ T: dict[str, tuple[list[str], list[str], list[str], list[str]]] = {
          "move backward {dist}", "go back {n_digit} steps"],
         ["walk backward", "backward walk", "walking back", "step back x{n_digit}", "back up"],
     ),
-    "side_step_left": (
-        ["{subj} side-steps to the left", "{subj} shuffles sideways to the left {steps_desc}",
-         "{subj} {speed} steps to the left side", "{subj} moves left with side steps", "{subj} sidesteps left {dist}"],
-        ["{subj} steps sideways to their left, bringing the feet together after each step",
-         "{subj} shuffles to the left while facing forward"],
-        ["step to the left", "side-step left", "shuffle to your left", "move sideways to the left {dist}",
-         "take {n} side steps left", "to the left, step sideways"],
-        ["side step left", "left shuffle", "sidestep left", "lateral step, left", "step left"],
-    ),
-    "side_step_right": (
-        ["{subj} side-steps to the right", "{subj} shuffles sideways to the right {steps_desc}",
-         "{subj} {speed} steps to the right side", "{subj} moves right with side steps", "{subj} sidesteps right {dist}"],
-        ["{subj} steps sideways to their right, bringing the feet together after each step",
-         "{subj} shuffles to the right while facing forward"],
-        ["step to the right", "side-step right", "shuffle to your right", "move sideways to the right {dist}",
-         "take {n} side steps right", "to the right, step sideways"],
-        ["side step right", "right shuffle", "sidestep right", "lateral step, right", "step right"],
-    ),
-    "turn_left": (
-        ["{subj} turns {angle} degrees to the left", "{subj} turns left in place", "{subj} {speed} rotates to the left",
-         "{subj} steps around to face left", "{subj} pivots left on the spot", "{subj} spins to the left"],
-        ["{subj} turns their whole body to the left by stepping in place",
-         "{subj} rotates about {angle} degrees to their left and stops"],
-        ["turn left", "turn {angle} degrees left", "rotate to your left", "turn around to the left",
-         "face left by turning in place", "to the left, turn"],
-        ["turn left", "left turn", "rotate left", "turn {angle} left", "pivot left"],
-    ),
-    "turn_right": (
-        ["{subj} turns {angle} degrees to the right", "{subj} turns right in place", "{subj} {speed} rotates to the right",
-         "{subj} steps around to face right", "{subj} pivots right on the spot", "{subj} spins to the right"],
-        ["{subj} turns their whole body to the right by stepping in place",
-         "{subj} rotates about {angle} degrees to their right and stops"],
-        ["turn right", "turn {angle} degrees right", "rotate to your right", "turn around to the right",
-         "face right by turning in place", "to the right, turn"],
-        ["turn right", "right turn", "rotate right", "turn {angle} right", "pivot right"],
-    ),
+    **_both_sides("side_step_<side>", (
+        ["{subj} side-steps to the <side>", "{subj} shuffles sideways to the <side> {steps_desc}",
+         "{subj} {speed} steps to the <side> side", "{subj} moves <side> with side steps", "{subj} sidesteps <side> {dist}"],
+        ["{subj} steps sideways to their <side>, bringing the feet together after each step",
+         "{subj} shuffles to the <side> while facing forward"],
+        ["step to the <side>", "side-step <side>", "shuffle to your <side>", "move sideways to the <side> {dist}",
+         "take {n} side steps <side>", "to the <side>, step sideways"],
+        ["side step <side>", "<side> shuffle", "sidestep <side>", "lateral step, <side>", "step <side>"],
+    )),
+    **_both_sides("turn_<side>", (
+        ["{subj} turns {angle} degrees to the <side>", "{subj} turns <side> in place", "{subj} {speed} rotates to the <side>",
+         "{subj} steps around to face <side>", "{subj} pivots <side> on the spot", "{subj} spins to the <side>"],
+        ["{subj} turns their whole body to the <side> by stepping in place",
+         "{subj} rotates about {angle} degrees to their <side> and stops"],
+        ["turn <side>", "turn {angle} degrees <side>", "rotate to your <side>", "turn around to the <side>",
+         "face <side> by turning in place", "to the <side>, turn"],
+        ["turn <side>", "<side> turn", "rotate <side>", "turn {angle} <side>", "pivot <side>"],
+    )),
     "march_in_place": (
         ["{subj} marches in place", "{subj} lifts the knees high, marching on the spot", "{subj} {speed} marches without moving forward",
          "{subj} steps in place {n} times", "{subj} jogs in place with high knees", "{subj} marks time"],
@@ -343,15 +306,14 @@ T: dict[str, tuple[list[str], list[str], list[str], list[str]]] = {
 # More verbs and synonyms (second round), per category: (third-person, caption, imperative, terse) additions.
 _MORE: dict[str, tuple[list[str], list[str], list[str], list[str]]] = {
     "stand": (["{subj} stands at ease", "{subj} is idle"], [], ["do nothing", "stand at ease", "be still"], []),
-    "wave_right": (["{subj} waves to a friend with the right hand", "{subj} does a friendly wave with the right hand"], [],
-                   ["wave hello {reps}, right hand", "do a wave with your right hand",
-                    "shake your right hand in the air to say hi"], []),
-    "wave_left": (["{subj} waves to a friend with the left hand", "{subj} does a friendly wave with the left hand"], [],
-                  ["wave hello {reps}, left hand", "do a wave with your left hand",
-                   "shake your left hand in the air to say hi"], []),
+    **_both_sides("wave_<side>", (["{subj} waves to a friend with the <side> hand",
+                                   "{subj} does a friendly wave with the <side> hand"], [],
+                                  ["wave hello {reps}, <side> hand", "do a wave with your <side> hand",
+                                   "shake your <side> hand in the air to say hi"], []), sides=("right", "left")),
     "wave_both": (["{subj} waves at a crowd with both hands"], [], ["wave to everyone with both hands"], []),
-    "raise_right_arm": (["{subj} hoists the right arm {dir}"], [], ["stick your right arm up {dir}", "right hand in the air"], []),
-    "raise_left_arm": (["{subj} hoists the left arm {dir}"], [], ["stick your left arm up {dir}", "left hand in the air"], []),
+    **_both_sides("raise_<side>_arm", (["{subj} hoists the <side> arm {dir}"], [],
+                                       ["stick your <side> arm up {dir}", "<side> hand in the air"], []),
+                  sides=("right", "left")),
     "raise_both_arms": (["{subj} hoists both arms {dir}"], [], ["put your hands in the air", "reach both arms up {dir}"], []),
     "clap": (["{subj} claps along", "{subj} gives a clap {reps}"], [], ["give me a clap", "clap along {reps}"], []),
     "point": (["{subj} indicates a direction {dir} with the {side} hand"], [],
@@ -370,11 +332,9 @@ _MORE: dict[str, tuple[list[str], list[str], list[str], list[str]]] = {
     "walk_forward": (["{subj} walks ahead {dist}", "{subj} goes for a short walk forward"], [],
                      ["keep walking forward", "walk on {speed}"], []),
     "walk_backward": (["{subj} backs away {dist}", "{subj} moves back {dist}"], [], ["back away {dist}"], []),
-    "side_step_left": (["{subj} shifts to the left with small steps"], [], ["slide to the left", "step sideways to the left"], []),
-    "side_step_right": (["{subj} shifts to the right with small steps"], [], ["slide to the right",
-                                                                           "step sideways to the right"], []),
-    "turn_left": (["{subj} turns to face the left"], [], ["spin left", "turn to your left"], []),
-    "turn_right": (["{subj} turns to face the right"], [], ["spin right", "turn to your right"], []),
+    **_both_sides("side_step_<side>", (["{subj} shifts to the <side> with small steps"], [],
+                                       ["slide to the <side>", "step sideways to the <side>"], [])),
+    **_both_sides("turn_<side>", (["{subj} turns to face the <side>"], [], ["spin <side>", "turn to your <side>"], [])),
     "march_in_place": (["{subj} steps up and down in place"], [], ["march without moving"], []),
     "lunge": (["{subj} lunges ahead on the {side} leg"], [], ["do a {side} leg lunge", "step forward and lower into a lunge"], []),
     "kick": (["{subj} kicks out with the {side} leg"], [], ["kick something in front of you"], []),
@@ -422,8 +382,7 @@ _CURVED: dict[str, tuple[list[str], list[str], list[str], list[str]]] = {
     ),
 }
 for _base, _regs in _CURVED.items():
-    for _side in ("left", "right"):
-        T[f"{_base}_{_side}"] = tuple([t.replace("<side>", _side) for t in reg] for reg in _regs)
+    T.update(_both_sides(f"{_base}_<side>", _regs))
 
 # The held-out paraphrase set: one template per category, never used for training and written with words that
 # no training template uses (apart from FUNCTION_WORDS). Slots: {side} ("left" / "right").

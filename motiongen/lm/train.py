@@ -40,7 +40,7 @@ from motiongen.lm.data import PromptEncoder, encode_corpus, length_batches, pad_
 from motiongen.lm.model import DEFAULT_MODEL, build_model, motion_loss
 from motiongen.core.robot import stand_keypoints
 from motiongen.core.training import (
-    RunFolder, SupervisedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, save_optimizer, with_defaults,
+    RunFolder, SteppedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, save_optimizer, with_defaults,
 )
 from motiongen.lm.start_poses import transition_set
 from motiongen.lm.textlm import text_encoder
@@ -70,10 +70,11 @@ class LMModelConfig:
 
 @dataclass
 class LMTrainConfig(with_defaults(
-        SupervisedConfig, output_dir=("runs/lm-base", "run folder: last/ (resume state), best/ (by val loss), log.jsonl"),
+        SteppedConfig, output_dir=("runs/lm-base", "run folder: last/ (resume state), best/ (by val loss), log.jsonl"),
         seed=(0, "torch seed and the epochs' order / text picks"),
         max_steps=(2000, "total optimizer steps (the cosine ends here)"), save_every=(100, "steps between last/ checkpoints"),
-        weight_decay=(0.01, "AdamW weight decay (matrices only)"))):
+        weight_decay=(0.01, "AdamW weight decay (matrices only)"),
+        batch_size=(32, "examples per step (length-bucketed)"))):
     vqvae_dir: str = option("checkpoints/vqvae", "the VQ-VAE checkpoint that tokenizes the motions")
     cache_dir: str = option("runs/lm_cache", "cache of the corpus's VQ codes")
     export_dir: str | None = option(None, "where best/ is copied at the end (e.g. checkpoints/lm-base)")
@@ -86,11 +87,6 @@ class LMTrainConfig(with_defaults(
                                         "another clip's frame")
     any_frame_variants: int = option(2, "start_pose any_frame: precomputed (source frame, transition) pairs per clip")
     cond_drop: float = option(0.0, "fraction of training texts replaced by the content-free text (for guidance)")
-    batch_size: int = option(32, "examples per step (length-bucketed)")
-    log_every: int = option(20, "steps between log.jsonl records")
-    eval_every: int = option(250, "steps between validations (and best/ checks)")
-    val_clips: int | None = option(None, "val clips scored (null: all)")
-    train_clips: int | None = option(None, "limit the train clips (smoke runs)")
     max_steps_per_motion: int = option(50, "motion steps kept per clip (50 = 200 frames); longer clips are cut")
     bf16: bool = option(False, "autocast matmuls to bfloat16 (CPUs with AMX/AVX512-BF16)")
     # The cosine schedule follows whichever of step / max_steps and time / budget is further along, and training
