@@ -146,20 +146,33 @@ def test_render_model_same_robot_fewer_faces_cached(render_model_cache, monkeypa
                 w = v @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
                 boxes.append(np.r_[w.min(0), w.max(0)])
             assert np.abs(boxes[0] - boxes[1]).max() < 0.01, g
-    files = list(cache.iterdir())
-    assert len(files) == 1 and files[0].suffix == ".npz"  # written whole (no temp file left)
+    files = sorted(cache.iterdir(), key=lambda f: f.suffix)
+    # the compiled model and its meshes, each written whole (no temp file left)
+    assert [f.suffix for f in files] == [".mjb", ".npz"]
+    assert m.vis.quality.offsamples == rm.OFFSCREEN_SAMPLES
 
-    def no_simplification(_):
+    def not_again(*_):
         raise AssertionError("the cache was not used")
 
+    # the compiled model comes from its file: neither the meshes nor the model are made again
     rm._render_meshes.cache_clear(), rm._compiled_render_model.cache_clear()
-    monkeypatch.setattr(rm, "_simplified", no_simplification)
-    assert rm.load_g1_render_model().nmeshface == m.nmeshface
-    files[0].write_bytes(b"cut short")  # a broken cache file is made again
-    rm._render_meshes.cache_clear(), rm._compiled_render_model.cache_clear()
+    monkeypatch.setattr(rm, "_simplified", not_again)
+    monkeypatch.setattr(rm, "_build_render_model", not_again)
+    again = rm.load_g1_render_model()
+    assert again.nmeshface == m.nmeshface and np.array_equal(again.mesh_vert, m.mesh_vert)
+    # a broken model file is built again, from the cached meshes; broken meshes are made again too
     monkeypatch.undo()
     monkeypatch.setenv("MOTIONGEN_CACHE_DIR", str(cache))
-    assert rm.load_g1_render_model().nmeshface == m.nmeshface and np.load(files[0])["v0"].size
+    files[0].write_bytes(b"cut short")
+    rm._render_meshes.cache_clear(), rm._compiled_render_model.cache_clear()
+    monkeypatch.setattr(rm, "_simplified", not_again)
+    assert rm.load_g1_render_model().nmeshface == m.nmeshface and files[0].stat().st_size > 1000
+    monkeypatch.undo()
+    monkeypatch.setenv("MOTIONGEN_CACHE_DIR", str(cache))
+    files[0].unlink()
+    files[1].write_bytes(b"cut short")
+    rm._render_meshes.cache_clear(), rm._compiled_render_model.cache_clear()
+    assert rm.load_g1_render_model().nmeshface == m.nmeshface and np.load(files[1])["v0"].size
 
 
 def test_render_model_picture_close_to_the_source(render_model_cache):

@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 from motiongen.core.io import git_commit, load_rng_state, save_rng_state
 from motiongen.core.skeleton import PART_NAMES
 from motiongen.core.training import (
-    RunFolder, SupervisedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, with_defaults,
+    RunFolder, SteppedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, with_defaults,
 )
 from tokenizer_vqvae.api import MotionVQVAE
 from tokenizer_vqvae.checkpoint import load_model_weights, save_checkpoint
@@ -39,15 +39,11 @@ from tokenizer_vqvae.model import VQVAE, LossWeights, VQVAEConfig, reconstructio
 
 @dataclass
 class VQVAETrainConfig(with_defaults(
-        SupervisedConfig, output_dir=("runs/vqvae", "run folder: last/ (resume state), best/ (by val MPJPE), log.jsonl"),
+        SteppedConfig, output_dir=("runs/vqvae", "run folder: last/ (resume state), best/ (by val MPJPE), log.jsonl"),
         seed=(0, "torch and window-sampler seed"), max_steps=(4000, "total optimizer steps (the cosine ends here)"),
-        save_every=(250, "steps between last/ checkpoints"), warmup_steps=200)):
+        save_every=(250, "steps between last/ checkpoints"), warmup_steps=200,
+        batch_size=(64, "windows per step"), eval_every=500, val_clips=300)):
     window: int = option(64, "frames per training window")
-    batch_size: int = option(64, "windows per step")
-    log_every: int = option(20, "steps between log.jsonl records")
-    eval_every: int = option(500, "steps between validations (and best/ checks)")
-    val_clips: int | None = option(300, "val clips scored (null: all)")
-    train_clips: int | None = option(None, "limit the train clips (smoke runs)")
 
 
 @dataclass

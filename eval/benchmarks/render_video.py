@@ -1,7 +1,8 @@
 """`motiongen track --video` rendering cost: seconds per video frame at the default size, and a hash of the frames.
 
-Generates a motion (or reads --motion), tracks it (PD replay by default, so no policy checkpoint is needed; the
-rendering does not depend on how the robot was driven), then times `tracker.track.render_video` alone, split into
+Generates a motion (or reads --motion), tracks it as `motiongen track` does (the shipped policy; --replay: PD
+replay, which falls within about 2 s and so renders only that much), then times `tracker.track.render_video`
+alone, split into
 MuJoCo's offscreen render of the robot (`mujoco_s_per_frame`, timed around mujoco.Renderer.render) and the rest
 (the reference stick figure, composing, the GIF: `other_s_per_frame`), and the process's CPU time per frame
 (`cpu_s_per_frame`, all threads: less bent by other jobs on a shared machine than the wall clock). The frames
@@ -13,7 +14,7 @@ run's above this one's, with the differences (x4) below. Each timed render start
 in-process caches of the G1 model are cleared first (files cached on disk stay). Target (issue 28): <= 0.1 s per
 frame. Timings on a shared CPU vary with the load: compare runs made one after another.
 
-    python -m eval.benchmarks.render_video [--motion motion.npz] [--seconds 4] [--repeats 1] [--frames-out f.npz]
+    python -m eval.benchmarks.render_video [--motion motion.npz] [--seconds 4] [--replay] [--repeats 1] [--frames-out f.npz]
         [--compare-to other.npz] [--side-by-side out.png]
 """
 from __future__ import annotations
@@ -33,6 +34,7 @@ def main(argv=None) -> int:
     p.add_argument("--motion", default=None, help="a motion .npz (default: generate 'wave then squat', cut to "
                    "--seconds)")
     p.add_argument("--seconds", type=float, default=4.0, help="motion length rendered (default %(default)s)")
+    p.add_argument("--replay", action="store_true", help="PD replay instead of the shipped tracker policy")
     p.add_argument("--repeats", type=int, default=1, help="renders timed; the fastest counts (default %(default)s)")
     p.add_argument("--frames-out", default=None, help="also save the rendered frames (.npz) for a pixel diff")
     p.add_argument("--compare-to", default=None, help="frames (.npz, another run's --frames-out) to measure the "
@@ -61,7 +63,7 @@ def main(argv=None) -> int:
     motion = load_motion(motion_path)
     n = min(len(motion["keypoints"]), int(round(args.seconds * motion["fps"])) + 1)
     motion = {"keypoints": motion["keypoints"][:n], "fps": motion["fps"]}
-    _, extras = track_motion(motion, replay=True, record=True, progress=False)
+    _, extras = track_motion(motion, replay=args.replay, record=True, progress=False)
 
     captured: list[np.ndarray] = []
     real_mimwrite = iio.mimwrite

@@ -7,9 +7,12 @@ light pass) at 4x multisampling, for a robot about 200 px tall. `load_g1_render_
 quadric edge collapse (`fast-simplification`), the faces shared out by surface area (`RENDER_FACES` in all, at
 least `MIN_FACES` a mesh), and each new vertex given the normal MuJoCo computed for the nearest original vertex, so
 the shading matches; and a 1024-texel shadow map instead of 4096 (`SHADOW_SIZE`: the floor is drawn into the
-whole map every frame; the shadow's edge moves by a pixel here and there). eval/results/render_video.json has
-the speed and the picture difference (PSNR about 39 dB on the robot's panel, 0.5% of its pixels off by more
-than 16 levels, mostly along edges), eval/results/render_video.png a side-by-side view.
+whole map every frame; the shadow's edge moves by a pixel here and there), drawn without multisampling
+(`OFFSCREEN_SAMPLES`: it doubled the cost of a frame; edges are a little more jagged).
+eval/results/render_video.json has the speed and the picture difference (no multisampling against the
+simplified meshes with it: PSNR 38.7 dB on the robot's panel, 0.8% of its pixels off by more than 16 levels, along
+edges; simplified against Menagerie's meshes: about 39 dB, see `previous_round` there), eval/results/render_video.png
+a side-by-side view. The compiled model itself is cached too (an MJB file beside the meshes).
 
 Only for pictures: the meshes' collision geoms change with them, so contacts in this model are not the
 simulation's (kinematics, camera and lights are the same: the inertials are explicit).
@@ -30,10 +33,14 @@ import mujoco
 import numpy as np
 
 from motiongen.core.io import atomic_path
-from motiongen.core.robot import load_g1_model, load_g1_spec
+from motiongen.core import robot
+from motiongen.core.robot import load_g1_model, load_g1_spec, menagerie_scene_path
 
 RENDER_FACES = 40_000  # faces of all meshes together after simplification (the source has 393,270)
 SHADOW_SIZE = 1024  # shadow map side in texels (the scene's 4096: the floor fills the whole map every frame)
+# No multisampling: on llvmpipe 4x MSAA (the scene's; 2 costs the same) doubles the frame, 126 -> 56 ms of CPU at
+# 320x240, and changes only the edges (PSNR 39 dB against 4x).
+OFFSCREEN_SAMPLES = 0
 MIN_FACES = 200  # no mesh below this (small parts keep their outline)
 AGGRESSIVENESS = 3.0  # fast-simplification's `agg`: lower keeps the shape closer (7 is its fast default)
 _SCHEME = 1  # bump when the way the meshes are made changes, so old cache files are not used
@@ -121,8 +128,43 @@ def _render_meshes():
     return meshes
 
 
+def _model_cache_key() -> str:
+    """What the compiled render model is made from, without compiling anything: the settings, the MuJoCo and
+    fast-simplification versions, the G1 asset files (name, size, modification time) and the code that builds it."""
+    import fast_simplification
+
+    h = hashlib.sha256(f"{_SCHEME} {RENDER_FACES} {MIN_FACES} {AGGRESSIVENESS} {SHADOW_SIZE} {OFFSCREEN_SAMPLES} "
+                       f"{mujoco.__version__} {getattr(fast_simplification, '__version__', '?')}".encode())
+    folder = menagerie_scene_path().parent
+    for f in sorted(folder.rglob("*")):
+        if f.is_file():
+            st = f.stat()
+            h.update(f"{f.relative_to(folder)} {st.st_size} {st.st_mtime_ns}\n".encode())
+    for source in (robot.__file__, __file__):
+        h.update(Path(source).read_bytes())
+    return h.hexdigest()[:24]
+
+
 @lru_cache(maxsize=1)
 def _compiled_render_model() -> mujoco.MjModel:
+    """The compiled render model, read from its MJB cache file (25 ms) when there is one: building it compiles
+    Menagerie's full G1 first (about a second)."""
+    path = cache_dir() / f"g1_render_model-{_model_cache_key()}.mjb"
+    if path.exists():  # (MuJoCo warns on stderr about a missing file)
+        try:
+            return mujoco.MjModel.from_binary_path(str(path))
+        except (OSError, ValueError, RuntimeError):
+            pass  # broken: built again
+    model = _build_render_model()
+    try:
+        with atomic_path(path) as tmp:
+            mujoco.mj_saveModel(model, str(tmp), None)
+    except OSError:
+        pass  # a read-only home: built once per process
+    return model
+
+
+def _build_render_model() -> mujoco.MjModel:
     base = load_g1_model(sim=False)
     spec = load_g1_spec(sim=False)
     for mesh, (v, f, n) in zip(spec.meshes, _render_meshes()):
@@ -145,6 +187,7 @@ def _compiled_render_model() -> mujoco.MjModel:
     spec.stat.extent, spec.stat.center = float(base.stat.extent), base.stat.center.tolist()
     spec.stat.meansize, spec.stat.meanmass = float(base.stat.meansize), float(base.stat.meanmass)
     spec.visual.quality.shadowsize = SHADOW_SIZE
+    spec.visual.quality.offsamples = OFFSCREEN_SAMPLES
     return spec.compile()
 
 
