@@ -56,7 +56,7 @@ def test_observation_goal_is_each_future_frame_in_the_pelvis_frame(env):
     """The batched goal (all future frames in one gather) equals the per-frame formula, bit for bit in float32,
     the actor's observation is the critic's prefix, and a non-finite state still gives finite observations."""
     from motiongen.core.robot import quat_to_mat
-    from tracker.env import yaw_of
+    from tracker.motion_lib import yaw_of
 
     env.reset()
     rng = np.random.default_rng(3)

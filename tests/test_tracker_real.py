@@ -41,7 +41,7 @@ def test_joint_mirror_gives_the_mirrored_keypoints_by_forward_kinematics(sim):
 
 
 def test_mirrored_clips_follow_each_corpus_and_turn_the_other_way(tiny_cfg, tiny_corpus):
-    from tracker.env import yaw_of
+    from tracker.motion_lib import yaw_of
     from tracker.train import build_motions
 
     plain = build_motions({**tiny_cfg, "extra_corpora": [str(tiny_corpus)]})

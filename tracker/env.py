@@ -36,7 +36,7 @@ from motiongen.core.robot import G1Kinematics, NUM_JOINTS, SITE_PREFIX, load_g1_
 from motiongen.core.skeleton import KEYPOINT_NAMES, NUM_KEYPOINTS
 from motiongen.core.training import build_config, config_to_dict, option
 from tracker import rewards as R
-from tracker.motion_lib import MotionLibrary
+from tracker.motion_lib import MotionLibrary, yaw_of
 
 @dataclass
 class TerminationConfig:
@@ -207,11 +207,6 @@ def apply_gains(m: mujoco.MjModel, gains: str) -> None:
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # damping in the actuators: Euler goes unstable
 
 
-def yaw_of(q):
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
 # ---------------------------------------------------------------------------------------------- observation terms
 @dataclass(frozen=True)
 class ObservationTerm:
@@ -228,7 +223,7 @@ def _goal(env, f) -> np.ndarray:
     """Per future frame (env.future): reference joints - stand, its keypoints in the pelvis frame, its root height,
     sin/cos of its heading relative to the robot's."""
     ml, fidx, N = f["ml"], f["future_idx"], f["N"]
-    dyaw = yaw_of(ml.root_quat[fidx]) - yaw_of(f["state"][:, 4:8])
+    dyaw = ml.root_yaw[fidx] - yaw_of(f["state"][:, 4:8])
     ref_q, ref_z = ml.joint_pos[fidx] - f["stand"], ml.root_pos[fidx, 2:3]
     goal = []
     for k in range(len(env.future)):
@@ -693,7 +688,7 @@ class TrackingEnv:
             # reference pelvis, turned to the robot's heading, at the robot's pelvis (x, y) and the reference pelvis
             # height. Only computed when a reward reads it (the step budget, issue 25) or when asked.
             ref_root, root = ml.root_pos[idx], st[:, 1:4]
-            dyaw = yaw_of(st[:, 4:8]) - yaw_of(ml.root_quat[idx])
+            dyaw = yaw_of(st[:, 4:8]) - ml.root_yaw[idx]
             c, sn = np.cos(dyaw)[:, None], np.sin(dyaw)[:, None]
             d = ref_kp - ref_root[:, None]
             out["anchored_ref_keypoints"] = a = np.stack([root[:, None, 0] + c * d[..., 0] - sn * d[..., 1],
@@ -744,9 +739,8 @@ class TrackingEnv:
             anchor = root_p.copy()
             anchor[:, :2] += drift * np.maximum(0.0, 1.0 - self.max_goal_drift / np.maximum(n, 1e-12))
         rel = ml.keypoints[fidx] - anchor[:, None]  # (F, N, K, 3)
-        # R^T rel written out: einsum's own sum order (bit for bit), in under half its time on strided operands
-        Rr = Rm[None, :, None]
-        kp_local = rel[..., 0:1] * Rr[..., 0, :] + rel[..., 1:2] * Rr[..., 1, :] + rel[..., 2:3] * Rr[..., 2, :]
+        # R^T rel as rows: rel @ R, batched over (F, N) by matmul (a quarter of the time of the written-out sum)
+        kp_local = rel @ Rm[None]
         return {"ml": ml, "scales": sc, "state": st, "N": self.num_envs, "root_pos": root_p, "R": Rm,
                 "v0": 1 + self.model.nq, "stand": self.kin.stand_joint_pos, "steps": steps, "future_idx": fidx,
                 "future_kp_local": kp_local, "idx": idx}
@@ -759,7 +753,7 @@ class TrackingEnv:
         self._obs_layout = [{"name": t.name, "group": t.group, "size": int(x.shape[1])} for t, x in parts]
         n_actor = sum(x.shape[1] for t, x in parts if t.group == "actor")
         # build, cast and clean one array: the actor's observation is its prefix
-        critic = np.concatenate([x for _, x in parts], axis=1).astype(np.float32)
+        critic = np.concatenate([x for _, x in parts], axis=1, dtype=np.float32)
         if not np.isfinite(critic).all():
             np.nan_to_num(critic, copy=False)
         return {"actor": np.ascontiguousarray(critic[:, :n_actor]), "critic": critic}

@@ -45,6 +45,12 @@ class Clip:
     source: str = ""  # the corpus it came from (the sampler's source floor groups clips by it)
 
 
+def yaw_of(q):
+    """Heading (rad) of wxyz quaternions (..., 4)."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 def mirror_clip(clip: Clip, perm: np.ndarray, sign: np.ndarray) -> Clip:
     """The clip mirrored left-right through the x-z plane (motiongen.core.robot.joint_mirror gives perm, sign):
     a left turn becomes a right turn, a left wave a right wave. Its category's side words are swapped and its id
@@ -121,6 +127,7 @@ class MotionLibrary:
     root_ang_vel: np.ndarray
     keypoints: np.ndarray  # (M, 15, 3) FK of the simulation model
     torso_up_z: np.ndarray  # (M,) z component of the torso's up axis (cos of its tilt)
+    root_yaw: np.ndarray  # (M,) heading of root_quat (float32: the value yaw_of gives on the stored quaternions)
     foot_bottom_z: np.ndarray  # (M,) height of the lowest point of either foot's collision box
     start: np.ndarray
     length: np.ndarray
@@ -166,6 +173,7 @@ class MotionLibrary:
             corners = pos[:, foot_bodies, None] + np.einsum("nfij,fkj->nfki", rot[:, foot_bodies], foot_corners)
             foot_z[sl] = corners[..., 2].min(axis=(1, 2))
         return cls(rate=rate, keypoints=kp, torso_up_z=up_z, foot_bottom_z=foot_z, start=starts, length=lengths,
+                   root_yaw=yaw_of(cat["root_quat"]),
                    ids=[c.id for c in clips], categories=[c.category for c in clips],
                    sources=[c.source for c in clips], source_keypoints=[c.keypoints for c in clips], source_fps=[c.fps for c in clips], **cat)
 
