@@ -35,7 +35,7 @@ def stance(corpus: str, split: str, n: int, seed: int = 0) -> dict:
 
 def first_terminations(cfg: dict, motions, policy, max_steps: int = 500) -> list[dict]:
     """Run every clip from its first frame with the training terminations on: the step and the reasons that end it."""
-    from tracker.env import _END_EFFECTORS, TrackingEnv
+    from tracker.env import TrackingEnv
 
     env = TrackingEnv(cfg["env"], motions, num_envs=motions.num_clips, randomize=False)
     env.set_fixed_clips(np.arange(motions.num_clips))
@@ -48,15 +48,16 @@ def first_terminations(cfg: dict, motions, policy, max_steps: int = 500) -> list
         for i in np.flatnonzero(done):
             if i in first:
                 continue
-            dz = np.abs(s["keypoints"][i, _END_EFFECTORS, 2] - s["ref_keypoints"][i, _END_EFFECTORS, 2])
+            ee = env.end_effectors
+            dz = np.abs(s["keypoints"][i, ee, 2] - s["ref_keypoints"][i, ee, 2])
             why = [name for name, hit in (
                 ("fell", info["fell"][i]),
                 ("anchor_height", t["max_anchor_height_error"] > 0
                  and abs(s["root_pos"][i, 2] - s["ref_root_pos"][i, 2]) > t["max_anchor_height_error"]),
                 ("anchor_gravity", t["max_anchor_gravity_error"] > 0
                  and abs(s["torso_up_z"][i] - s["ref_torso_up_z"][i]) > t["max_anchor_gravity_error"]),
-                (f"height:{KEYPOINT_NAMES[_END_EFFECTORS[dz.argmax()]]}", t["max_end_effector_height_error"] > 0
-                 and dz.max() > t["max_end_effector_height_error"]),
+                (f"height:{KEYPOINT_NAMES[ee[dz.argmax()]] if len(ee) else ''}",
+                 t["max_end_effector_height_error"] > 0 and len(ee) and dz.max() > t["max_end_effector_height_error"]),
                 ("keypoint_error", info["keypoint_fail"][i] and t["max_keypoint_error"] > 0
                  and s["keypoint_error"][i] > t["max_keypoint_error"]),
                 ("end", info["time_out"][i])) if hit]

@@ -85,6 +85,15 @@ def test_anchor_terminations_end_falls_of_the_anchor_but_not_a_robot_behind_its_
     fell, fail = env._terminations(bad)
     assert fail.tolist() == [False, True, True, True, False, False]
     env.close()
+    # end_effectors chooses what the end-effector bound checks: the ankles only let the high hand go on
+    feet = TrackingEnv({**tiny_cfg["env"], "termination": {**term, "end_effectors": ["left_ankle", "right_ankle"]}},
+                       env.motions, num_envs=6, randomize=False)
+    bad["keypoints"][4, 3, 2] += 0.1  # the ankle now 30 cm too high
+    assert feet._terminations(bad)[1].tolist() == [False, True, True, False, True, False]
+    feet.close()
+    with pytest.raises(MotionGenError, match="left_wrist"):
+        TrackingEnv({**tiny_cfg["env"], "termination": {**term, "end_effectors": ["left_wrist"]}}, env.motions,
+                    num_envs=2, randomize=False)
 
 
 def test_anchor_relative_keypoint_reward_ignores_drift_and_heading_but_the_global_terms_do_not(tiny_cfg):

@@ -50,8 +50,10 @@ class TerminationConfig:
     max_anchor_height_error: float = option(0.0, "|pelvis z - reference pelvis z| (m) that ends an episode")
     max_anchor_gravity_error: float = option(0.0, "|torso up-axis z - reference's| (projected gravity) that ends "
                                                   "an episode (BeyondMimic 0.8)")
-    max_end_effector_height_error: float = option(0.0, "largest |z - reference z| of the ankles and hands (m) that "
+    max_end_effector_height_error: float = option(0.0, "largest |z - reference z| of the end_effectors (m) that "
                                                        "ends an episode")
+    end_effectors: list = option(["left_ankle", "right_ankle", "left_hand", "right_hand"],
+                                 "keypoints max_end_effector_height_error checks (BeyondMimic: ankles and wrists)")
 
 
 @dataclass
@@ -150,7 +152,6 @@ _KEEP_SENSORS = {"upvector_torso", "left_foot_global_linvel", "right_foot_global
                  "right_foot_upvector"}
 # Non-foot keypoints: any of them touching the floor is a fall.
 _BODY_KP = np.array([i for i, n in enumerate(KEYPOINT_NAMES) if not n.endswith(("ankle", "toe"))])
-_END_EFFECTORS = np.array([i for i, n in enumerate(KEYPOINT_NAMES) if n.endswith(("ankle", "hand"))])
 
 
 def merge_config(base: dict | None, override: dict | None) -> dict:
@@ -278,6 +279,12 @@ class TrackingEnv:
     def __init__(self, cfg: dict | None, motions: MotionLibrary, num_envs: int | None = None, seed: int = 0,
                  randomize: bool | None = None):
         self.cfg = merge_config(DEFAULT_ENV_CONFIG, cfg)
+        unknown = [n for n in self.cfg["termination"]["end_effectors"] if n not in KEYPOINT_NAMES]
+        if unknown:
+            raise MotionGenError(f"termination.end_effectors: unknown keypoints {unknown} (known: {KEYPOINT_NAMES})")
+        # the end effectors' keypoint indices, in KEYPOINT_NAMES order
+        self.end_effectors = np.array([i for i, n in enumerate(KEYPOINT_NAMES)
+                                       if n in self.cfg["termination"]["end_effectors"]], dtype=np.int64)
         c = self.cfg
         self.num_envs = int(num_envs or c["num_envs"])
         self.motions = motions
@@ -714,8 +721,9 @@ class TrackingEnv:
             kp_fail |= np.abs(s["root_pos"][:, 2] - s["ref_root_pos"][:, 2]) > t["max_anchor_height_error"]
         if t["max_anchor_gravity_error"] > 0:
             kp_fail |= np.abs(s["torso_up_z"] - s["ref_torso_up_z"]) > t["max_anchor_gravity_error"]
-        if t["max_end_effector_height_error"] > 0:
-            dz = np.abs(s["keypoints"][:, _END_EFFECTORS, 2] - s["ref_keypoints"][:, _END_EFFECTORS, 2])
+        if t["max_end_effector_height_error"] > 0 and len(self.end_effectors):
+            ee = self.end_effectors
+            dz = np.abs(s["keypoints"][:, ee, 2] - s["ref_keypoints"][:, ee, 2])
             kp_fail |= dz.max(axis=1) > t["max_end_effector_height_error"]
         return fell, kp_fail & ~fell
 

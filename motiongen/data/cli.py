@@ -47,6 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     m.add_argument("--scripted", required=True, help="scripted corpus folder (motiongen data build)")
     m.add_argument("--real", required=True, help="imported corpus folder (motiongen data import-bvh)")
     m.add_argument("--out", required=True)
+    m.add_argument("--mirror-train", action="store_true", help="also every train clip mirrored left-right, the "
+                   "sides in its texts and category swapped (val and test stay as captured)")
     h = sub.add_parser("import-humanml3d", help="convert HumanML3D (new_joints + texts) into this schema")
     h.add_argument("--root", required=True, help="HumanML3D folder with new_joints/, texts/, train.txt, val.txt, test.txt")
     h.add_argument("--out", required=True)
@@ -200,7 +202,8 @@ def run(args) -> int:
     if args.action == "combine":
         from motiongen.data.real import combine_corpora
 
-        print(json.dumps(combine_corpora(args.scripted, args.real, args.out), indent=1))
+        print(json.dumps(combine_corpora(args.scripted, args.real, args.out, mirror_train=args.mirror_train),
+                         indent=1))
         print(f"combined corpus written to {args.out}")
         return 0
     if args.action == "import-bvh":

@@ -341,9 +341,12 @@ def _cut(x, sl: slice, pre: int, post: int) -> np.ndarray:
     return np.concatenate([np.repeat(x[:1], pre, 0), x, np.repeat(x[-1:], post, 0)])
 
 
-def combine_corpora(scripted, real, out, min_frames: int = 40, max_frames: int = 200) -> dict:
+def combine_corpora(scripted, real, out, min_frames: int = 40, max_frames: int = 200,
+                    mirror_train: bool = False) -> dict:
     """One corpus from the scripted one and an imported real one: same schema, `source` telling them apart, every
-    clip min_frames..max_frames long (real clips windowed or padded, each window in its source clip's split)."""
+    clip min_frames..max_frames long (real clips windowed or padded, each window in its source clip's split).
+    mirror_train: the train split also holds every train clip mirrored left-right, sides swapped in its texts and
+    category (motiongen.data.mirror), after the clips as they are."""
     a, b = load_corpus(scripted), load_corpus(real)
     splits, counts = {}, {}
     for name in SPLITS:
@@ -362,5 +365,15 @@ def combine_corpora(scripted, real, out, min_frames: int = 40, max_frames: int =
                 n_real += 1
         splits[name] = cols
         counts[name] = {"scripted": len(a[name]), "real": n_real}
+    if mirror_train:
+        from motiongen.data.mirror import Mirror
+
+        cols, mirror = splits["train"], Mirror()
+        n = len(cols["id"])
+        for i in range(n):
+            row = mirror.row({c: cols[c][i] for c in COLUMNS})
+            for c in COLUMNS:
+                cols[c].append(row[c])
+        counts["train"]["mirrored"] = n
     save_corpus_atomic(splits, out)
     return counts
