@@ -99,6 +99,9 @@ def main(argv=None) -> int:
                    help="start every clip at this fraction of its length (e.g. 0.33: mid-stride or mid-gesture) "
                         "and run at most --window-seconds from there; clips with less than 2 s left are dropped")
     p.add_argument("--window-seconds", type=float, default=10.0)
+    p.add_argument("--categories", nargs="+", default=None, help="only clips of these categories")
+    p.add_argument("--time-scale", type=float, default=1.0, help="play every clip this much faster (0.5: at half "
+                   "speed, the same poses; a diagnostic of whether a motion's speed is what the policy fails on)")
     p.add_argument("--sampled-actions", action="store_true", help="also run the policy with actions sampled at "
                    "its training std (a diagnostic of how much success depends on exploration noise)")
     args = p.parse_args(argv)
@@ -119,7 +122,11 @@ def main(argv=None) -> int:
     split = load_corpus(args.corpus)[args.split]
     policy = TrackerPolicy.from_pretrained(args.policy) if args.policy else None
     env_cfg = policy.config["env"] if policy else load_config(args.config)["env"]
-    clips = clips_from_split(split, max_clips=args.max_clips, seed=args.seed)
+    if args.time_scale <= 0:
+        raise MotionGenError(f"--time-scale must be > 0, got {args.time_scale}")
+    clips = clips_from_split(split, max_clips=args.max_clips, seed=args.seed, categories=args.categories)
+    for c in clips:
+        c.fps *= args.time_scale  # the same frames, played at another rate
     if args.window_start is not None:
         if not 0.0 <= args.window_start < 1.0:
             raise MotionGenError(f"--window-start must be in [0, 1), got {args.window_start}")
@@ -129,7 +136,8 @@ def main(argv=None) -> int:
     motions = MotionLibrary.from_clips(clips, 1.0 / env_cfg["ctrl_dt"], G1Kinematics(build_sim_spec(env_cfg["sim_dt"]).compile()))
     out = {"split": args.split, "clips": motions.num_clips, "policy": str(policy.path) if policy else None,
            "corpus": args.corpus, "window": None if args.window_start is None else
-           {"start_fraction": args.window_start, "max_seconds": args.window_seconds}}
+           {"start_fraction": args.window_start, "max_seconds": args.window_seconds},
+           "categories": args.categories, "time_scale": args.time_scale}
     stiff = merge_config(env_cfg, {"gains": "stiff"})
     # replay under both gain sets: the policy's (the model's) and stiff servos that can hold the robot open-loop
     runs = {"replay": (None, False, env_cfg), "replay_stiff_gains": (None, False, stiff)}

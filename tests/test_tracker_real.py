@@ -213,6 +213,25 @@ def test_window_clips_start_mid_motion_and_the_eval_reports_them(tiny_corpus, tm
     assert all("@" in c["id"] and c["duration_s"] <= 2.0 + 1e-9 for c in res["replay"]["clips"])
     with pytest.raises(MotionGenError, match="window-start"):
         main(["--corpus", str(tiny_corpus), "--window-start", "1.5"])
+    # --time-scale plays the same frames slower; --categories keeps only those clips
+    cat = str(clip.category)
+    for scale in (1.0, 0.5):
+        assert main(["--corpus", str(tiny_corpus), "--split", "test", "--ik-clips", "0", "--threads", "1",
+                     "--time-scale", str(scale), "--config", str(REPO / "configs" / "tracker_tiny.yaml"),
+                     "--out", str(tmp_path / f"s{scale}.json")]) == 0
+    full, half = (json.loads((tmp_path / f"s{s}.json").read_text()) for s in (1.0, 0.5))
+    assert half["time_scale"] == 0.5
+    assert [c["id"] for c in half["replay"]["clips"]] == [c["id"] for c in full["replay"]["clips"]]
+    # every reference lasts twice as long at half speed
+    assert all(b["duration_s"] == pytest.approx(2 * a["duration_s"], rel=0.02)
+               for a, b in zip(full["replay"]["clips"], half["replay"]["clips"]))
+    assert main(["--corpus", str(tiny_corpus), "--split", "test", "--ik-clips", "0", "--threads", "1",
+                 "--categories", cat, "--config", str(REPO / "configs" / "tracker_tiny.yaml"),
+                 "--out", str(tmp_path / "cat.json")]) == 0
+    picked = json.loads((tmp_path / "cat.json").read_text())
+    assert picked["categories"] == [cat] and {c["category"] for c in picked["replay"]["clips"]} == {cat}
+    with pytest.raises(MotionGenError, match="time-scale"):
+        main(["--corpus", str(tiny_corpus), "--time-scale", "0"])
 
 
 def test_acceptance_holds_scripted_and_real_clips_to_their_targets():

@@ -1,0 +1,8 @@
+# Third round (issue 27): the text-motion evaluator on the combined corpus (configs/vqvae3.yaml's data/combined3),
+# which the round's FID, R-Precision and MMDist are measured with. Model and schedule are configs/evaluator.yaml's.
+#   motiongen train-evaluator --config configs/evaluator3.yaml
+base: evaluator.yaml
+train:
+  corpus: data/combined3
+  output_dir: runs/evaluator3
+  export_dir: checkpoints/evaluator3
