@@ -5,4 +5,6 @@ base: evaluator.yaml
 train:
   corpus: data/combined3
   output_dir: runs/evaluator3
-  export_dir: checkpoints/evaluator3
+  # kept beside the run state until the round's models ship (checkpoints/ stays under 80 MB: the round-2 models
+  # are still the shipped ones)
+  export_dir: state/evaluator3

@@ -41,7 +41,8 @@ def invariance(vq, clips, dx=3.0, dy=-2.0, yaw=np.pi / 2) -> dict:
     return out
 
 
-def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, progress=True, split_clips=None) -> dict:
+def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, progress=True, split_clips=None,
+             source=None) -> dict:
     import torch
 
     from tokenizer_vqvae import MotionVQVAE
@@ -50,7 +51,7 @@ def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, prog
     torch.set_num_threads(threads)
     t0 = time.time()
     vq = MotionVQVAE.from_pretrained(checkpoint)
-    test = load_split_keypoints(corpus, split, split_clips or None)
+    test = load_split_keypoints(corpus, split, split_clips or None, source=source)
     train = load_split_keypoints(corpus, "train", train_limit)
     rec = reconstruction_metrics(vq, test)
     code = codebook_metrics(vq, train)
@@ -62,7 +63,7 @@ def evaluate(checkpoint, corpus, split="test", train_limit=None, threads=2, prog
         "invariance_identical_float64": inv["float64"]["fraction_identical"] == 1.0,
         "invariance_identical_float32": inv["float32"]["fraction_identical"] == 1.0,
     }
-    return {"checkpoint": str(checkpoint), "corpus": str(corpus), "split": split, "reconstruction": rec,
+    return {"checkpoint": str(checkpoint), "corpus": str(corpus), "split": split, "source": source, "reconstruction": rec,
             "codebook_train": {**code, "clips": len(train)}, "invariance": inv, "targets_met": targets,
             "eval_seconds": round(time.time() - t0, 1)}
 
@@ -76,6 +77,7 @@ def main(argv=None) -> int:
     p.add_argument("--train-limit", type=int, default=None, help="use only the first N training clips for usage")
     p.add_argument("--split-clips", type=int, default=0,
                    help="use only the first N clips of --split (0 = all; 640 = the test split before it grew)")
+    p.add_argument("--source", default=None, help="only the --split clips of this source (scripted, bvh, ...)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", help="also write the JSON here")
     p.add_argument("--manifest", action="store_true", help="store the metrics in the checkpoint's MANIFEST.json")
@@ -85,7 +87,7 @@ def main(argv=None) -> int:
 
     try:
         res = evaluate(args.checkpoint, args.corpus, args.split, args.train_limit, args.threads,
-                       split_clips=args.split_clips)
+                       split_clips=args.split_clips, source=args.source)
     except MotionGenError as exc:
         print(f"vqvae_eval: error: {exc}", file=sys.stderr)
         return 2

@@ -217,3 +217,13 @@ def test_mismatched_checkpoint_rejected(trained, rejects_config_edits):
 def test_cli_help():
     r = subprocess.run([sys.executable, "-m", "motiongen.apps.cli", "train-vqvae", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "--config" in r.stdout
+
+
+def test_split_keypoints_by_source(tiny_corpus):
+    from tokenizer_vqvae.data import load_split_keypoints
+
+    every = load_split_keypoints(tiny_corpus, "test")
+    scripted = load_split_keypoints(tiny_corpus, "test", source="scripted")
+    assert len(scripted) == len(every) and all(np.array_equal(a, b) for a, b in zip(every, scripted))
+    with pytest.raises(MotionGenError, match="no clips of source 'bvh'"):
+        load_split_keypoints(tiny_corpus, "test", source="bvh")

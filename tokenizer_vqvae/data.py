@@ -9,14 +9,23 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from motiongen.core.errors import MotionGenError
 from motiongen.core.geometry import canonicalize
 from motiongen.core.skeleton import check_keypoints
 from motiongen.data.schema import load_corpus
 from tokenizer_vqvae.features import keypoints_to_features
 
 
-def load_split_keypoints(corpus_path, split: str, limit: int | None = None) -> list[np.ndarray]:
+def load_split_keypoints(corpus_path, split: str, limit: int | None = None,
+                         source: str | None = None) -> list[np.ndarray]:
+    """The keypoints of a split's clips (the first `limit`; with `source`, only the clips from that source, e.g.
+    scripted or bvh)."""
     ds = load_corpus(corpus_path)[split]
+    if source is not None:
+        keep = [i for i, s in enumerate(ds["source"]) if s == source]
+        if not keep:
+            raise MotionGenError(f"{corpus_path} {split}: no clips of source {source!r}")
+        ds = ds.select(keep)
     n = len(ds) if limit is None else min(limit, len(ds))
     col = ds.select(range(n))["keypoints"]
     return [check_keypoints(col[i], f"{split} clip {i}") for i in range(n)]
