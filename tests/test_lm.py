@@ -460,6 +460,13 @@ def test_minilm_conditioning_reads_the_frozen_encoder(mtok, mvocab, mini_model):
         assert torch.equal(emb[n + 1:], wte.weight[p[n + 1:]])
     ref = text_encoder().st.encode(["wave your right hand"], convert_to_tensor=True)[0]
     assert torch.allclose(sent, ref, atol=1e-5)
+    # train.text_piece_drop's blanked rows: zeros at the text positions, the sentence embedding kept at <|pose|>
+    from motiongen.lm.train import blanked_text
+
+    with torch.no_grad(), blanked_text(mini_model, [True]):
+        blanked = wte(torch.tensor([p]))[0]
+    assert torch.equal(blanked[:n], torch.zeros_like(blanked[:n])) and torch.equal(blanked[n:], emb[n:])
+    assert wte.blank_rows is None and torch.equal(wte(torch.tensor([p]))[0], emb)
     # the text changes the prediction; the content-free prompt is the pose slot alone
     with torch.no_grad():
         a = mini_model(torch.tensor([enc.prompt_ids("squat", [1, 2, 3, 4, 5])])).logits[0, -1]
@@ -602,7 +609,8 @@ def test_train_minilm_base_then_any_frame_pose_sft(tiny_corpus, tmp_path):
     from motiongen.apps.generate import MotionGenerator
     from lm_testing import train_tiny
 
-    vq_dir, base = train_tiny(tmp_path / "base", tiny_corpus, lm_steps=6, text_encoder="minilm", cond_drop=0.2)
+    vq_dir, base = train_tiny(tmp_path / "base", tiny_corpus, lm_steps=6, text_encoder="minilm", cond_drop=0.2,
+                              text_piece_drop=0.3)
     meta = json.loads((base / "motiongen.json").read_text())
     assert meta["text_encoder"] == "minilm" and "squat" in meta["train_words"] and meta["vocab"]["text_offset"]
     assert (base / "model.safetensors").stat().st_size < 1_000_000
@@ -618,6 +626,8 @@ def test_train_minilm_base_then_any_frame_pose_sft(tiny_corpus, tmp_path):
         assert gen.unseen_words("amble forward") == ["amble"]
     with pytest.raises(MotionGenError, match="pose_conditioning"):
         train_tiny(tmp_path / "bad", tiny_corpus, lm_steps=1, vq_dir=vq_dir, start_pose="any_frame")
+    with pytest.raises(MotionGenError, match="text_piece_drop needs model.text_encoder: minilm"):
+        train_tiny(tmp_path / "bad2", tiny_corpus, lm_steps=1, vq_dir=vq_dir, text_piece_drop=0.3)
 
 
 def test_any_frame_start_transitions(tiny_corpus, tmp_path):

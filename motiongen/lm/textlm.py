@@ -194,7 +194,14 @@ class MotionLMConfig(GPT2Config):
 
 class TextConditionedEmbedding(nn.Embedding):
     """GPT-2's token embedding (`transformer.wte`, tied to the output head) that also reads text ids: see the
-    module docstring. Text ids are >= text_offset = num_embeddings."""
+    module docstring. Text ids are >= text_offset = num_embeddings.
+
+    `blank_rows` (set by the trainer around one forward, None otherwise): rows whose text positions get a zero
+    embedding, so that only the sentence embedding at `<|pose|>` tells the model what the text says; trained on
+    part of the batches (`train.text_piece_drop`), the model learns to act on the sentence embedding alone, which
+    an unseen phrasing still fills in (issue 27: paraphrases)."""
+
+    blank_rows: torch.Tensor | None = None
 
     def __init__(self, config: MotionLMConfig):
         super().__init__(config.vocab_size, config.n_embd)
@@ -235,6 +242,8 @@ class TextConditionedEmbedding(nn.Embedding):
                 static = encoder.word_embeddings[pieces.cpu()].to(emb.device, dtype)
                 text_emb = text_emb + self.word_proj(self.word_norm(static))
             emb[sel] = text_emb.to(emb.dtype)
+            if self.blank_rows is not None:
+                emb[sel & self.blank_rows.to(emb.device)[:, None]] = 0.0
         rows_t = torch.tensor(rows, device=emb.device)
         marked = is_pose[rows_t].any(-1)  # rows with a <|pose|> marker: it carries the sentence embedding
         if bool(marked.any()):

@@ -23,6 +23,7 @@ is motiongen.core.training's.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from dataclasses import dataclass
@@ -87,6 +88,8 @@ class LMTrainConfig(with_defaults(
                                         "another clip's frame")
     any_frame_variants: int = option(2, "start_pose any_frame: precomputed (source frame, transition) pairs per clip")
     cond_drop: float = option(0.0, "fraction of training texts replaced by the content-free text (for guidance)")
+    text_piece_drop: float = option(0.0, "minilm: fraction of training examples whose text pieces are blanked, "
+                                         "leaving the sentence embedding alone (textlm.TextConditionedEmbedding)")
     max_steps_per_motion: int = option(50, "motion steps kept per clip (50 = 200 frames); longer clips are cut")
     bf16: bool = option(False, "autocast matmuls to bfloat16 (CPUs with AMX/AVX512-BF16)")
     # The cosine schedule follows whichever of step / max_steps and time / budget is further along, and training
@@ -137,6 +140,21 @@ def _tokenizer_and_model(cfg: dict, texts: list[str], code_num: int):
     return tok, vocab, build_model(cfg["model"], tok, vocab)
 
 
+@contextlib.contextmanager
+def blanked_text(model, rows):
+    """Within the block, the text positions of batch rows `rows` (bool per row, or None: none) embed as zeros
+    (TextConditionedEmbedding.blank_rows)."""
+    wte = getattr(model, "module", model).get_input_embeddings()  # (a DDP-wrapped model holds it in .module)
+    if rows is None or not hasattr(wte, "blank_rows"):
+        yield
+        return
+    wte.blank_rows = torch.as_tensor(np.asarray(rows, dtype=bool))
+    try:
+        yield
+    finally:
+        wte.blank_rows = None
+
+
 def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     """Train (or resume) according to `cfg` (as returned by load_config); returns the best validation
     metrics. Importable so tests can train a tiny model in-process."""
@@ -149,6 +167,10 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         raise MotionGenError("train.start_pose any_frame needs train.pose_conditioning: true")
     if not 0.0 <= float(t["cond_drop"]) < 1.0 or not 0.0 <= float(t["any_frame_rate"]) <= 1.0:
         raise MotionGenError("train.cond_drop must be in [0, 1) and train.any_frame_rate in [0, 1]")
+    if not 0.0 <= float(t["text_piece_drop"]) < 1.0:
+        raise MotionGenError(f"train.text_piece_drop must be in [0, 1), got {t['text_piece_drop']}")
+    if float(t["text_piece_drop"]) > 0 and cfg["model"].get("text_encoder") != "minilm":
+        raise MotionGenError("train.text_piece_drop needs model.text_encoder: minilm (a sentence embedding to keep)")
     if int(t["any_frame_variants"]) < 1:
         raise MotionGenError("train.any_frame_variants must be >= 1")
     torch.set_num_threads(int(t["num_threads"]))
@@ -325,6 +347,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         use_start = xrng.random(n_train) < float(t["any_frame_rate"]) if any_frame else np.zeros(n_train, bool)
         start_pick = xrng.integers(int(t["any_frame_variants"]), size=n_train)
         picks = list(zip(text_pick, use_start, start_pick, drop))
+        # text-piece blanking draws from a stream of its own (the draws above stay as they were)
+        blank = np.random.default_rng([t["seed"], epoch, 7919]).random(n_train) < float(t["text_piece_drop"])
         while batch_in_epoch < len(batches) and not finished():
             idx = batches[batch_in_epoch]
             batch_in_epoch += 1
@@ -333,7 +357,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
             ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
             lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
                        min_lr_ratio=t["min_lr_ratio"], time_progress=time_progress())
-            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])):
+            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])), \
+                    blanked_text(model, blank[idx] if blank.any() else None):
                 loss, total, n = motion_loss(model, ids, labels)
             optimizer_step(optimizer, loss, lr, model, t["grad_clip"], accelerator)
             step += 1
