@@ -227,3 +227,25 @@ def test_split_keypoints_by_source(tiny_corpus):
     assert len(scripted) == len(every) and all(np.array_equal(a, b) for a, b in zip(every, scripted))
     with pytest.raises(MotionGenError, match="no clips of source 'bvh'"):
         load_split_keypoints(tiny_corpus, "test", source="bvh")
+
+
+def test_init_from_starts_a_new_run_with_the_weights(trained, corpus, tmp_path):
+    """train.init_from: a new run (fresh optimizer and schedule) from a checkpoint's weights; a different model
+    config is refused."""
+    from safetensors.torch import load_file
+
+    out, cfg = trained
+    cfg = json.loads(json.dumps(cfg))
+    cfg["train"].update(output_dir=str(tmp_path / "again"), init_from=str(out / "best"), max_steps=2, lr=0.0,
+                        warmup_steps=1, eval_every=2, save_every=2)
+    train(cfg, progress=False)
+    src, new = load_file(str(out / "best" / "model.safetensors")), load_file(str(tmp_path / "again" / "last" /
+                                                                                  "model.safetensors"))
+    assert json.loads((tmp_path / "again" / "last" / "trainer_state.json").read_text())["step"] == 2
+    # at learning rate 0 only the EMA codebooks move: every other weight is the source's
+    same = [k for k in src if not k.startswith("quantizers.")]
+    assert same and all(torch.equal(src[k], new[k]) for k in same)
+    cfg["train"].update(output_dir=str(tmp_path / "bad"))
+    cfg["model"]["code_dim"] = cfg["model"]["code_dim"] + 1
+    with pytest.raises(MotionGenError, match="init_from .* model config differs"):
+        train(cfg, progress=False)

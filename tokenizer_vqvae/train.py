@@ -10,6 +10,7 @@ The same script runs unchanged on several GPUs under `accelerate launch`.
 """
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ import torch  # after the OpenMP setting above (ruff allows imports after an os.
 from safetensors.torch import load_file
 from tqdm.auto import tqdm
 
+from motiongen.core.errors import MotionGenError
 from motiongen.core.io import git_commit, load_rng_state, save_rng_state
 from motiongen.core.skeleton import PART_NAMES
 from motiongen.core.training import (
@@ -44,6 +46,8 @@ class VQVAETrainConfig(with_defaults(
         save_every=(250, "steps between last/ checkpoints"), warmup_steps=200,
         batch_size=(64, "windows per step"), eval_every=500, val_clips=300)):
     window: int = option(64, "frames per training window")
+    init_from: str | None = option(None, "a VQ-VAE checkpoint folder whose weights start a new run (a fresh "
+                                         "optimizer and schedule; its model config must be this one)")
 
 
 @dataclass
@@ -86,7 +90,17 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
 
     step, best_mpjpe, history = 0, float("inf"), []
     state = folder.resume_state(cfg["model"], VQVAEConfig)
-    if state is not None:
+    if state is None and t["init_from"]:
+        src = Path(t["init_from"])
+        theirs = json.loads((src / "config.json").read_text()) if (src / "config.json").is_file() else None
+        if theirs is None:
+            raise MotionGenError(f"train.init_from {src}: not a VQ-VAE checkpoint folder (no config.json)")
+        theirs = theirs.get("config", theirs)
+        if VQVAEConfig.from_dict(theirs) != model_cfg:
+            raise MotionGenError(f"train.init_from {src}: its model config differs from this run's model section")
+        load_model_weights(model, src)  # weights, codebooks and feature statistics
+        accelerator.print(f"starting from the weights of {src}")
+    elif state is not None:
         load_model_weights(model, last)
         load_optimizer(last, optimizer)
         step, best_mpjpe = int(state["step"]), float(state.get("best_mpjpe_mm", float("inf")))
