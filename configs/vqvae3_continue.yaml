@@ -3,6 +3,8 @@
 # weights (state/vqvae3), at half the peak learning rate, as the first round's LM had (configs/lm_base_continue.yaml).
 #   motiongen train-vqvae --config configs/vqvae3_continue.yaml
 #   python -m tokenizer_vqvae.export runs/vqvae3b/best state/vqvae3     (when it is better on val)
+# Done in the third session (val 24.1 -> 18.8 mm): state/vqvae3 now holds the continued model; the first run's
+# weights, which this run started from, are state/vqvae3 at git 034c624.
 base: vqvae3.yaml
 train:
   output_dir: runs/vqvae3b
