@@ -46,8 +46,7 @@ class VQVAETrainConfig(with_defaults(
         save_every=(250, "steps between last/ checkpoints"), warmup_steps=200,
         batch_size=(64, "windows per step"), eval_every=500, val_clips=300)):
     window: int = option(64, "frames per training window")
-    init_from: str | None = option(None, "a VQ-VAE checkpoint folder whose weights start a new run (a fresh "
-                                         "optimizer and schedule; its model config must be this one)")
+    init_from: str | None = option(None, "VQ-VAE checkpoint whose weights start a new run (same model config)")
 
 
 @dataclass
