@@ -634,6 +634,30 @@ def test_stiff_gain_set_sets_kp_kd_and_implicitfast():
         apply_gains(m, "soft")
 
 
+def test_armature_gains_are_beyondmimics_and_set_the_action_scale(tiny_cfg):
+    import mujoco
+
+    from tracker.env import TrackingEnv, apply_gains, build_sim_spec, merge_config
+    from tracker.train import build_motions
+
+    m = build_sim_spec(0.004).compile()
+    apply_gains(m, "armature")
+    kp = {m.joint(int(j)).name: (m.actuator_gainprm[i, 0], -m.actuator_biasprm[i, 2])
+          for i, j in enumerate(m.actuator_trnid[:, 0])}
+    # the shared field facts' table: 7520-14 40.2 / 2.56, 7520-22 99.1 / 6.31, 2x5020 28.5 / 1.81, 5020 14.3 / 0.91
+    for joint, (p, d) in {"left_hip_pitch_joint": (40.2, 2.56), "right_knee_joint": (99.1, 6.31),
+                          "left_ankle_roll_joint": (28.5, 1.81), "waist_pitch_joint": (28.5, 1.81),
+                          "right_elbow_joint": (14.3, 0.91), "left_wrist_yaw_joint": (16.8, 1.07)}.items():
+        assert kp[joint][0] == pytest.approx(p, abs=0.05) and kp[joint][1] == pytest.approx(d, abs=0.005)
+        assert -m.actuator_biasprm[list(kp).index(joint), 1] == kp[joint][0]
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    env = TrackingEnv(merge_config(tiny_cfg["env"], {"gains": "armature", "action_scale_mode": "effort"}),
+                      build_motions(tiny_cfg), num_envs=1, randomize=False)
+    assert np.allclose(env.action_scale, np.minimum(0.25 * env.effort / env.kp_gain, 1.0))
+    assert env.kp_gain[list(kp).index("left_ankle_roll_joint")] == pytest.approx(28.5, abs=0.05)
+    env.close()
+
+
 def test_observation_terms_have_names_and_the_checkpoint_records_them(env, tiny_cfg, tmp_path):
     from tracker.env import OBSERVATION_TERMS
     from tracker.policy import TrackerPolicy

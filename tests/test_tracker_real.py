@@ -314,3 +314,88 @@ def test_source_floor_keeps_every_corpus_in_the_sampling_mix(tiny_cfg, tiny_corp
     assert np.allclose(np.bincount([0, 0, 1, 1, 2], weights=out), 1 / 3)
     with pytest.raises(MotionGenError, match="source_floor"):
         TrackingEnv({**cfg["env"], "sampling": {**sampling, "source_floor": 0.6}}, ml, num_envs=2, seed=0)
+
+
+def test_keypoint_velocity_reward_follows_the_reference_and_turns_with_the_heading(tiny_cfg):
+    from tracker import rewards as R
+    from tracker.env import TrackingEnv, merge_config
+    from tracker.train import build_motions
+
+    ml = build_motions(tiny_cfg)
+    c = ml.start[1] + 3  # forward differences inside a clip; a clip's last frame repeats the one before it
+    assert np.allclose(ml.keypoint_vel[c], (ml.keypoints[c + 1] - ml.keypoints[c]) * ml.rate, atol=1e-5)
+    last = ml.start[0] + ml.length[0] - 1
+    assert np.array_equal(ml.keypoint_vel[last], ml.keypoint_vel[last - 1])
+    cfg = merge_config(tiny_cfg["env"], {"reward": {"weights": {"keypoint_vel": 0.3}}, "random_start": False})
+    env = TrackingEnv(cfg, ml, num_envs=2, randomize=False)
+    env.set_fixed_clips(np.array([0, 1]))
+    env.reset()
+    _, _, _, info = env.step(np.zeros((2, env.action.shape[1])))
+    s = env.physics_state()
+    assert 0.3 < info["terms"]["keypoint_vel"].min() <= 1.0  # PD replay's first step follows the reference closely
+    # the robot's velocities: the keypoints' motion over the last substep
+    so = env._sens_out[:, :, env.kp_slice].reshape(2, -1, 15, 3)
+    assert np.allclose(s["keypoint_vel"], (so[:, -1] - so[:, -2]) / env.model.opt.timestep)
+    # a robot moving exactly as its reference, turned 90 degrees left: the reference turns with it
+    s2 = dict(s, keypoint_vel=np.stack([-s["anchored_ref_keypoint_vel"][..., 1], s["anchored_ref_keypoint_vel"][..., 0],
+                                        s["anchored_ref_keypoint_vel"][..., 2]], -1))
+    assert R.keypoint_vel(dict(s2, anchored_ref_keypoint_vel=s2["keypoint_vel"])).min() == pytest.approx(1.0)
+    fast = dict(s, keypoint_vel=s["anchored_ref_keypoint_vel"] + 1.0)
+    assert R.keypoint_vel(fast).max() < np.exp(-2.9)  # 1 m/s off on each axis: |dv|^2 = 3
+    env.close()
+
+
+def test_the_actor_can_read_its_linear_velocity_with_training_noise(tiny_cfg):
+    from tracker.env import OBSERVATION_TERMS, TrackingEnv, merge_config
+    from tracker.train import build_motions
+
+    ml = build_motions(tiny_cfg)
+    plain = TrackingEnv(tiny_cfg["env"], ml, num_envs=3, randomize=False, seed=0)
+    cfg = merge_config(tiny_cfg["env"], {"actor_critic_terms": ["lin_vel"], "actor_obs_noise": {"lin_vel": 0.25}})
+    clean = TrackingEnv(cfg, ml, num_envs=3, randomize=False, seed=0)
+    layout = clean.observation_layout()
+    actor = [d["name"] for d in layout if d["group"] == "actor"]
+    assert actor == [t.name for t in OBSERVATION_TERMS if t.group == "actor"] + ["lin_vel"]
+    assert sorted(d["name"] for d in layout) == sorted(t.name for t in OBSERVATION_TERMS)
+    a0, a1 = plain.observations()["actor"], clean.observations()["actor"]
+    crit = plain.observations()["critic"]
+    col = sum(d["size"] for d in plain.observation_layout()[:[d["name"] for d in plain.observation_layout()].index("lin_vel")])
+    assert np.array_equal(a1[:, :a0.shape[1]], a0) and np.array_equal(a1[:, a0.shape[1]:], crit[:, col:col + 3])
+    assert clean.observations()["critic"].shape == crit.shape
+    # noise only where training randomises, within +-0.25 m/s (x obs scale 0.5) of the clean value
+    noisy = TrackingEnv(cfg, ml, num_envs=3, randomize=True, seed=0)
+    v = noisy.observations()["actor"][:, a0.shape[1]:]
+    clean_v = noisy.observations()["critic"]  # a second draw: compare each with the state's own velocity
+    from tracker.env import _lin_vel
+
+    truth = _lin_vel(noisy, noisy._observation_frame())
+    assert 0 < np.abs(v - truth).max() <= 0.125 + 1e-6 and not np.array_equal(v, clean_v[:, a0.shape[1]:a0.shape[1] + 3])
+    with pytest.raises(MotionGenError, match="not critic observation terms"):
+        TrackingEnv(merge_config(tiny_cfg["env"], {"actor_critic_terms": ["gravity"]}), ml, num_envs=1)
+    with pytest.raises(MotionGenError, match="not actor observation terms"):
+        TrackingEnv(merge_config(tiny_cfg["env"], {"actor_obs_noise": {"foot_force": 1.0}}), ml, num_envs=1)
+    for e in (plain, clean, noisy):
+        e.close()
+
+
+def test_gait_diagnostic_reads_stance_feet_and_touchdowns(tiny_cfg):
+    from eval.tracker_diagnose import gait, gait_table
+    from tracker.train import build_motions
+
+    ml = build_motions(tiny_cfg, split="train", categories=["walk_forward", "stand"])
+    assert set(ml.categories) <= {"walk_forward", "stand"} and ml.num_clips >= 2
+
+    def replay(obs):
+        return np.zeros((len(obs["actor"]), 29))
+
+    rows = gait(tiny_cfg["env"], ml, replay)
+    by = {c: [r for r in rows if r["category"] == c] for c in set(ml.categories)}
+    for r in by.get("stand", []):  # double support throughout: nothing to compare, nothing lands
+        assert r["stance_agreement"] is None and r["touchdowns"] == 0
+    walks = by["walk_forward"]
+    assert walks and all(r["stance_agreement"] is None or 0 <= r["stance_agreement"] <= 1 for r in walks)
+    assert all(r["touchdowns"] >= 1 for r in walks)  # a foot swings and lands before the replay falls
+    # the reference swings a leg, so the swing hip is measured; replay adds no residual to it
+    assert all(r["swing_hip_pitch_lag_rad"] is not None and r["swing_hip_pitch_residual_rad"] == 0 for r in walks)
+    table = gait_table(rows)
+    assert table["walk_forward"]["n"] == len(walks)

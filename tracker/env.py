@@ -115,9 +115,11 @@ class EnvConfig:
     warp_graph: bool = option(True, "stepper warp: run a control step's substeps as one CUDA graph (GPU only)")
     batch_persistent: bool = option(False, "stepper batch: one MjData per environment (persistent=True) instead of "
                                            "one per thread; same results, ~0.3 MB more per environment")
-    gains: str = option("model", "PD gains: model (the MJCF's: kp 75, ankle pitch 20, ankle roll 2; no kd) or stiff "
+    gains: str = option("model", "PD gains: model (the MJCF's: kp 75, ankle pitch 20, ankle roll 2; no kd), stiff "
                                  "(kp 300 / kd 5 on hips, knees, ankles and waist, 40 / 1 elsewhere, implicitfast; "
-                                 "the servo set of issue 13's pilots, within the MJCF torque limits)")
+                                 "the servo set of issue 13's pilots, within the MJCF torque limits) or armature "
+                                 "(BeyondMimic's: kp, kd from each motor's armature at 10 Hz, damping ratio 2; "
+                                 "ankle roll 28.5 instead of 2; implicitfast)")
     sim_dt: float = option(0.004, "physics step (0.005 diverges on some reference-state starts)")
     ctrl_dt: float = option(0.02, "control step (50 Hz)")
     action_scale: float = option(0.25, "q_target = q_ref + s * a (see action_scale_mode)")
@@ -137,6 +139,13 @@ class EnvConfig:
     # global drift, which the policy steers by (the same network fed drift-free, anchor-relative goals fell on 25 of
     # 30 val clips it tracks otherwise; issue 25). Far behind its reference, a robot would be asked to lunge: cap
     # the horizontal drift the goal carries (0: no cap, the second round's goal).
+    # The actor's observation is one frame: without its own linear velocity it cannot tell standing from moving at
+    # 1 m/s, which is what foot placement depends on (mjlab's and BeyondMimic's actors read base_lin_vel, from a
+    # state estimator on the robot, with +-0.5 m/s noise in training).
+    actor_critic_terms: list = option([], "critic observation terms the actor also reads (e.g. [lin_vel]); they "
+                                          "follow the actor's own terms")
+    actor_obs_noise: dict = option({}, "actor term -> half-width of uniform noise added to it in training (the "
+                                       "term's units before its obs_scales; e.g. {lin_vel: 0.5} m/s)")
     max_goal_drift: float = option(0.0, "m: the reference pelvis' horizontal offset from the robot's that the goal "
                                         "carries is clipped to this norm (0: not clipped)")
     termination: TerminationConfig = option(TerminationConfig, "")
@@ -195,15 +204,34 @@ STIFF_GAINS = {"support": (300.0, 5.0), "other": (40.0, 1.0)}
 _SUPPORT_JOINTS = ("hip", "knee", "ankle", "waist")
 
 
+# BeyondMimic's / mjlab's G1 servos: each joint a critically over-damped second-order system about its motor's
+# reflected inertia (the MJCF's armature): natural frequency 10 Hz, damping ratio 2.
+ARMATURE_FREQ_HZ, ARMATURE_DAMPING_RATIO = 10.0, 2.0
+
+
+def armature_gains(m: mujoco.MjModel) -> np.ndarray:
+    """(nu, 2) kp, kd per actuator: kp = armature * w^2, kd = 2 * zeta * armature * w (w = 2 pi 10 Hz): hip pitch 40.2
+    / 2.56, hip roll and knee 99.1 / 6.31, ankles 28.5 / 1.81, shoulders 14.3 / 0.91 (shared field facts)."""
+    w = 2 * np.pi * ARMATURE_FREQ_HZ
+    arm = np.array([m.dof_armature[m.jnt_dofadr[int(m.actuator_trnid[i, 0])]] for i in range(m.nu)])
+    return np.stack([arm * w * w, 2 * ARMATURE_DAMPING_RATIO * arm * w], axis=1)
+
+
 def apply_gains(m: mujoco.MjModel, gains: str) -> None:
     """Set the position actuators' kp (gainprm[0] = -biasprm[1]) and kd (-biasprm[2]) of `m` in place."""
     if gains == "model":
         return
-    if gains != "stiff":
-        raise MotionGenError(f"unknown gains {gains!r} (model or stiff)")
-    for i in range(m.nu):
-        joint = m.joint(int(m.actuator_trnid[i, 0])).name
-        kp, kd = STIFF_GAINS["support" if any(k in joint for k in _SUPPORT_JOINTS) else "other"]
+    if gains == "stiff":
+        table = []
+        for i in range(m.nu):
+            joint = m.joint(int(m.actuator_trnid[i, 0])).name
+            table.append(STIFF_GAINS["support" if any(k in joint for k in _SUPPORT_JOINTS) else "other"])
+        table = np.array(table)
+    elif gains == "armature":
+        table = armature_gains(m)
+    else:
+        raise MotionGenError(f"unknown gains {gains!r} (model, stiff or armature)")
+    for i, (kp, kd) in enumerate(table):
         m.actuator_gainprm[i, 0], m.actuator_biasprm[i, 1], m.actuator_biasprm[i, 2] = kp, -kp, -kd
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # damping in the actuators: Euler goes unstable
 
@@ -366,7 +394,13 @@ class TrackingEnv:
         self.fixed_clips: np.ndarray | None = None  # evaluation: env i plays clip fixed_clips[i] from frame 0
         self.auto_reset = True
         self.term_names = list(c["reward"]["weights"])
-        self._anchored_reward = bool(c["reward"]["weights"].get("keypoints_local", 0))
+        self.observation_terms = actor_observation_terms(c["actor_critic_terms"])
+        unknown = set(c["actor_obs_noise"]) - {t.name for t in self.observation_terms if t.group == "actor"}
+        if unknown:
+            raise MotionGenError(f"env config actor_obs_noise: {sorted(unknown)} are not actor observation terms")
+        # noise half-widths in the observation's units (the terms are scaled by obs_scales where they are built)
+        self._obs_noise = {k: float(v) * float(c["obs_scales"].get(k, 1.0)) for k, v in c["actor_obs_noise"].items()}
+        self._anchored_reward = any(c["reward"]["weights"].get(k, 0) for k in ("keypoints_local", "keypoint_vel"))
         self.obs_sizes = None
         self.physics_seconds = 0.0  # wall time inside the physics call (the steppers), summed over steps
         self.reset()
@@ -702,6 +736,13 @@ class TrackingEnv:
                                                           root[:, None, 1] + sn * d[..., 0] + c * d[..., 1],
                                                           ref_root[:, None, 2] + d[..., 2]], axis=-1)
             out["local_keypoint_error"] = np.mean(np.linalg.norm(kp - a, axis=-1), axis=1)
+            # velocities: the robot's over the step's last substep, the reference's turned by the heading offset
+            rv = ml.keypoint_vel[idx]
+            out["anchored_ref_keypoint_vel"] = np.stack([c * rv[..., 0] - sn * rv[..., 1], sn * rv[..., 0] + c * rv[..., 1],
+                                                         rv[..., 2]], axis=-1)
+            so = self._sens_out
+            out["keypoint_vel"] = ((so[:, -1, self.kp_slice] - so[:, -2, self.kp_slice]).reshape(-1, NUM_KEYPOINTS, 3)
+                                   / self.model.opt.timestep if so.shape[1] > 1 else np.zeros_like(kp))
         return out
 
     def _terminations(self, s):
@@ -757,7 +798,10 @@ class TrackingEnv:
         """{"actor", "critic"}: the terms of OBSERVATION_TERMS concatenated in order (the actor's are the critic's
         prefix), as float32 with NaN/inf zeroed. `observation_layout()` names the columns."""
         f = self._observation_frame()
-        parts = [(term, term.build(self, f)) for term in OBSERVATION_TERMS]
+        parts = [(term, term.build(self, f)) for term in self.observation_terms]
+        if self._obs_noise and self.randomize:
+            parts = [(t, x + self.rng.uniform(-1.0, 1.0, size=x.shape) * self._obs_noise[t.name])
+                     if t.name in self._obs_noise else (t, x) for t, x in parts]
         self._obs_layout = [{"name": t.name, "group": t.group, "size": int(x.shape[1])} for t, x in parts]
         n_actor = sum(x.shape[1] for t, x in parts if t.group == "actor")
         # build, cast and clean one array: the actor's observation is its prefix
@@ -777,3 +821,18 @@ class TrackingEnv:
         if self._roll is not None:
             self._roll.close()
         # the batch stays: self.state is a view of its state rows and may still be read
+
+
+def actor_observation_terms(promoted=()) -> tuple[ObservationTerm, ...]:
+    """OBSERVATION_TERMS with the critic terms named in `promoted` moved into the actor's group, after the actor's
+    own terms (the actor's observation stays a prefix of the critic's)."""
+    import dataclasses
+
+    names = {t.name: t for t in OBSERVATION_TERMS}
+    bad = [n for n in promoted if n not in names or names[n].group != "critic"]
+    if bad:
+        raise MotionGenError(f"env config actor_critic_terms: {bad} are not critic observation terms "
+                             f"({[t.name for t in OBSERVATION_TERMS if t.group == 'critic']})")
+    actor = [t for t in OBSERVATION_TERMS if t.group == "actor"]
+    actor += [dataclasses.replace(names[n], group="actor") for n in promoted]
+    return tuple(actor) + tuple(t for t in OBSERVATION_TERMS if t.group == "critic" and t.name not in promoted)

@@ -126,6 +126,7 @@ class MotionLibrary:
     root_lin_vel: np.ndarray
     root_ang_vel: np.ndarray
     keypoints: np.ndarray  # (M, 15, 3) FK of the simulation model
+    keypoint_vel: np.ndarray  # (M, 15, 3) their velocities (forward differences within each clip, m/s)
     torso_up_z: np.ndarray  # (M,) z component of the torso's up axis (cos of its tilt)
     root_yaw: np.ndarray  # (M,) heading of root_quat (float32: the value yaw_of gives on the stored quaternions)
     foot_bottom_z: np.ndarray  # (M,) height of the lowest point of either foot's collision box
@@ -172,7 +173,12 @@ class MotionLibrary:
             up_z[sl] = rot[:, torso, 2, 2]
             corners = pos[:, foot_bodies, None] + np.einsum("nfij,fkj->nfki", rot[:, foot_bodies], foot_corners)
             foot_z[sl] = corners[..., 2].min(axis=(1, 2))
-        return cls(rate=rate, keypoints=kp, torso_up_z=up_z, foot_bottom_z=foot_z, start=starts, length=lengths,
+        # forward differences at the control rate, as joint_vel; a clip's last frame repeats the one before it
+        kv = np.zeros_like(kp)
+        kv[:-1] = (kp[1:] - kp[:-1]) * rate
+        last = starts + lengths - 1
+        kv[last] = kv[np.maximum(last - 1, starts)]
+        return cls(rate=rate, keypoints=kp, keypoint_vel=kv, torso_up_z=up_z, foot_bottom_z=foot_z, start=starts, length=lengths,
                    root_yaw=yaw_of(cat["root_quat"]),
                    ids=[c.id for c in clips], categories=[c.category for c in clips],
                    sources=[c.source for c in clips], source_keypoints=[c.keypoints for c in clips], source_fps=[c.fps for c in clips], **cat)

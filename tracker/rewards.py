@@ -36,6 +36,13 @@ def keypoints_local(s, sigma=0.1):
     return _kernel(np.mean(np.sum((s["keypoints"] - s["anchored_ref_keypoints"]) ** 2, axis=-1), axis=1), sigma)
 
 
+def keypoint_vel(s, sigma=1.0):
+    """BeyondMimic's body linear velocities: the keypoints' world velocities against the reference's turned to the
+    robot's heading (anchored_ref_keypoint_vel), mean squared difference ((m/s)^2). Positions alone say little to
+    a swing foot that lags: its reward is nearly flat until it is close."""
+    return _kernel(np.mean(np.sum((s["keypoint_vel"] - s["anchored_ref_keypoint_vel"]) ** 2, axis=-1), axis=1), sigma)
+
+
 def root_pos(s, sigma=0.3):
     return _kernel(np.sum((s["root_pos"] - s["ref_root_pos"]) ** 2, axis=1), sigma)
 
@@ -76,8 +83,8 @@ def alive(s):
     return np.ones(len(s["joint_pos"]))
 
 
-TERMS = {f.__name__: f for f in (joint_pos, joint_vel, keypoints, keypoints_local, root_pos, root_ori, stumble, slip,
-                                  foot_orientation, action_rate, torque, power, alive)}
+TERMS = {f.__name__: f for f in (joint_pos, joint_vel, keypoints, keypoints_local, keypoint_vel, root_pos, root_ori,
+                                  stumble, slip, foot_orientation, action_rate, torque, power, alive)}
 
 
 def quat_angle(q1, q2):

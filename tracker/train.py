@@ -147,13 +147,17 @@ def _check_rsl_rl_arguments(cfg: dict, source: str) -> None:
                                  f"(allowed: {', '.join(allowed)})")
 
 
-def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = None) -> MotionLibrary:
+def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = None,
+                  categories=None) -> MotionLibrary:
+    """The training library (split None: the corpus, its extra corpora, mirrored copies) or one split of the corpus
+    (at most max_clips, only `categories` if given)."""
     from motiongen.data.schema import load_corpus
 
     model = build_sim_spec(cfg["env"]["sim_dt"]).compile()
     dd = load_corpus(cfg["corpus"])
     clips = clips_from_split(dd[split or cfg["split"]], max_clips=max_clips if split else cfg.get("max_clips"),
-                             seed=cfg["seed"], source=Path(cfg["corpus"]).name)
+                             seed=cfg["seed"], source=Path(cfg["corpus"]).name,
+                             categories=categories if split else None)
     if split is None:  # the training clips: the extra corpora come after the main one (their order is the run's)
         mirror = joint_mirror(model) if cfg.get("mirror") else None
         groups = [clips]
@@ -372,9 +376,10 @@ class TrackerRunner(OnPolicyRunner):
                 else:
                     dst[k] = v
             model.load_state_dict(dst, strict=True)
-        old_names = {d["name"] for d in old_layout}
-        added = [d["name"] for d in new_layout if d["name"] not in old_names]
-        print(f"started from {ck}: {len(new_layout) - len(added)} observation terms carried over"
+        # per network: a term new to it (e.g. a critic term the actor now reads) starts at zero weight there
+        added = [f"{net}.{name}" for net, groups in (("actor", ("actor",)), ("critic", ("actor", "critic")))
+                 for name in _layout_columns(new_layout, groups) if name not in _layout_columns(old_layout, groups)]
+        print(f"started from {ck}: observation terms carried over by name"
               + (f"; {', '.join(added)} start at zero weight" if added else ""), flush=True)
         return ck
 
