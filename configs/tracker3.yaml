@@ -21,8 +21,14 @@ save_every: 25
 eval_interval: 50
 eval_corpora: [data/corpus, data/bandai_g1]
 eval_clips: 100
-# New motions to explore: the std bound starts where the second round's was at 3825 (0.15), and halves later.
-std_schedule: [[0, 0.15], [1500, 0.075]]
+# New motions to explore: the std bound starts where the second round's was at 3825 (0.15). It was to halve at
+# 1500; it stays: with the bound at 0.15 the adaptive schedule already held the learning rate at 1.7e-5 - 5.9e-5
+# (configured 1e-3), and a pilot that kept the halving sat at the 1e-5 floor (docs/RESULTS.md, fourth session).
+std_schedule: [[0, 0.15]]
+# From iteration 1450: a KL target sized to that std (configs/tracker3_pilot_kl.yaml: learning rate ~2e-4, scripted
+# val 91% -> 94-95% within 150 iterations, real unchanged).
+ppo:
+  algorithm: {desired_kl: 0.05}
 env:
   max_goal_drift: 0.5
   # From iteration 650: each corpus (scripted, real, IK references) keeps >= 20% of the sampling mass. By 600 the

@@ -18,7 +18,7 @@ The model's (`model_effects`): every action the style has real clips of is gener
 pose, phrased with the style ("an elderly person walks forward", "walk forward like an elderly person", ...; the
 corpus's own phrasings, real_texts.ACTIONS / STYLES) and without ("a person walks forward", "walk forward"), and
 d_model is the same standardised difference (units of the real action's spread). The style passes when d_model has
-d_real's sign on its statistic. Prints one JSON object (per style: d_real, d_model for every statistic, clips,
+d_real's sign on its statistic and is at least `--min-model-effect` (0.2 spreads) away from zero. Prints one JSON object (per style: d_real, d_model for every statistic, clips,
 pass).
 """
 from __future__ import annotations
@@ -147,15 +147,19 @@ def model_effects(gen, real: dict, seeds: int, seed0: int = 0, batch_size: int =
     return out
 
 
-def score(real: dict, model: dict | None, min_effect: float) -> dict:
-    """Per style: its statistic (largest |d_real|), whether it is scored, and with a model whether it passes."""
+def score(real: dict, model: dict | None, min_effect: float, min_model_effect: float = 0.2) -> dict:
+    """Per style: its statistic (largest |d_real|), whether it is scored (|d_real| >= min_effect), and with a model
+    whether it passes: d_model has d_real's sign and |d_model| >= min_model_effect (measurably, not by the luck
+    of a sign near zero)."""
     styles, scored, passed = {}, 0, 0
     for s, e in real["styles"].items():
         stat = max(STATISTICS, key=lambda k: abs(e["d_real"][k]))
         row = {**e, "statistic": stat, "scored": abs(e["d_real"][stat]) >= min_effect}
         if model is not None:
             row["d_model"] = model[s]
-            row["pass"] = bool(np.sign(model[s][stat]) == np.sign(e["d_real"][stat])) if row["scored"] else None
+            d = model[s][stat]
+            row["pass"] = (bool(np.sign(d) == np.sign(e["d_real"][stat]) and abs(d) >= min_model_effect)
+                           if row["scored"] else None)
             scored += row["scored"]
             passed += bool(row["pass"])
         styles[s] = row
@@ -176,6 +180,8 @@ def main(argv=None):
     p.add_argument("--min-clips", type=int, default=10, help="styles with fewer real clips are left out")
     p.add_argument("--min-effect", type=float, default=0.3,
                    help="|d_real| (spreads) below which a style's effect is reported, not scored")
+    p.add_argument("--min-model-effect", type=float, default=0.2,
+                   help="|d_model| (spreads) a passing style needs besides d_real's sign")
     p.add_argument("--seeds", type=int, default=5, help="samples per prompt (default 5)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--batch-size", type=int, default=64)
@@ -193,7 +199,8 @@ def main(argv=None):
             for c, s, k in zip(split["category"], split["style"], split["keypoints"])]
     real = real_effects(rows, args.min_clips)
     model = None
-    res = {"real": args.real, "split": args.split, "min_effect": args.min_effect}
+    res = {"real": args.real, "split": args.split, "min_effect": args.min_effect,
+           "min_model_effect": args.min_model_effect}
     if args.lm:
         import torch
 
@@ -206,7 +213,7 @@ def main(argv=None):
         res.update({"model": str(args.lm), "seeds": args.seeds,
                     "sampling": {**gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"}),
                                  "greedy": bool(args.greedy), "seed": args.seed}})
-    res.update(score(real, model, args.min_effect))
+    res.update(score(real, model, args.min_effect, args.min_model_effect))
     res["total_s"] = round(time.time() - t0, 1)
     print_json(res, args.out)
     return res

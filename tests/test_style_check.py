@@ -51,6 +51,9 @@ def test_real_effects_find_the_direction_and_leave_out_small_styles():
     assert res["styles"]["elderly"]["statistic"] == "pelvis_speed" and res["all_pass"]
     res = score(real, {"elderly": {"pelvis_speed": 0.4, "limb_speed": 0, "pelvis_height": 0, "hand_range": 0}}, 0.3)
     assert not res["all_pass"] and res["styles"]["elderly"]["pass"] is False
+    # the right sign by a hair is not a measurable change
+    res = score(real, {"elderly": {"pelvis_speed": -0.05, "limb_speed": 0, "pelvis_height": 0, "hand_range": 0}}, 0.3)
+    assert res["styles"]["elderly"]["pass"] is False
 
 
 def test_prompts_say_the_style_and_normal_leaves_it_out():
