@@ -18,7 +18,9 @@ def test_the_caption_set_is_large_labelled_and_not_from_the_templates():
     assert sum(has_typo(c["text"]) for c in caps) >= 8
     from motiongen.data.motions import BASE_CATEGORIES
 
-    assert {c["category"] for c in caps} == set(BASE_CATEGORIES)  # every category the shipped models know
+    # every category the shipped models know, and the third round's curved walks and walking turns
+    curved = {f"walk_{k}_{s}" for k in ("curve", "circle", "turn") for s in ("left", "right")}
+    assert {c["category"] for c in caps} == set(BASE_CATEGORIES) | curved
     for c in caps:
         named = text_side(c["text"])
         if c["side"]:  # the side field is the side word of the text (or its misspelling: "rigth")
