@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+from motiongen.core.errors import MotionGenError
 from motiongen.core.skeleton import KP
 
 FPS = 20.0
@@ -61,8 +62,6 @@ STATISTICS = {"pelvis_speed": pelvis_speed, "limb_speed": limb_speed, "pelvis_he
 def statistics(kp) -> dict[str, float]:
     kp = np.asarray(kp, dtype=np.float64)
     if kp.ndim != 3 or kp.shape[1:] != (15, 3) or len(kp) < 2:
-        from motiongen.core.errors import MotionGenError
-
         raise MotionGenError(f"style statistics need a motion of shape (T >= 2, 15, 3), got {kp.shape}")
     return {k: f(kp) for k, f in STATISTICS.items()}
 

@@ -76,7 +76,6 @@ def first_terminations(cfg: dict, motions, policy, max_steps: int = 500) -> list
 # Single support: one reference ankle this much higher than the other; on the robot, one foot carrying this share
 # of the two feet's vertical force.
 SWING_HEIGHT, STANCE_SHARE, MIN_FORCE = 0.02, 0.8, 50.0
-_HIP_PITCH = (0, 6)  # left / right hip pitch in G1 joint order
 
 
 def gait(env_cfg: dict, motions, policy, threads: int = 1, max_s: float = 3.0) -> list[dict]:
@@ -94,6 +93,7 @@ def gait(env_cfg: dict, motions, policy, threads: int = 1, max_s: float = 3.0) -
     env.set_fixed_clips(np.arange(n))
     obs = env.reset()
     la, ra = KEYPOINT_NAMES.index("left_ankle"), KEYPOINT_NAMES.index("right_ankle")
+    hips = np.array([list(env.kin.joint_names).index(f"{s}_hip_pitch_joint") for s in ("left", "right")])
     alive = np.ones(n, dtype=bool)
     agree, both, first_off = np.zeros(n), np.zeros(n), np.full(n, np.nan)
     lag, resid, swing_steps = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -130,7 +130,7 @@ def gait(env_cfg: dict, motions, policy, threads: int = 1, max_s: float = 3.0) -
                 d = s["keypoints"][i, k, :2] - s["ref_keypoints"][i, k, :2]
                 touchdowns[i].append(float(d @ head[i]))
         sw = live & (ref_stance >= 0)
-        hip = np.array(_HIP_PITCH)[1 - np.maximum(ref_stance, 0)]  # the swing leg's hip
+        hip = hips[1 - np.maximum(ref_stance, 0)]  # the swing leg's hip
         rows = np.arange(n)
         lag += np.where(sw, s["joint_pos"][rows, hip] - s["ref_joint_pos"][rows, hip], 0)
         resid += np.where(sw, act[rows, hip] * env.action_scale[hip], 0)
