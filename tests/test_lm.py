@@ -659,3 +659,32 @@ def test_any_frame_start_transitions(tiny_corpus, tmp_path):
     assert a.pose.shape == (6, 2, 5) and len(a.tokens[0]) == 2
     assert all(np.array_equal(x, y) for tx, ty in zip(a.tokens, b.tokens) for x, y in zip(tx, ty))
     assert (a.source[..., 0] != np.arange(6)[:, None]).all()  # another clip
+
+
+def test_side_contrast_loss_and_training(tiny_model, tiny_corpus, tmp_path):
+    """The side contrast: per-row NLLs add up to motion_loss's; the hinge is zero once the swapped text explains
+    the motion `margin` nats worse, positive before; a tiny run with it logs the term and still exports."""
+    from lm_testing import train_tiny
+    from motiongen.lm.model import motion_loss, motion_nll_rows, side_contrast_loss
+
+    model = tiny_model
+    ids = torch.randint(0, 20, (3, 12), generator=torch.Generator().manual_seed(0))
+    labels = ids.clone()
+    labels[:, :4] = -100
+    labels[1, 9:] = -100  # rows of different lengths
+    sums, counts = motion_nll_rows(model, ids, labels)
+    mean, total, n = motion_loss(model, ids, labels)
+    assert counts.tolist() == [8, 5, 8] and torch.allclose(sums.sum(), total) and int(n) == 21
+    assert torch.allclose(sums.sum() / counts.sum(), mean)
+    true, n_tok = torch.tensor([10.0, 10.0]), torch.tensor([5, 10])
+    assert float(side_contrast_loss(true, torch.tensor([13.0, 12.0]), n_tok, margin=2.0)) == 0.0
+    # row 0 beats the swapped text by 1 nat of the 2 asked (1/5 per token), row 1 loses by 1 nat (3/10)
+    assert abs(float(side_contrast_loss(true, torch.tensor([11.0, 9.0]), n_tok, margin=2.0)) - (0.2 + 0.3) / 2) < 1e-6
+
+    _, lm = train_tiny(tmp_path / "side", tiny_corpus, lm_steps=3, text_encoder="minilm", side_contrast=1.0,
+                       side_contrast_max=2)
+    log = [json.loads(x) for x in (tmp_path / "side" / "lm_run" / "log.jsonl").read_text().splitlines()]
+    side = [r["side_contrast"] for r in log if "side_contrast" in r]
+    assert side and all(v >= 0 for v in side) and (lm / "model.safetensors").is_file()
+    with pytest.raises(MotionGenError, match="side_contrast must be >= 0"):
+        train_tiny(tmp_path / "bad", tiny_corpus, lm_steps=1, text_encoder="minilm", side_contrast=-1.0)

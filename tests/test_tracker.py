@@ -656,6 +656,18 @@ def test_armature_gains_are_beyondmimics_and_set_the_action_scale(tiny_cfg):
     assert np.allclose(env.action_scale, np.minimum(0.25 * env.effort / env.kp_gain, 1.0))
     assert env.kp_gain[list(kp).index("left_ankle_roll_joint")] == pytest.approx(28.5, abs=0.05)
     env.close()
+    # "ankles": the armature gains on the four ankle joints, the MJCF's everywhere else
+    plain, ank = build_sim_spec(0.004).compile(), build_sim_spec(0.004).compile()
+    apply_gains(ank, "ankles")
+    for i, j in enumerate(ank.actuator_trnid[:, 0]):
+        name = ank.joint(int(j)).name
+        src = m if "ankle" in name else plain
+        assert ank.actuator_gainprm[i, 0] == src.actuator_gainprm[i, 0]
+        assert ank.actuator_biasprm[i, 1] == -ank.actuator_gainprm[i, 0]
+        assert ank.actuator_biasprm[i, 2] == src.actuator_biasprm[i, 2]
+    assert ank.actuator_gainprm[list(kp).index("left_ankle_roll_joint"), 0] == pytest.approx(28.5, abs=0.05)
+    assert ank.actuator_gainprm[list(kp).index("left_knee_joint"), 0] == 75.0
+    assert ank.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
 
 
 def test_observation_terms_have_names_and_the_checkpoint_records_them(env, tiny_cfg, tmp_path):

@@ -399,3 +399,26 @@ def test_gait_diagnostic_reads_stance_feet_and_touchdowns(tiny_cfg):
     assert all(r["swing_hip_pitch_lag_rad"] is not None and r["swing_hip_pitch_residual_rad"] == 0 for r in walks)
     table = gait_table(rows)
     assert table["walk_forward"]["n"] == len(walks)
+
+
+def test_category_filter_for_training_and_validation(tiny_cfg):
+    """`categories` keeps a specialist run's training clips (and their mirrored copies) to those categories;
+    `eval_categories` picks the val clips among those categories first, then at most eval_clips of them."""
+    from tracker.train import build_eval_motions, build_motions
+
+    full = build_motions({**tiny_cfg, "mirror": False})
+    walk = build_motions({**tiny_cfg, "mirror": True, "categories": ["walk_forward"]})
+    n_walk = sum(c == "walk_forward" for c in full.categories)
+    assert 0 < n_walk < full.num_clips
+    assert set(walk.categories) == {"walk_forward"} and walk.num_clips == 2 * n_walk  # each clip and its mirror
+    from motiongen.data.schema import load_corpus
+
+    val_cats = list(load_corpus(tiny_cfg["corpus"])["val"]["category"])
+    cat = val_cats[-1]  # the last val clip's category: picked first, so it is found whatever eval_clips' sample
+    (lib,) = build_eval_motions({**tiny_cfg, "eval_clips": 1, "eval_categories": [cat]}).values()
+    assert lib.categories == [cat]
+    if val_cats.count(cat) > 1:
+        (lib,) = build_eval_motions({**tiny_cfg, "eval_clips": 2, "eval_categories": [cat]}).values()
+        assert lib.categories == [cat, cat]
+    with pytest.raises(MotionGenError, match="no clips of the categories"):
+        build_motions({**tiny_cfg, "categories": ["no_such_motion"]})

@@ -119,7 +119,8 @@ class EnvConfig:
                                  "(kp 300 / kd 5 on hips, knees, ankles and waist, 40 / 1 elsewhere, implicitfast; "
                                  "the servo set of issue 13's pilots, within the MJCF torque limits) or armature "
                                  "(BeyondMimic's: kp, kd from each motor's armature at 10 Hz, damping ratio 2; "
-                                 "ankle roll 28.5 instead of 2; implicitfast)")
+                                 "ankle roll 28.5 instead of 2; implicitfast) or ankles (the MJCF's, the ankles' "
+                                 "from armature: 28.5 / 1.81 on pitch and roll; implicitfast)")
     sim_dt: float = option(0.004, "physics step (0.005 diverges on some reference-state starts)")
     ctrl_dt: float = option(0.02, "control step (50 Hz)")
     action_scale: float = option(0.25, "q_target = q_ref + s * a (see action_scale_mode)")
@@ -229,8 +230,15 @@ def apply_gains(m: mujoco.MjModel, gains: str) -> None:
         table = np.array(table)
     elif gains == "armature":
         table = armature_gains(m)
+    elif gains == "ankles":
+        # the MJCF's servos but the ankles' from their armature (issue 25): with the MJCF's ankle roll (kp 2, its
+        # range +-0.26 rad) the policy's ankle-roll torque stays under 2% of the motor's 50 N.m on real walks
+        # while its ankle-roll actions saturate (p95 |a| 2.5-4.6)
+        table = np.array([[m.actuator_gainprm[i, 0], -m.actuator_biasprm[i, 2]] for i in range(m.nu)])
+        ankles = [i for i in range(m.nu) if "ankle" in m.joint(int(m.actuator_trnid[i, 0])).name]
+        table[ankles] = armature_gains(m)[ankles]
     else:
-        raise MotionGenError(f"unknown gains {gains!r} (model, stiff or armature)")
+        raise MotionGenError(f"unknown gains {gains!r} (model, stiff, armature or ankles)")
     for i, (kp, kd) in enumerate(table):
         m.actuator_gainprm[i, 0], m.actuator_biasprm[i, 1], m.actuator_biasprm[i, 2] = kp, -kp, -kd
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # damping in the actuators: Euler goes unstable

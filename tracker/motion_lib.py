@@ -210,17 +210,21 @@ def clips_from_split(split, max_clips: int | None = None, seed: int = 0, categor
                      source: str = "") -> list[Clip]:
     """Corpus split (datasets, numpy format) -> Clips with joint data (imported clips without joints are skipped),
     each marked as coming from `source`."""
-    n = len(split)
-    idx = np.arange(n)
+    idx = np.arange(len(split))
+    if categories is not None:
+        # the categories first, then at most max_clips of them ("100 val walks", not the walks among 100 clips)
+        wanted = set(categories)
+        idx = np.array([i for i, c in enumerate(split["category"]) if c in wanted], dtype=np.int64)
+        if not len(idx):
+            raise MotionGenError(f"corpus split has no clips of the categories {sorted(wanted)}")
+    n = len(idx)
     if max_clips is not None and max_clips < n:
-        idx = np.sort(np.random.default_rng(seed).choice(n, size=max_clips, replace=False))
+        idx = idx[np.sort(np.random.default_rng(seed).choice(n, size=max_clips, replace=False))]
     out = []
-    cols = split.select(idx.tolist()) if len(idx) < n else split
+    cols = split.select(idx.tolist()) if len(idx) < len(split) else split
     for row in cols:
         jp = np.asarray(row["joint_pos"])
         if jp.ndim != 2 or jp.shape[1] != NUM_JOINTS:
-            continue
-        if categories is not None and row["category"] not in categories:
             continue
         out.append(Clip(joint_pos=jp, root_pos=np.asarray(row["root_pos"]), root_quat=np.asarray(row["root_quat"]),
                         keypoints=np.asarray(row["keypoints"], dtype=np.float32), fps=float(row["fps"]),

@@ -82,6 +82,9 @@ class TrackerConfig(with_defaults(
     extra_corpora: list = option([], "more corpus folders whose `split` clips are added to the training clips "
                                      "(e.g. data/references from `motiongen references`: IK-retargeted references)")
     max_clips: int | None = option(None, "limit the clips (smoke runs)")
+    # A specialist run (issue 25's walking pilot): only clips of these categories, in every training corpus.
+    categories: list | None = option(None, "train only on clips of these categories (exact names, every corpus; "
+                                           "None: all)")
     # Left-right mirror augmentation (issue 25): every training clip is added once more mirrored through the x-z
     # plane (joints by motiongen.core.robot.joint_mirror), so that left and right see the same motions.
     mirror: bool = option(False, "add the mirrored copy of every training clip")
@@ -105,6 +108,7 @@ class TrackerConfig(with_defaults(
     eval_interval: int = option(0, "iterations between validations on fixed val clips (0: off)")
     eval_split: str = option("val", "split of the validation clips")
     eval_clips: int = option(100, "validation clips")
+    eval_categories: list | None = option(None, "validate only on clips of these categories (None: all)")
     # PPO's std grows where noise pays (stepping got easier with it), and then the deterministic mean the release
     # uses is not what training learned: bound it from given iterations on.
     std_schedule: list = option([], "[[iteration, max_std], ...]: from each iteration on, the actor's action std is "
@@ -157,7 +161,7 @@ def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = N
     dd = load_corpus(cfg["corpus"])
     clips = clips_from_split(dd[split or cfg["split"]], max_clips=max_clips if split else cfg.get("max_clips"),
                              seed=cfg["seed"], source=Path(cfg["corpus"]).name,
-                             categories=categories if split else None)
+                             categories=categories if split else cfg.get("categories"))
     if split is None:  # the training clips: the extra corpora come after the main one (their order is the run's)
         mirror = joint_mirror(model) if cfg.get("mirror") else None
         groups = [clips]
@@ -167,7 +171,8 @@ def build_motions(cfg: dict, split: str | None = None, max_clips: int | None = N
                                      f"`motiongen references --out {extra}`; a real corpus: `motiongen data "
                                      "import-bvh`; see configs/tracker.yaml), or leave it out of extra_corpora")
             groups.append(clips_from_split(load_corpus(extra)[cfg["split"]], max_clips=cfg.get("max_clips"),
-                                           seed=cfg["seed"], source=Path(extra).name))
+                                           seed=cfg["seed"], source=Path(extra).name,
+                                           categories=cfg.get("categories")))
         # each corpus followed by its mirrored copy: a corpus added to extra_corpora later appends clips, which a
         # resumed run takes (tracker.env.TrackingEnv.set_run_state)
         clips = [c for g in groups for c in (g + [mirror_clip(x, *mirror) for x in g] if mirror else g)]
@@ -183,7 +188,8 @@ def build_eval_motions(cfg: dict) -> dict[str, MotionLibrary]:
         if not Path(folder).exists():
             raise MotionGenError(f"validation corpus {folder} not found (eval_corpora)")
         out[Path(folder).name] = build_motions({**cfg, "corpus": folder}, split=cfg["eval_split"],
-                                               max_clips=int(cfg["eval_clips"]))
+                                               max_clips=int(cfg["eval_clips"]),
+                                               categories=cfg.get("eval_categories"))
     return out
 
 

@@ -98,6 +98,26 @@ def motion_loss(model, input_ids, labels):
     return total / n.clamp(min=1), total.detach(), n
 
 
+def motion_nll_rows(model, input_ids, labels):
+    """Per batch row: the summed -log P over its completion tokens and their count ((B,), (B,)), as motion_loss
+    takes them (motion_loss's mean is rows_sum.sum() / rows_n.sum())."""
+    hidden = model.base_model(input_ids=input_ids).last_hidden_state[:, :-1]
+    target = labels[:, 1:]
+    keep = target != -100
+    logits = model.get_output_embeddings()(hidden[keep]).float()
+    per_token = F.cross_entropy(logits, target[keep], reduction="none")
+    row = keep.nonzero()[:, 0]
+    sums = torch.zeros(len(input_ids), dtype=per_token.dtype, device=per_token.device).index_add(0, row, per_token)
+    return sums, keep.sum(1)
+
+
+def side_contrast_loss(true_nll, swapped_nll, n_tokens, margin: float):
+    """Hinge on how much better a motion is explained by its own text than by the text with left and right swapped
+    (issue 27: a side word must change the motion): mean over rows of max(0, margin - (swapped - true)) / tokens,
+    in nats per token like motion_loss."""
+    return (torch.relu(margin - (swapped_nll - true_nll)) / n_tokens.clamp(min=1)).mean()
+
+
 class _FastGPT2:
     """GPT-2 inference with a preallocated KV cache, reading the weights of a GPT2LMHeadModel."""
 

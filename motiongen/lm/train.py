@@ -38,7 +38,8 @@ from motiongen.core.errors import MotionGenError
 from motiongen.core.io import git_commit, load_rng_state, save_rng_state
 from motiongen.lm.checkpoint import META_FILE, load_lm, portable_path, quiet_transformers, save_lm
 from motiongen.lm.data import PromptEncoder, encode_corpus, length_batches, pad_batch
-from motiongen.lm.model import DEFAULT_MODEL, build_model, motion_loss
+from motiongen.data.mirror import mirror_text
+from motiongen.lm.model import DEFAULT_MODEL, build_model, motion_loss, motion_nll_rows, side_contrast_loss
 from motiongen.core.robot import stand_keypoints
 from motiongen.core.training import (
     RunFolder, SteppedConfig, TrainerCLI, load_optimizer, lr_at, optimizer_step, option, save_optimizer, with_defaults,
@@ -90,6 +91,14 @@ class LMTrainConfig(with_defaults(
     cond_drop: float = option(0.0, "fraction of training texts replaced by the content-free text (for guidance)")
     text_piece_drop: float = option(0.0, "minilm: fraction of training examples whose text pieces are blanked, "
                                          "leaving the sentence embedding alone (textlm.TextConditionedEmbedding)")
+    # Sides (issue 27): the same motion tokens are also scored under the text with left and right swapped, and a
+    # hinge asks the true text to explain them by side_contrast_margin nats more (motiongen.lm.model).
+    side_contrast: float = option(0.0, "weight of the side-contrast hinge (0: off); examples whose text names a "
+                                       "side (motiongen.data.mirror.mirror_text changes it)")
+    side_contrast_margin: float = option(2.0, "side contrast: nats (summed over a clip's tokens) by which the "
+                                              "true text must beat the swapped one")
+    side_contrast_max: int = option(8, "side contrast: at most this many examples of a batch are also scored "
+                                       "swapped (the cost of the extra rows)")
     max_steps_per_motion: int = option(50, "motion steps kept per clip (50 = 200 frames); longer clips are cut")
     bf16: bool = option(False, "autocast matmuls to bfloat16 (CPUs with AMX/AVX512-BF16)")
     # The cosine schedule follows whichever of step / max_steps and time / budget is further along, and training
@@ -169,6 +178,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         raise MotionGenError("train.cond_drop must be in [0, 1) and train.any_frame_rate in [0, 1]")
     if not 0.0 <= float(t["text_piece_drop"]) < 1.0:
         raise MotionGenError(f"train.text_piece_drop must be in [0, 1), got {t['text_piece_drop']}")
+    if float(t["side_contrast"]) < 0 or float(t["side_contrast_margin"]) <= 0 or int(t["side_contrast_max"]) < 1:
+        raise MotionGenError("train.side_contrast must be >= 0, side_contrast_margin > 0 and side_contrast_max >= 1")
     if float(t["text_piece_drop"]) > 0 and cfg["model"].get("text_encoder") != "minilm":
         raise MotionGenError("train.text_piece_drop needs model.text_encoder: minilm (a sentence embedding to keep)")
     if int(t["any_frame_variants"]) < 1:
@@ -325,15 +336,35 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     def finished() -> bool:
         return step >= t["max_steps"] or time_progress() >= 1.0
 
-    def example(i, text_index, from_other_frame, variant, drop_text):
+    def example(i, text_index, from_other_frame, variant, drop_text, swap_sides=False):
         """Training pair of clip i: its text `text_index` (or the content-free text), from its own first pose (or
-        the stand pose), or from another clip's frame through precomputed transition `variant`."""
+        the stand pose), or from another clip's frame through precomputed transition `variant`; swap_sides: the
+        text with left and right swapped (the side contrast's second reading of the same motion)."""
         text = train_split.texts[i][text_index]
+        if swap_sides:
+            text = mirror_text(text)
         if from_other_frame:
             return enc.example(text, train_starts.pose[i, variant], train_starts.tokens[i][variant][:max_len], n_pos,
                                drop_text=bool(drop_text))
         return enc.example(text, pose_for(train_split, i), train_split.tokens[i][:max_len], n_pos,
                            drop_text=bool(drop_text))
+
+    side_w, side_log = float(t["side_contrast"]), (0.0, 0)
+
+    def side_pairs(idx, ex, picks):
+        """(row, side-swapped example) for at most side_contrast_max rows of the batch whose text names a side and
+        whose swapped text leaves the completion as it is (a longer text can cut whole steps from the end)."""
+        out = []
+        for k, i in enumerate(idx):
+            text_index, from_other, variant, drop_text = picks[i]
+            if drop_text or mirror_text(train_split.texts[i][text_index]) == train_split.texts[i][text_index]:
+                continue
+            swapped = example(i, text_index, from_other, variant, drop_text, swap_sides=True)
+            if [y for y in swapped[1] if y != -100] == [y for y in ex[k][1] if y != -100]:
+                out.append((k, swapped))
+            if len(out) >= int(t["side_contrast_max"]):
+                break
+        return out
 
     bar = tqdm(total=t["max_steps"], initial=step, desc="train-lm", disable=not progress or not accelerator.is_main_process)
     model.train()
@@ -357,9 +388,25 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
             ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
             lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
                        min_lr_ratio=t["min_lr_ratio"], time_progress=time_progress())
-            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])), \
-                    blanked_text(model, blank[idx] if blank.any() else None):
-                loss, total, n = motion_loss(model, ids, labels)
+            pairs = side_pairs(idx, ex, picks) if side_w > 0 else []
+            if pairs:
+                # one forward over the batch and the side-swapped copies of some of its rows
+                rows = [k for k, _ in pairs]
+                ids, labels = pad_batch(ex + [e for _, e in pairs], vocab.pad_id)
+                ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
+                blank_rows = np.concatenate([blank[idx], blank[idx][rows]])
+                with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])), \
+                        blanked_text(model, blank_rows if blank_rows.any() else None):
+                    sums, counts = motion_nll_rows(model, ids, labels)
+                b = len(ex)
+                total, n = sums[:b].sum(), counts[:b].sum()
+                side = side_contrast_loss(sums[:b][rows], sums[b:], counts[:b][rows], float(t["side_contrast_margin"]))
+                loss, total = total / n.clamp(min=1) + side_w * side, total.detach()
+                side_log = (side_log[0] + float(side.detach()) * len(rows), side_log[1] + len(rows))
+            else:
+                with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])), \
+                        blanked_text(model, blank[idx] if blank.any() else None):
+                    loss, total, n = motion_loss(model, ids, labels)
             optimizer_step(optimizer, loss, lr, model, t["grad_clip"], accelerator)
             step += 1
             run_loss, run_n, tok_count = run_loss + float(total), run_n + int(n), tok_count + ids.numel()
@@ -367,9 +414,10 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
             done_now = finished()
             if step % t["log_every"] == 0 or done_now:
                 rec = {"step": step, "epoch": epoch, "lr": lr, "loss": run_loss / max(run_n, 1),
+                       **({"side_contrast": side_log[0] / max(side_log[1], 1)} if side_w > 0 else {}),
                        "tokens_per_s": round(tok_count / max(time.time() - started, 1e-6), 1),
                        "elapsed_s": round(time.time() - started, 1)}
-                run_loss, run_n = 0.0, 0
+                run_loss, run_n, side_log = 0.0, 0, (0.0, 0)
                 bar.set_postfix(loss=f"{rec['loss']:.3f}", ep=epoch)
                 folder.log(rec)
             out_of_time = deadline is not None and time.time() > deadline
