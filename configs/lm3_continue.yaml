@@ -4,6 +4,7 @@
 # 750 / 900 / 1,050, 2.204 at 1,072). The same
 # model and data from state/lm3-base, a fresh schedule from a lower peak; exported over state/lm3-base at the end
 # (best val step; its MANIFEST records both stages).
+# Result (fifth session): 1,298 steps, val loss 2.204 -> 1.844, val category match 43.6% -> 61.9% (docs/RESULTS.md).
 #   motiongen train-lm --config configs/lm3_continue.yaml        (after configs/lm3.yaml; re-run to resume)
 base: lm3.yaml
 model:

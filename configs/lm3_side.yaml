@@ -5,6 +5,8 @@
 # the side-swapped text and a hinge asks the true text to explain them by 5 nats more (train.side_contrast, up to 8
 # rows of each batch). From state/lm3-base (after configs/lm3_continue.yaml), a short cosine; judged on val:
 # the side margins (eval.side_cause), the side check, val loss and category match against state/lm3-base.
+# Result (fifth session, 352 steps): side margins +1.6 to +10.9 nats (base +0.06 to +1.61), other-side samples in the
+# side check 66 -> 23 of 310, val loss 1.836 (base 1.844), val category match 62.0% (61.9%): docs/RESULTS.md.
 #   motiongen train-lm --config configs/lm3_side.yaml        (after configs/lm3_continue.yaml; re-run to resume)
 base: lm3.yaml
 model:

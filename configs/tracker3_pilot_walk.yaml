@@ -4,6 +4,8 @@
 # turns; their IK references and mirrored copies) and validated on the same categories. If it learns them, the
 # general policy's gap is the share of training walking gets (a walking phase, distillation); if not, it is the
 # task itself (observation, gains, samples).
+# Result (fifth session, +275): stepping val scripted 63% -> 78%, real walks 0%; real val walks fall at 1.50 s
+# (median) against 1.30 s for iteration 1,550 (docs/RESULTS.md).
 #   motiongen train-tracker --config configs/tracker3_pilot_walk.yaml
 base: tracker3.yaml
 output_dir: runs/tracker3_pilot_walk
