@@ -89,23 +89,25 @@ def motion_loss(model, input_ids, labels):
     """Eq. 3 of the paper, per token: mean of -log P(z_i | z_<i, text) over the completion tokens (labels
     != -100; prompt and padding are masked). Logits are computed only where a loss is taken. Returns
     (mean loss, summed loss, token count)."""
+    logits, target, keep = _completion_logits(model, input_ids, labels)
+    total = F.cross_entropy(logits, target, reduction="sum")
+    n = keep.sum()
+    return total / n.clamp(min=1), total.detach(), n
+
+
+def _completion_logits(model, input_ids, labels):
+    """(logits, targets) at the completion positions (labels != -100, shifted by one) and the (B, T-1) mask."""
     hidden = model.base_model(input_ids=input_ids).last_hidden_state[:, :-1]
     target = labels[:, 1:]
     keep = target != -100
-    logits = model.get_output_embeddings()(hidden[keep]).float()
-    total = F.cross_entropy(logits, target[keep], reduction="sum")
-    n = keep.sum()
-    return total / n.clamp(min=1), total.detach(), n
+    return model.get_output_embeddings()(hidden[keep]).float(), target[keep], keep
 
 
 def motion_nll_rows(model, input_ids, labels):
     """Per batch row: the summed -log P over its completion tokens and their count ((B,), (B,)), as motion_loss
     takes them (motion_loss's mean is rows_sum.sum() / rows_n.sum())."""
-    hidden = model.base_model(input_ids=input_ids).last_hidden_state[:, :-1]
-    target = labels[:, 1:]
-    keep = target != -100
-    logits = model.get_output_embeddings()(hidden[keep]).float()
-    per_token = F.cross_entropy(logits, target[keep], reduction="none")
+    logits, target, keep = _completion_logits(model, input_ids, labels)
+    per_token = F.cross_entropy(logits, target, reduction="none")
     row = keep.nonzero()[:, 0]
     sums = torch.zeros(len(input_ids), dtype=per_token.dtype, device=per_token.device).index_add(0, row, per_token)
     return sums, keep.sum(1)

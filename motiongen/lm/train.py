@@ -384,29 +384,26 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
             idx = batches[batch_in_epoch]
             batch_in_epoch += 1
             ex = [example(i, *picks[i]) for i in idx]
-            ids, labels = pad_batch(ex, vocab.pad_id)
+            # the side contrast scores some rows once more under their side-swapped text, in the same forward
+            pairs = side_pairs(idx, ex, picks) if side_w > 0 else []
+            rows = [k for k, _ in pairs]
+            ids, labels = pad_batch(ex + [e for _, e in pairs], vocab.pad_id)
             ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
             lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
                        min_lr_ratio=t["min_lr_ratio"], time_progress=time_progress())
-            pairs = side_pairs(idx, ex, picks) if side_w > 0 else []
-            if pairs:
-                # one forward over the batch and the side-swapped copies of some of its rows
-                rows = [k for k, _ in pairs]
-                ids, labels = pad_batch(ex + [e for _, e in pairs], vocab.pad_id)
-                ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
-                blank_rows = np.concatenate([blank[idx], blank[idx][rows]])
-                with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])), \
-                        blanked_text(model, blank_rows if blank_rows.any() else None):
-                    sums, counts = motion_nll_rows(model, ids, labels)
-                b = len(ex)
-                total, n = sums[:b].sum(), counts[:b].sum()
-                side = side_contrast_loss(sums[:b][rows], sums[b:], counts[:b][rows], float(t["side_contrast_margin"]))
-                loss, total = total / n.clamp(min=1) + side_w * side, total.detach()
-                side_log = (side_log[0] + float(side.detach()) * len(rows), side_log[1] + len(rows))
-            else:
-                with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])), \
-                        blanked_text(model, blank[idx] if blank.any() else None):
+            blank_rows = np.concatenate([blank[idx], blank[idx][rows]]) if blank.any() else None
+            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])), \
+                    blanked_text(model, blank_rows):
+                if not pairs:
                     loss, total, n = motion_loss(model, ids, labels)
+                else:
+                    sums, counts = motion_nll_rows(model, ids, labels)
+                    b = len(ex)
+                    total, n = sums[:b].sum(), counts[:b].sum()
+                    side = side_contrast_loss(sums[:b][rows], sums[b:], counts[:b][rows],
+                                              float(t["side_contrast_margin"]))
+                    loss, total = total / n.clamp(min=1) + side_w * side, total.detach()
+                    side_log = (side_log[0] + float(side.detach()) * len(rows), side_log[1] + len(rows))
             optimizer_step(optimizer, loss, lr, model, t["grad_clip"], accelerator)
             step += 1
             run_loss, run_n, tok_count = run_loss + float(total), run_n + int(n), tok_count + ids.numel()
