@@ -28,4 +28,4 @@ train:
   max_steps_per_motion: 50
   num_threads: 1       # 1 thread beats 2 on this shared 2-core CPU
   time_budget_minutes: 26  # cosine schedule over this much wall time (see train_lm.LMTrainConfig)
-  bf16: true
+  bf16: auto           # bfloat16 only where the hardware has it (emulated: 8x slower per step)

@@ -41,4 +41,4 @@ train:
   max_steps_per_motion: 50
   num_threads: 1
   time_budget_minutes: 20
-  bf16: true
+  bf16: auto           # bfloat16 only where the hardware has it (emulated: 8x slower per step)

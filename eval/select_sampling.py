@@ -87,7 +87,9 @@ def main(argv=None):
     if args.write:
         meta_path = Path(args.model) / "motiongen.json"
         meta = json.loads(meta_path.read_text())
-        meta["generation"] = result["chosen"]
+        # a side_guidance chosen by eval.side_check --select-side-guidance stays
+        meta["generation"] = {**{k: v for k, v in (meta.get("generation") or {}).items() if k == "side_guidance"},
+                              **result["chosen"]}
         meta["generation_selected_by"] = f"python -m eval.select_sampling (val split, {rule})"
         write_atomic_file(meta_path, json.dumps(meta, indent=2) + "\n")
 

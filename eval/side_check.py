@@ -32,6 +32,14 @@ raise_left/right_arm, turn_left/right, side_step_left/right; kick and lunge, who
 it from the side word of their texts; wave_both / raise_both_arms must come out `both`), so its accuracy there is
 the ceiling of the check; with `--vqvae checkpoints/vqvae` the clips are judged after an encode-decode round trip
 (what a generated motion goes through). Prints one JSON object.
+
+`--texts-from CORPUS --split val` asks the LM the texts of the corpus's own val clips of the side categories instead
+of `COMMANDS`; with `--select-side-guidance 0 1 2 3 [--write]` it chooses the side-swapped negative prompt's weight
+(`MotionGenerator.sample_codes`, `--side-guidance`) on them and stores it in the checkpoint, so the check itself stays
+held out:
+
+    python -m eval.side_check --lm state/lm3-side --texts-from data/combined3 --split val --seeds 3 \
+        --select-side-guidance 0 1 2 3 --write
 """
 from __future__ import annotations
 
@@ -42,6 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
+from motiongen.core.errors import MotionGenError
 from motiongen.core.skeleton import KP
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -246,9 +255,38 @@ def validate_corpus(corpus, split: str = "test", max_per_category: int = 0, fami
 
 
 # ------------------------------------------------------------------------------------------------ LM check
-def run_lm(gen, seeds: int, families=None, seed0: int = 0, batch_size: int = 64, **sampling) -> dict:
-    """Generate every command with `seeds` seeds and judge it. Returns the tally and one row per command."""
-    cmds = commands(families)
+def corpus_commands(corpus, split: str = "val", families=None, max_per_category: int = 0) -> list:
+    """(family, side, text) from the corpus's own clips of the one-sided side categories (CORPUS_CATEGORIES;
+    kick / lunge by their texts' side word): per clip, its first text that names that side and no other. The val
+    split's texts choose sampling settings (e.g. --side-guidance) without looking at COMMANDS, the check's own
+    held-out commands."""
+    from motiongen.data.schema import load_corpus
+
+    ds = load_corpus(corpus)[split]
+    cats = [str(c) for c in ds["category"]]
+    texts = ds["texts"]
+    out = []
+    for fam in families or COMMANDS:
+        for cat, truth in CORPUS_CATEGORIES[fam].items():
+            if truth == "both":
+                continue
+            idx = [i for i, c in enumerate(cats) if c == cat]
+            if max_per_category:
+                idx = idx[:max_per_category]
+            for i in idx:
+                pick = next((t for t in texts[i] if text_side(t) in SIDES and (truth is None or text_side(t) == truth)),
+                            None)
+                if pick is not None:
+                    out.append((fam, text_side(pick), pick))
+    if not out:
+        raise MotionGenError(f"{corpus} {split}: no clips of the side categories")
+    return out
+
+
+def run_lm(gen, seeds: int, families=None, seed0: int = 0, batch_size: int = 64, cmds=None, **sampling) -> dict:
+    """Generate every command (default: COMMANDS) with `seeds` seeds and judge it. Returns the tally and one row
+    per command."""
+    cmds = commands(families) if cmds is None else cmds
     texts = [t for _, _, t in cmds]
     judged = [[None] * seeds for _ in cmds]
     measures = [[None] * seeds for _ in cmds]
@@ -267,6 +305,34 @@ def run_lm(gen, seeds: int, families=None, seed0: int = 0, batch_size: int = 64,
     return {**tally(rows), "commands": per_cmd}
 
 
+def select_side_guidance(gen, args, cmds, kw) -> dict:
+    """Every weight of --select-side-guidance on the val texts; the winner by stated - other (ties: smaller)."""
+    import json
+
+    from motiongen.core.io import write_atomic_file
+
+    grid = []
+    for w in args.select_side_guidance:
+        r = run_lm(gen, args.seeds, args.families, args.seed, args.batch_size, cmds=cmds, **{**kw, "side_guidance": w})
+        grid.append({"side_guidance": w, **{k: r["total"][k] for k in OUTCOMES}, "n": r["total"]["n"],
+                     "per_family": r["per_family"]})
+        print(f"side_guidance={w}: stated {r['total']['stated']}, other {r['total']['other']} of {r['total']['n']}",
+              file=__import__("sys").stderr)
+    best = max(grid, key=lambda g: (g["stated"] - g["other"], -g["side_guidance"]))
+    res = {"model": str(args.lm), "seeds": args.seeds, "commands_from": f"{args.texts_from} {args.split}",
+           "rule": "most stated - other, ties: the smaller weight", "grid": grid,
+           "chosen_side_guidance": best["side_guidance"],
+           "sampling": gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"})}
+    if args.write:
+        meta_path = Path(args.lm) / "motiongen.json"
+        meta = json.loads(meta_path.read_text())
+        meta["generation"] = {**(meta.get("generation") or {}), "side_guidance": best["side_guidance"]}
+        meta["side_guidance_selected_by"] = (f"python -m eval.side_check --select-side-guidance (texts of "
+                                             f"{args.texts_from} {args.split}, {res['rule']})")
+        write_atomic_file(meta_path, json.dumps(meta, indent=2) + "\n")
+    return res
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.side_check", description=__doc__.split("\n")[0])
     from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs
@@ -279,13 +345,20 @@ def main(argv=None):
     p.add_argument("--families", nargs="+", choices=list(COMMANDS), help="default: all")
     p.add_argument("--validate-corpus", metavar="CORPUS", help="judge the corpus's own side clips instead of an LM")
     p.add_argument("--split", default="test", help="with --validate-corpus (default test)")
-    p.add_argument("--max-per-category", type=int, default=0, help="with --validate-corpus (0 = all clips)")
+    p.add_argument("--max-per-category", type=int, default=0, help="with --validate-corpus or --texts-from (0 = all "
+                   "clips)")
+    p.add_argument("--texts-from", metavar="CORPUS", help="with --lm: the commands are the texts of the corpus's own "
+                   "side clips in --split (give --split val to choose sampling), not the check's COMMANDS")
+    p.add_argument("--select-side-guidance", type=float, nargs="+", metavar="W",
+                   help="with --lm and --texts-from ... --split val: run every weight W of --side-guidance and pick the "
+                        "one with the most samples on the stated side minus those on the other (ties: the smaller W)")
+    p.add_argument("--write", action="store_true", help="with --select-side-guidance: store the chosen weight in the "
+                   "LM's motiongen.json (\"generation\": side_guidance), which motiongen generate uses")
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", help="also write the JSON here")
     add_sampling_arguments(p)
     from eval.lm_category_check import parse_check_arguments
-    from motiongen.core.errors import MotionGenError
     from motiongen.core.io import print_json
 
     args = parse_check_arguments(p, argv)
@@ -304,8 +377,19 @@ def main(argv=None):
         gen = MotionGenerator.from_pretrained(args.lm, args.vqvae)
         kw = sampling_kwargs(args)
         used = gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"})
+        cmds = (corpus_commands(args.texts_from, args.split, args.families, args.max_per_category)
+                if args.texts_from else None)
+        if args.select_side_guidance:
+            if not args.texts_from or args.split == "test":
+                raise MotionGenError("--select-side-guidance chooses on held-out texts: give --texts-from CORPUS "
+                                     "--split val (never the test split or the check's own COMMANDS)")
+            res = select_side_guidance(gen, args, cmds, kw)
+            res["total_s"] = round(time.time() - t0, 1)
+            print_json(res, args.out)
+            return res
         res = {"model": str(args.lm), "seeds": args.seeds,
-               **run_lm(gen, args.seeds, args.families, args.seed, args.batch_size, **kw),
+               "commands_from": f"{args.texts_from} {args.split}" if args.texts_from else "COMMANDS",
+               **run_lm(gen, args.seeds, args.families, args.seed, args.batch_size, cmds=cmds, **kw),
                "sampling": {**used, "greedy": bool(args.greedy), "seed": args.seed}}
     res["judge"] = "kinematic heuristics in the start-facing frame (eval/side_check.py docstring)"
     res["total_s"] = round(time.time() - t0, 1)

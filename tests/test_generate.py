@@ -183,6 +183,23 @@ def test_sampling_defaults_and_guidance(gen, tiny, tmp_path):
                  "--guidance-start", "1"]) == 0
 
 
+def test_side_guidance_only_touches_texts_that_name_a_side(gen, tiny, tmp_path):
+    """--side-guidance contrasts "wave your left hand" with "wave your right hand"; a text with no side word (and
+    a batch of them) samples exactly as without it."""
+    assert gen.sampling_defaults()["side_guidance"] == 0.0
+    kw = dict(seed=2, guidance=2.0, top_k=5, return_tokens=True)
+    plain = gen.generate_batch(["squat", "wave your left hand"], **kw)[1]
+    sided = gen.generate_batch(["squat", "wave your left hand"], side_guidance=6.0, **kw)[1]
+    assert np.array_equal(plain[0], sided[0])
+    alone = gen.generate_batch(["squat"], side_guidance=6.0, **kw)[1]
+    assert np.array_equal(alone[0], gen.generate_batch(["squat"], **kw)[1][0])
+    assert gen.resolve_sampling(side_guidance=1.5)["side_guidance"] == 1.5
+    with pytest.raises(MotionGenError, match="side guidance must be >= 0"):
+        gen.generate("turn left", side_guidance=-1)
+    assert main(["generate", "turn left then wave your right hand", "--model", str(tiny[1]), "--out",
+                 str(tmp_path / "s.npz"), "--side-guidance", "2"]) == 0
+
+
 def test_select_sampling_picks_best_on_val_and_writes_it(tiny, tiny_corpus, tmp_path):
     import json
     import shutil

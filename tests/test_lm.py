@@ -235,7 +235,9 @@ def fast_and_fallback(model, vocab):
 
 def check_same_samples(fast, slow, prompts, uncond):
     """Both paths give the same samples for rows that finish at different steps, plain and with guidance."""
-    for kw in ({}, {"uncond_prompts": uncond, "guidance": 2.0, "top_k": 20}):
+    for kw in ({}, {"uncond_prompts": uncond, "guidance": 2.0, "top_k": 20},
+               # three row groups (conditional, content-free, side-swapped), dropped together
+               {"uncond_prompts": uncond, "guidance": 2.0, "side_prompts": prompts[::-1], "side_guidance": 1.5}):
         a = fast.sample(prompts, 12, temperature=1.5, seed=4, **kw)
         b = slow.sample(prompts, 12, temperature=1.5, seed=4, **kw)
         assert len({len(c) for c in a}) >= 3  # rows really finish at different steps: the fast path drops them
@@ -308,6 +310,22 @@ def test_train_lm_config_errors(tmp_path):
         load_config(tmp_path / "missing.yaml")
 
 
+def test_bf16_auto_follows_the_hardware(monkeypatch):
+    """train.bf16: auto autocasts only where bfloat16 is native (emulated, a step was 8x slower); true / false are
+    kept as asked; anything else is refused. The shipped LM configs say auto and load."""
+    import motiongen.lm.train as lt
+
+    assert lt.resolve_bf16(True, "cpu") is True and lt.resolve_bf16(False, "cpu") is False
+    monkeypatch.setattr(lt, "native_bf16", lambda device: False)
+    assert lt.resolve_bf16("auto", "cpu") is False
+    monkeypatch.setattr(lt, "native_bf16", lambda device: True)
+    assert lt.resolve_bf16("auto", "cpu") is True
+    with pytest.raises(MotionGenError, match="true, false or auto"):
+        lt.resolve_bf16("yes please", "cpu")
+    assert isinstance(lt.native_bf16("cpu"), bool)
+    assert lt.load_config("configs/lm2.yaml")["train"]["bf16"] == "auto"
+
+
 def test_init_from_local_checkpoints(tiny_corpus, tmp_path):
     """model.init_from: any local HF causal LM (its tokenizer gets our tokens, embeddings resized) and a
     motiongen LM (the pose-aware variant fine-tuned from the base model, same vocabulary)."""
@@ -361,6 +379,32 @@ def test_sampler_guidance(tok, vocab, tiny_model):
     # guidance 0 samples from the unconditional prompt alone
     g0 = s.sample(prompts, 6, greedy=True, uncond_prompts=uncond, guidance=0.0)
     assert all(np.array_equal(a, b) for a, b in zip(g0, s.sample(uncond, 6, greedy=True)))
+
+
+def test_sampler_side_guidance(tok, vocab, tiny_model):
+    """The side-swapped negative: logits_c + w (logits_c - logits_s). Alone it is guidance 1 + w with that negative;
+    a text that is its own negative (no side word) samples as without it; with both contrasts it is deterministic
+    and differs from either alone."""
+    s = MotionSampler(tiny_model, vocab)
+    enc = PromptEncoder(tok, vocab)
+    prompts = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in ("turn left", "wave your left hand", "squat")]
+    swapped = [enc.prompt_ids(t, [0, 1, 2, 3, 4]) for t in ("turn right", "wave your right hand", "squat")]
+    uncond = [[vocab.unk_id] + p[-7:] for p in prompts]
+    same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(a, b))  # noqa: E731
+    assert same(s.sample(prompts, 6, seed=4, side_prompts=swapped, side_guidance=2.0),
+                s.sample(prompts, 6, seed=4, uncond_prompts=swapped, guidance=3.0))
+    assert same(s.sample(prompts, 6, seed=4, side_prompts=prompts, side_guidance=2.0), s.sample(prompts, 6, seed=4))
+    assert same(s.sample(prompts, 6, seed=4, side_prompts=swapped, side_guidance=0.0), s.sample(prompts, 6, seed=4))
+    # both contrasts add up: with the content-free prompt as the side negative too, it is guidance 2 + 1.5
+    assert same(s.sample(prompts, 6, seed=4, uncond_prompts=uncond, guidance=2.0, side_prompts=uncond,
+                         side_guidance=1.5),
+                s.sample(prompts, 6, seed=4, uncond_prompts=uncond, guidance=3.5))
+    # (an untrained model barely tells "left" from "right": a large weight makes the side contrast decide)
+    both = s.sample(prompts, 6, greedy=True, uncond_prompts=uncond, guidance=2.0, side_prompts=swapped,
+                    side_guidance=1000.0)
+    assert not same(both, s.sample(prompts, 6, greedy=True, uncond_prompts=uncond, guidance=2.0))
+    with pytest.raises(ValueError, match="one negative"):
+        s.sample(prompts, 6, side_prompts=swapped[:2], side_guidance=1.0)
 
 
 def test_sampler_guidance_start_leaves_the_first_steps_unguided(tok, vocab, tiny_model):

@@ -79,3 +79,35 @@ def test_side_check_on_the_shipped_checkpoint(tmp_path):
     assert fam["n"] == 2 * len(COMMANDS["wave"]) == sum(fam[o] for o in ("stated", "other", "both", "not_done"))
     assert fam["stated"] >= fam["n"] - 2  # lm-r0 waves with the hand it is told (49 of 50 in the committed run)
     assert json.loads(out.read_text())["commands"][0]["text"] == "wave your left hand"
+
+
+def test_texts_from_a_corpus_split_are_commands_with_their_side(tiny_corpus):
+    """--texts-from: the corpus's own side clips give (family, side, text) commands, the side read from the text
+    (the val split chooses --side-guidance; COMMANDS stay held out)."""
+    from eval.side_check import corpus_commands
+
+    cmds = corpus_commands(tiny_corpus, split="train")
+    assert cmds and all(fam in COMMANDS and side in ("left", "right") and text_side(t) == side for fam, side, t in cmds)
+
+
+def test_side_guidance_is_chosen_on_val_texts_and_written(tiny_corpus, tmp_path):
+    """--select-side-guidance runs each weight on the val texts, picks by stated - other, writes it; on the check's
+    own commands or the test split it is refused."""
+    import json
+    import shutil
+
+    from eval.side_check import main
+    from motiongen.core.errors import MotionGenError
+
+    root = Path(__file__).resolve().parents[1]
+    lm = tmp_path / "lm"
+    shutil.copytree(root / "checkpoints" / "lm-r0", lm)
+    # (the tiny corpus's train split: its val split is too small to hold side clips)
+    res = main(["--lm", str(lm), "--texts-from", str(tiny_corpus), "--split", "train", "--seeds", "1", "--families",
+                "wave", "turn", "--select-side-guidance", "0", "2", "--write"])
+    assert [g["side_guidance"] for g in res["grid"]] == [0.0, 2.0]
+    best = max(res["grid"], key=lambda g: (g["stated"] - g["other"], -g["side_guidance"]))
+    assert res["chosen_side_guidance"] == best["side_guidance"]
+    assert json.loads((lm / "motiongen.json").read_text())["generation"]["side_guidance"] == best["side_guidance"]
+    with pytest.raises(MotionGenError, match="held-out"):
+        main(["--lm", str(lm), "--seeds", "1", "--select-side-guidance", "0", "2"])

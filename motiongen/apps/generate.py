@@ -33,7 +33,7 @@ DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[2] / "checkpoints" / "lm-r0
 MAX_COMMAND_STEPS = 8
 MAX_COMMAND_CHARS = 1000
 # The sampling arguments of sample_codes / generate_batch / generate (and the flags of add_sampling_arguments).
-SAMPLING_FLAGS = ("temperature", "top_k", "top_p", "guidance", "guidance_start")
+SAMPLING_FLAGS = ("temperature", "top_k", "top_p", "guidance", "guidance_start", "side_guidance")
 
 
 @dataclass
@@ -181,8 +181,10 @@ class MotionGenerator:
     def sampling_defaults(self) -> dict:
         """The checkpoint's recommended sampling (motiongen.json "generation"): used for every argument left
         at None. Plain sampling is temperature=1, top_k=None, top_p=None, guidance=1. guidance_start: the motion
-        steps sampled before guidance starts (0 = guide from the first step)."""
-        d = {"temperature": 1.0, "top_k": None, "top_p": None, "guidance": 1.0, "guidance_start": 0}
+        steps sampled before guidance starts (0 = guide from the first step). side_guidance: the weight of the
+        side-swapped text as a second negative prompt (0 = off; only texts that name a side)."""
+        d = {"temperature": 1.0, "top_k": None, "top_p": None, "guidance": 1.0, "guidance_start": 0,
+             "side_guidance": 0.0}
         d.update({k: v for k, v in (self.meta.get("generation") or {}).items() if k in d})
         return d
 
@@ -194,7 +196,7 @@ class MotionGenerator:
         if unknown:
             raise MotionGenError(f"unknown sampling arguments {', '.join(sorted(unknown))}")
         dflt = self.sampling_defaults()
-        temperature, top_k, top_p, guidance, guidance_start = (given.get(k) for k in SAMPLING_FLAGS)
+        temperature, top_k, top_p, guidance, guidance_start, side_guidance = (given.get(k) for k in SAMPLING_FLAGS)
         temperature = dflt["temperature"] if temperature is None else temperature
         top_k = dflt["top_k"] if top_k is None else (None if int(top_k) == 0 else top_k)
         top_p = dflt["top_p"] if top_p is None else (None if float(top_p) == 1.0 else top_p)
@@ -205,18 +207,23 @@ class MotionGenerator:
         self._check_sampling(temperature, top_k, top_p)
         if not np.isfinite(guidance) or guidance < 0:
             raise MotionGenError(f"guidance must be >= 0, got {guidance}")
+        side_guidance = float(dflt["side_guidance"] or 0.0) if side_guidance is None else float(side_guidance)
+        if not np.isfinite(side_guidance) or side_guidance < 0:
+            raise MotionGenError(f"side guidance must be >= 0, got {side_guidance}")
         return {"temperature": temperature, "top_k": top_k, "top_p": top_p, "guidance": guidance,
-                "guidance_start": guidance_start}
+                "guidance_start": guidance_start, "side_guidance": side_guidance}
 
     def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                      top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
-                     guidance: float | None = None, guidance_start: int | None = None) -> list[np.ndarray]:
+                     guidance: float | None = None, guidance_start: int | None = None,
+                     side_guidance: float | None = None) -> list[np.ndarray]:
         """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
         guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
-        same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample."""
+        same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample.
+        side_guidance > 0 also contrasts each text that names a side with the same text, sides swapped."""
         used = self.resolve_sampling(temperature=temperature, top_k=top_k, top_p=top_p, guidance=guidance,
-                                     guidance_start=guidance_start)
-        temperature, top_k, top_p, guidance, guidance_start = (used[k] for k in SAMPLING_FLAGS)
+                                     guidance_start=guidance_start, side_guidance=side_guidance)
+        temperature, top_k, top_p, guidance, guidance_start, side_guidance = (used[k] for k in SAMPLING_FLAGS)
         max_steps, min_steps = self._limits(max_steps, min_steps)
         if isinstance(texts, str):
             texts = [texts]
@@ -234,14 +241,24 @@ class MotionGenerator:
         uncond = None
         if guidance != 1.0:  # the same pose slot, content-free text (<|unk|>, or no text for the minilm LM)
             uncond = [self.encoder.uncond_prompt_ids(pc) for pc in pose_codes]
+        side = None
+        if side_guidance > 0:
+            from motiongen.data.mirror import mirror_text
+
+            swapped = [mirror_text(t) for t in texts]
+            if any(s != t for s, t in zip(swapped, texts)):  # a batch with no side word costs nothing more
+                # a text without a side is its own negative: its side contrast is zero
+                side = [self.encoder.prompt_ids(s, pc) if s != t else p
+                        for s, t, pc, p in zip(swapped, texts, pose_codes, prompts)]
         return self.sampler.sample(prompts, max_steps=max_steps, min_steps=min_steps, temperature=temperature,
                                    top_k=top_k, top_p=top_p, greedy=greedy, seed=seed, uncond_prompts=uncond,
-                                   guidance=guidance, guidance_start=guidance_start)
+                                   guidance=guidance, guidance_start=guidance_start, side_prompts=side,
+                                   side_guidance=side_guidance)
 
     def generate_batch(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                        top_k=None, top_p=None, greedy: bool = False, return_tokens: bool = False,
                        max_steps=None, min_steps=None, guidance: float | None = None,
-                       guidance_start: int | None = None):
+                       guidance_start: int | None = None, side_guidance: float | None = None):
         """Single-step texts (no splitting) -> list of (4 L_i, 15, 3) float32 motions.
 
         Frame: the VQ-VAE's canonical frame, i.e. frame 0's pelvis at x = y = 0 facing +x -- which is also the
@@ -249,13 +266,14 @@ class MotionGenerator:
         each motion is placed where its start pose stands and then expressed relative to it. Start poses
         default to the stand pose. With return_tokens, returns (motions, list of (L_i, 5) codes)."""
         codes = self.sample_codes(texts, start_poses, seed, temperature, top_k, top_p, greedy, max_steps, min_steps,
-                                  guidance, guidance_start)
+                                  guidance, guidance_start, side_guidance)
         motions = self.vq.decode_batch(codes) if codes else []
         return (motions, codes) if return_tokens else motions
 
     def generate(self, text: str, start_pose=None, seed: int = 0, temperature: float | None = None, top_k=None,
                  top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
-                 guidance: float | None = None, guidance_start: int | None = None) -> GenerationResult:
+                 guidance: float | None = None, guidance_start: int | None = None,
+                 side_guidance: float | None = None) -> GenerationResult:
         """A possibly multi-step command -> one world-frame motion (see the module docstring)."""
         from motiongen.lm.prompt import check_text, split_command
 
@@ -277,7 +295,7 @@ class MotionGenerator:
             codes = self.sample_codes([step_text], [pose], seed=seed + 1000003 * k, temperature=temperature,
                                       top_k=top_k, top_p=top_p, greedy=greedy, max_steps=max_steps,
                                       min_steps=min_steps, guidance=guidance,
-                                      guidance_start=guidance_start)[0]
+                                      guidance_start=guidance_start, side_guidance=side_guidance)[0]
             canon = self.vq.decode(codes)
             world = apply_placement(canon, placement_of(pose[None]))
             pieces.append(world)
@@ -303,6 +321,8 @@ def add_sampling_arguments(parser):
                    "logits_u); 1 = off")
     g.add_argument("--guidance-start", type=int, help="motion steps sampled before guidance starts, so the start "
                    "follows the given pose")
+    g.add_argument("--side-guidance", type=float, help="contrast a text that names a side with the same text, sides "
+                   "swapped: + w (logits_c - logits_swapped); 0 = off")
     g.add_argument("--greedy", action="store_true", help="always take the most likely token")
     g.add_argument("--plain", action="store_true", help="plain sampling instead of the checkpoint's: temperature 1, "
                    "no top-k or top-p, no guidance (the flags above still apply)")
@@ -312,7 +332,8 @@ def add_sampling_arguments(parser):
 def sampling_kwargs(args) -> dict:
     """The sampling arguments the flags of `add_sampling_arguments` ask for (only those given: the rest stay the
     checkpoint's), for MotionGenerator.generate / generate_batch / sample_codes."""
-    kw = {"temperature": 1.0, "top_k": 0, "top_p": 1.0, "guidance": 1.0} if getattr(args, "plain", False) else {}
+    kw = ({"temperature": 1.0, "top_k": 0, "top_p": 1.0, "guidance": 1.0, "side_guidance": 0.0}
+          if getattr(args, "plain", False) else {})
     kw.update({k: getattr(args, k) for k in SAMPLING_FLAGS if getattr(args, k, None) is not None})
     if getattr(args, "greedy", False):
         kw["greedy"] = True

@@ -247,33 +247,47 @@ class MotionSampler:
 
     def sample(self, prompts: list[list[int]], max_steps: int, min_steps: int = 1, temperature: float = 1.0,
                top_k: int | None = None, top_p: float | None = None, greedy: bool = False, seed: int = 0,
-               uncond_prompts: list[list[int]] | None = None, guidance: float = 1.0, guidance_start: int = 0):
+               uncond_prompts: list[list[int]] | None = None, guidance: float = 1.0, guidance_start: int = 0,
+               side_prompts: list[list[int]] | None = None, side_guidance: float = 0.0):
         """`guidance` > 1 with `uncond_prompts` (one per prompt, e.g. the same pose slot with a content-free
         text) samples from logits_u + guidance * (logits_c - logits_u) (classifier-free-style guidance): both
         prompts are run side by side and fed the same sampled tokens. Motion steps before `guidance_start` are
         sampled from the conditional logits alone: the first steps of a pose-conditioned motion reproduce the
-        given pose, and amplifying the text there only pulls them away from it."""
+        given pose, and amplifying the text there only pulls them away from it.
+
+        `side_guidance` > 0 with `side_prompts` (one per prompt: the text with its sides swapped, or the prompt
+        itself where the text names no side) adds side_guidance * (logits_c - logits_s): a second, negative
+        prompt that differs from the conditional one only in the side, so what is amplified is the side (not
+        the action, which both share)."""
         prev = torch.get_num_threads()
         if self.threads is not None and self.threads != prev:
             torch.set_num_threads(self.threads)
         try:
-            if uncond_prompts is None or guidance == 1.0:
-                uncond_prompts = None
-            elif len(uncond_prompts) != len(prompts):
-                raise ValueError("one unconditional prompt per prompt")
+            # every contrast as (negative prompts, weight w): logits_c + w (logits_c - logits_neg); classifier-free
+            # guidance g is the content-free negative with w = g - 1
+            negatives = []
+            if uncond_prompts is not None and guidance != 1.0:
+                negatives.append((uncond_prompts, float(guidance) - 1.0))
+            if side_prompts is not None and side_guidance != 0.0:
+                negatives.append((side_prompts, float(side_guidance)))
+            if any(len(neg) != len(prompts) for neg, _ in negatives):
+                raise ValueError("one negative (unconditional / side-swapped) prompt per prompt")
             return self._sample(prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed,
-                                uncond_prompts, float(guidance), int(guidance_start))
+                                negatives, int(guidance_start))
         finally:
             if torch.get_num_threads() != prev:
                 torch.set_num_threads(prev)
 
     @torch.inference_mode()
-    def _sample(self, prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed, uncond=None,
-                guidance=1.0, guidance_start=0):
+    def _sample(self, prompts, max_steps, min_steps, temperature, top_k, top_p, greedy, seed, negatives=(),
+                guidance_start=0):
         v = self.vocab
         B = len(prompts)
         K = v.code_num
-        rows = list(prompts) + list(uncond or [])  # guided: conditional rows, then their unconditional twins
+        # guided: the conditional rows, then each negative's twins, group after group
+        rows = list(prompts) + [p for neg, _ in negatives for p in neg]
+        groups = 1 + len(negatives)
+        weights = [w for _, w in negatives]
         R = len(rows)
         lens = torch.tensor([len(p) for p in rows])
         P = int(lens.max())
@@ -335,13 +349,16 @@ class MotionSampler:
             may_end = part == 0 and step >= min_steps
             n = len(alive)
             # guidance mixes the hidden states: the logits are linear in them, so this is
-            # logits_u + guidance * (logits_c - logits_u) with one matmul instead of two
-            if uncond is None:
+            # logits_c + sum_i w_i (logits_c - logits_i) with one matmul instead of one per group
+            if groups == 1:
                 hs = h
             elif step < guidance_start:
                 hs = h[:n]
+            elif groups == 2:
+                hs = torch.lerp(h[n:], h[:n], 1.0 + weights[0])
             else:
-                hs = torch.lerp(h[n:], h[:n], guidance)
+                hc = h[:n]
+                hs = hc + sum(w * (hc - h[(g + 1) * n:(g + 2) * n]) for g, w in enumerate(weights))
             logits = hs @ part_w[part, :K + may_end].T
             if greedy:
                 choice = logits.argmax(-1)
@@ -360,7 +377,7 @@ class MotionSampler:
                 finished = done[alive]
                 if fast is not None and int(finished.sum()) >= max(1, n // 4):
                     keep = (~finished).nonzero().squeeze(1)
-                    rows_kept = torch.cat([keep, keep + n]) if uncond is not None else keep
+                    rows_kept = torch.cat([keep + g * n for g in range(groups)])
                     alive, choice, dropped = alive[keep], choice[keep], True
                     h, cache, pe = h[rows_kept], cache[:, :, rows_kept], pe[rows_kept]
                     mask = None if mask is None else mask[rows_kept]
@@ -369,8 +386,8 @@ class MotionSampler:
                 break  # the last token's successor is never sampled
             # an ended row's token is a dummy (its outputs are never read)
             tok = choice + (v.motion_offset + part * K)
-            if uncond is not None:
-                tok = tok.expand(2, len(tok)).reshape(-1)
+            if groups > 1:
+                tok = tok.expand(groups, len(tok)).reshape(-1)
             if fast is not None:
                 h = fast.decode(fast.wte[tok] + pe[:, t], cache, col, None if mask is None else mask[..., :col + 1])
             else:

@@ -51,6 +51,25 @@ from motiongen.lm.vocab import (MotionVocab, extend_pretrained_tokenizer, minilm
 from tokenizer_vqvae.api import MotionVQVAE
 
 
+def native_bf16(device) -> bool:
+    """Whether `device` runs bfloat16 matmuls natively (CUDA with bf16; a CPU with AVX512-BF16 or AMX)."""
+    if torch.device(device).type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # a torch build without oneDNN
+        return False
+
+
+def resolve_bf16(value, device) -> bool:
+    """train.bf16 (true, false or "auto") -> whether to autocast."""
+    if isinstance(value, bool):
+        return value
+    if value == "auto":
+        return native_bf16(device)
+    raise MotionGenError(f"train.bf16 must be true, false or auto, got {value!r}")
+
+
 @dataclass
 class LMModelConfig:
     """motiongen.lm.model.build_model's settings (its DEFAULT_MODEL are the defaults)."""
@@ -100,7 +119,9 @@ class LMTrainConfig(with_defaults(
     side_contrast_max: int = option(8, "side contrast: at most this many examples of a batch are also scored "
                                        "swapped (the cost of the extra rows)")
     max_steps_per_motion: int = option(50, "motion steps kept per clip (50 = 200 frames); longer clips are cut")
-    bf16: bool = option(False, "autocast matmuls to bfloat16 (CPUs with AMX/AVX512-BF16)")
+    # Emulated bfloat16 is slow: on an AVX2-only CPU a step took 16 s with it and 2 s without (issue 27).
+    bf16: bool | str = option(False, "autocast matmuls to bfloat16: true, false, or auto (only where the hardware "
+                                     "has it: CUDA with bf16, a CPU with AVX512-BF16/AMX)")
     # The cosine schedule follows whichever of step / max_steps and time / budget is further along, and training
     # ends when either reaches 1, so a slow or shared CPU still gets a fully decayed learning rate.
     time_budget_minutes: float | None = option(None, "wall-clock budget of the whole run (all invocations): "
@@ -187,6 +208,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
     torch.set_num_threads(int(t["num_threads"]))
     quiet_transformers()
     accelerator = Accelerator(cpu=not torch.cuda.is_available())
+    use_bf16 = resolve_bf16(t["bf16"], accelerator.device)
+    accelerator.print(f"bfloat16 autocast: {'on' if use_bf16 else 'off'} (train.bf16: {t['bf16']})")
     folder = RunFolder(t["output_dir"], t["resume"], also_recover=(t["export_dir"],),
                        main_process=accelerator.is_main_process)
     last, best = folder.last, folder.best
@@ -314,7 +337,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         for s in range(0, len(order), t["batch_size"]):
             ids, labels = pad_batch([examples[i] for i in order[s:s + t["batch_size"]]], vocab.pad_id)
             ids, labels = ids.to(accelerator.device), labels.to(accelerator.device)
-            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])):
+            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=use_bf16):
                 hidden = raw.base_model(input_ids=ids).last_hidden_state[:, :-1]
             target = labels[:, 1:]
             keep = target != -100
@@ -392,7 +415,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
             lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
                        min_lr_ratio=t["min_lr_ratio"], time_progress=time_progress())
             blank_rows = np.concatenate([blank[idx], blank[idx][rows]]) if blank.any() else None
-            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=bool(t["bf16"])), \
+            with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=use_bf16), \
                     blanked_text(model, blank_rows):
                 if not pairs:
                     loss, total, n = motion_loss(model, ids, labels)
