@@ -693,3 +693,31 @@ def test_observation_terms_have_names_and_the_checkpoint_records_them(env, tiny_
     with pytest.raises(MotionGenError, match="another observation layout"):
         pol.check_layout(layout[:-1] + [{**layout[-1], "name": "renamed"}])
     TrackerPolicy.from_pretrained(REPO / "checkpoints" / "tracker").check_layout(layout)  # shipped: not recorded
+
+
+def test_assistive_force_holds_the_replay_up_and_its_schedule_anneals(tiny_cfg):
+    """The assist (env.assist, scale set by the trainer's assist_schedule) pulls the pelvis to its reference: PD
+    replay with zero actions of a walk is cut short (fall or tracking error) within ~1.5 s without it and tracks 3 s
+    with it; the schedule is linear and held."""
+    from tracker.train import assist_scale_at, build_env
+
+    falls = {}
+    for scale in (0.0, 1.0):
+        e = build_env(tiny_cfg, randomize=False)
+        e.set_fixed_clips(np.zeros(e.num_envs, dtype=np.int64))
+        e.reset()
+        e.assist_scale = scale
+        fell = np.zeros(e.num_envs, dtype=bool)
+        for _ in range(150):  # 3 s of a 7 s walk
+            _, _, done, info = e.step(np.zeros((e.num_envs, 29)))
+            fell |= done & ~info["time_out"]
+            if fell.all():
+                break
+        falls[scale] = int(fell.sum())
+        e.close()
+    assert falls[0.0] == e.num_envs and falls[1.0] == 0, falls
+    assert assist_scale_at([], 10) == 0.0
+    sched = [[0, 1.0], [100, 0.0]]
+    assert assist_scale_at(sched, 0) == 1.0 and assist_scale_at(sched, 50) == 0.5 and assist_scale_at(sched, 500) == 0.0
+    with pytest.raises(MotionGenError, match="assist_schedule"):
+        assist_scale_at([[0, -1.0]], 0)

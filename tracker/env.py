@@ -95,6 +95,21 @@ class SamplingConfig:
 
 
 @dataclass
+class AssistConfig:
+    # An assistive-force curriculum (Yu, Turk & Liu 2018, "Learning symmetric and low-energy locomotion"): early in
+    # training a virtual force and torque on the pelvis pull it toward the reference, so episodes last and the
+    # policy sees whole clips; the trainer's assist_schedule anneals its scale to 0. Applied as a velocity change
+    # of the free joint at each control step (like the pushes), so every stepper supports it. Evaluation never
+    # sets the scale: it is 0 there.
+    pos_kp: float = option(100.0, "1/s^2: pelvis acceleration per metre of error to the reference pelvis, scale 1")
+    pos_kd: float = option(20.0, "1/s: pelvis acceleration per m/s of velocity error to the reference's, scale 1")
+    rot_kp: float = option(100.0, "1/s^2: angular acceleration per radian of pelvis orientation error, scale 1")
+    rot_kd: float = option(20.0, "1/s: angular acceleration per rad/s of pelvis angular velocity, scale 1")
+    max_lin_acc: float = option(20.0, "m/s^2: cap of the assist's linear acceleration (before the scale)")
+    max_ang_acc: float = option(40.0, "rad/s^2: cap of the assist's angular acceleration (before the scale)")
+
+
+@dataclass
 class ObsScalesConfig:
     joint_vel: float = option(0.05, "")
     ang_vel: float = option(0.25, "")
@@ -154,6 +169,8 @@ class EnvConfig:
     randomization: RandomizationConfig = option(RandomizationConfig, "")
     sampling: SamplingConfig = option(SamplingConfig, "")
     obs_scales: ObsScalesConfig = option(ObsScalesConfig, "")
+    assist: AssistConfig = option(AssistConfig, "gains of the assistive pelvis force; its scale is env.assist_scale "
+                                                "(set by the trainer's assist_schedule; 0, off, unless set)")
 
 
 DEFAULT_ENV_CONFIG: dict = config_to_dict(EnvConfig())
@@ -411,6 +428,7 @@ class TrackingEnv:
         self._anchored_reward = any(c["reward"]["weights"].get(k, 0) for k in ("keypoints_local", "keypoint_vel"))
         self.obs_sizes = None
         self.physics_seconds = 0.0  # wall time inside the physics call (the steppers), summed over steps
+        self.assist_scale = 0.0  # the assistive force's scale (AssistConfig); the trainer's assist_schedule sets it
         self.reset()
 
     # ----------------------------------------------------------------------------------------------- setup
@@ -638,6 +656,8 @@ class TrackingEnv:
         self.q_target[:] = np.clip(ml.joint_pos[nxt] + self.action_scale * a, self.kin.lower, self.kin.upper)
         if self.randomize:
             self._push()
+        if self.assist_scale > 0:
+            self._assist(nxt)
         t_before = self.state[:, 0].copy()
         t_physics = time.perf_counter()
         self._ctrl[:] = self.q_target[:, None, :]
@@ -708,6 +728,25 @@ class TrackingEnv:
             self.state[due, v0:v0 + 2] += self.rng.uniform(-r["push_velocity"], r["push_velocity"], size=(len(due), 2))
             lo, hi = r["push_interval_s"]
             self.next_push[due] = self.episode_length_buf[due] + (self.rng.uniform(lo, hi, size=len(due)) / self.ctrl_dt).astype(np.int64)
+
+    def _assist(self, nxt: np.ndarray):
+        """The assistive force (AssistConfig) as a velocity change of the free joint over one control step: a PD
+        pull of the pelvis toward the reference pelvis of frame `nxt` (position and orientation), capped, x scale."""
+        a, ml, dt, st = self.cfg["assist"], self.motions, self.ctrl_dt, self.state
+        v0 = 1 + self.model.nq
+        lin = a["pos_kp"] * (ml.root_pos[nxt] - st[:, 1:4]) + a["pos_kd"] * (ml.keypoint_vel[nxt, 0] - st[:, v0:v0 + 3])
+        Rm, Rr = quat_to_mat(st[:, 4:8]), quat_to_mat(ml.root_quat[nxt])
+        E = Rr @ Rm.transpose(0, 2, 1)  # rotation from the robot's pelvis to the reference's (world frame)
+        err = 0.5 * np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0], E[:, 1, 0] - E[:, 0, 1]], axis=1)
+        # the free joint's angular velocity is in the pelvis frame: turn the world-frame error into it
+        ang = a["rot_kp"] * np.einsum("nji,nj->ni", Rm, err) - a["rot_kd"] * st[:, v0 + 3:v0 + 6]
+
+        def capped(x, cap):
+            n = np.linalg.norm(x, axis=1, keepdims=True)
+            return x * np.minimum(1.0, cap / np.maximum(n, 1e-12))
+
+        st[:, v0:v0 + 3] += self.assist_scale * dt * capped(lin, a["max_lin_acc"])
+        st[:, v0 + 3:v0 + 6] += self.assist_scale * dt * capped(ang, a["max_ang_acc"])
 
     def physics_state(self, anchored: bool = False) -> dict:
         """Current simulated and reference quantities the rewards and terminations read (with `anchored`, or when

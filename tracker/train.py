@@ -113,6 +113,10 @@ class TrackerConfig(with_defaults(
     # uses is not what training learned: bound it from given iterations on.
     std_schedule: list = option([], "[[iteration, max_std], ...]: from each iteration on, the actor's action std is "
                                     "bounded by max_std (the upper end of its distribution's std_range)")
+    # An assistive-force curriculum (tracker.env.AssistConfig): the scale of a virtual pelvis force toward the
+    # reference, linear between the given points and held after the last; validation runs without it.
+    assist_schedule: list = option([], "[[iteration, scale], ...]: the assistive force's scale, linear in between "
+                                       "(empty: no assist)")
     env: EnvConfig = option(EnvConfig, "the batched MuJoCo environment (tracker.env.EnvConfig)")
     ppo: PPOConfig = option(PPOConfig, "PPO (rsl_rl)")
 
@@ -236,6 +240,14 @@ def _clean_stale_writes(run_dir: Path) -> None:
                 shutil.rmtree(p, ignore_errors=True)
 
 
+def assist_scale_at(schedule, iteration: int) -> float:
+    """assist_schedule [[iteration, scale], ...] at `iteration`: linear between points, the end values outside."""
+    pts = sorted((int(i), float(v)) for i, v in schedule)
+    if any(v < 0 for _, v in pts):
+        raise MotionGenError(f"assist_schedule: scales must be >= 0, got {schedule}")
+    return float(np.interp(iteration, [i for i, _ in pts], [v for _, v in pts])) if pts else 0.0
+
+
 class TrackerRunner(OnPolicyRunner):
     """OnPolicyRunner whose checkpoints are safetensors folders holding the whole run state (PPO models and
     optimiser through rsl_rl's own `PPO.save`/`PPO.load`, the environments' physics and episode state, the SMILE
@@ -251,7 +263,15 @@ class TrackerRunner(OnPolicyRunner):
             self.val_motions = build_eval_motions(cfg)
         self._std_hi = float(self.alg.actor.distribution.std_range[1])
         self.set_std_bound(0)
+        self.set_assist(0)
         self.iteration_callbacks.append(lambda runner, it, *_: runner.set_std_bound(it + 1))
+        self.iteration_callbacks.append(lambda runner, it, *_: runner.set_assist(it + 1))
+
+    def set_assist(self, iteration: int) -> float:
+        """The assistive force's scale for the rollouts of `iteration` (assist_schedule; 0 without one)."""
+        scale = assist_scale_at(self.full_cfg.get("assist_schedule") or [], iteration)
+        self.vec.env.assist_scale = scale
+        return scale
 
     def set_std_bound(self, iteration: int) -> float:
         """Bound the action std of the rollouts of `iteration` by std_schedule (else the actor's own std_range)."""
@@ -311,7 +331,8 @@ class TrackerRunner(OnPolicyRunner):
         rb = self.logger.step_buffers.get("Training/mean_reward", [])
         metrics = {"iteration": it, "samples": self.logger.tot_timesteps, "train_seconds": self.logger.tot_time,
                    "mean_episode_length": float(np.mean(lb)) if lb else None,
-                   "mean_reward": float(np.mean(rb)) if rb else None, **self.vec.last_sampling_log}
+                   "mean_reward": float(np.mean(rb)) if rb else None, "assist_scale": self.vec.env.assist_scale,
+                   **self.vec.last_sampling_log}
         every = int(self.full_cfg.get("eval_interval") or 0)
         if self.val_motions is not None and (it % every == 0 or it == int(self.full_cfg["max_steps"]) - 1):
             val = self.validate()
@@ -423,6 +444,7 @@ class TrackerRunner(OnPolicyRunner):
         self.logger.tot_time = float(st.get("total_time_s", 0.0))
         self.current_learning_iteration = int(st["iteration"])
         self.set_std_bound(self.current_learning_iteration + 1)
+        self.set_assist(self.current_learning_iteration + 1)
         # The progress log keeps only what the resumed state has seen.
         if self.gpu_global_rank == 0:
             trim_jsonl(self.run_dir / "progress.jsonl", lambda rec: rec.get("iteration", -1) <= st["iteration"])
