@@ -5,7 +5,10 @@
 # toward the reference (tracker.env.AssistConfig), its scale annealed 1 -> 0 over iterations 0-250 and 0 from there,
 # compared at iteration 400 with the same evaluation (python -m eval.tracker_eval ... --split train --categories
 # bvh-walk --max-clips 8, no assist).
+# Result (seventh session): no better than without the assist at 400 (docs/RESULTS.md); continued to 1,800 without it
+# (--max-steps 2400 --max-minutes 95): 2/8 walks whole at 22.1M samples; run state in state/tracker3_overfit.
 #   motiongen train-tracker --config configs/tracker3_pilot_overfit_assist.yaml
+#   motiongen train-tracker --config configs/tracker3_pilot_overfit_assist.yaml --max-steps 4000 --resume-from state/tracker3_overfit
 base: tracker3_pilot_overfit.yaml
 output_dir: runs/tracker3_pilot_overfit_assist
 max_steps: 401
