@@ -721,3 +721,5 @@ def test_assistive_force_holds_the_replay_up_and_its_schedule_anneals(tiny_cfg):
     assert assist_scale_at(sched, 0) == 1.0 and assist_scale_at(sched, 50) == 0.5 and assist_scale_at(sched, 500) == 0.0
     with pytest.raises(MotionGenError, match="assist_schedule"):
         assist_scale_at([[0, -1.0]], 0)
+    with pytest.raises(MotionGenError, match="assist_schedule"):
+        assist_scale_at([0.5], 0)

@@ -242,6 +242,8 @@ def _clean_stale_writes(run_dir: Path) -> None:
 
 def assist_scale_at(schedule, iteration: int) -> float:
     """assist_schedule [[iteration, scale], ...] at `iteration`: linear between points, the end values outside."""
+    if any(not isinstance(p, (list, tuple)) or len(p) != 2 for p in schedule):
+        raise MotionGenError(f"assist_schedule: expected [[iteration, scale], ...], got {schedule}")
     pts = sorted((int(i), float(v)) for i, v in schedule)
     if any(v < 0 for _, v in pts):
         raise MotionGenError(f"assist_schedule: scales must be >= 0, got {schedule}")
