@@ -13,6 +13,12 @@ Judge: the 1-NN classifier of eval/lm_category_check.py (VQ-decoded single-categ
 matches if the judge gives the clip's category. Reported against the judge's own ceiling (its accuracy on the
 VQ-decoded real motions of the same clips) and, with the same seeds, against the clips' own corpus texts (the
 first one of each clip), so the paraphrase gap is visible. Prints one JSON object.
+
+`--per-text-seeds N`: a faster estimate of the same number (~40 distinct texts instead of ~2,000 clips): each
+distinct paraphrase generates N motions and its match rate is weighted by the number of clips it stands for; the
+result lists every text's rate and the judge's two commonest readings of its motions. `--sentence-only` (a
+diagnostic): every text position embeds as zero, so the LM reads the text through MiniLM's sentence embedding
+alone.
 """
 from __future__ import annotations
 
@@ -24,6 +30,7 @@ import numpy as np
 
 from eval.lm_category_check import _load, add_check_arguments, match_breakdown, parse_check_arguments
 from motiongen.apps.generate import sampling_kwargs
+from motiongen.core.errors import MotionGenError
 from motiongen.core.io import print_json
 from motiongen.data.schema import load_corpus
 from motiongen.data.texts import HELD_OUT, held_out_texts
@@ -78,8 +85,37 @@ def encoder_nn_match(corpus, texts: list[str], labels: list[str]) -> dict:
 
     hits, nn_acc = score(nn_pred)
     per = {c: float(hits[np.array(labels) == c].mean()) for c in sorted(set(labels))}
+    # how far the paraphrases lie from the training texts, against how close the training texts lie to each other
+    # (up to 1,000 of them, seeded): the LM was trained only at the latter distances
+    pick = np.random.default_rng(0).permutation(len(ref))[:1000]
+    self_sim = ref[pick] @ ref.T
+    self_sim[np.arange(len(pick)), pick] = -1.0
+    nearest_other = self_sim.max(1)
+    nearest = (q @ ref.T).max(1)
     return {"category_match": nn_acc, "centroid_category_match": score(centroid_pred)[1],
-            "linear_probe_category_match": score(probe_pred)[1], "training_texts": len(pairs), "per_category": per}
+            "linear_probe_category_match": score(probe_pred)[1], "training_texts": len(pairs), "per_category": per,
+            "training_text_nearest_other_cosine": {"median": float(np.median(nearest_other)),
+                                                   "p10": float(np.percentile(nearest_other, 10))},
+            "paraphrase_nearest_training_cosine": {t: round(float(c), 3) for t, c in zip(uniq, nearest)}}
+
+
+def run_per_text(gen, judge, texts, labels, n: int, seed: int, kw: dict):
+    """Each distinct (paraphrase, category) generates n motions (seeds seed + 101 k ...): (match rate per text,
+    the judge's readings, {text: {category, clips, match, judged}}), one entry per distinct text."""
+    from collections import Counter
+
+    from tqdm.auto import tqdm
+
+    counts = Counter(zip(texts, labels))
+    rates, readings, out = [], [], {}
+    for k, (text, cat) in enumerate(tqdm(sorted(counts), desc="paraphrases", leave=False)):
+        preds = judge.predict(gen.generate_batch([text] * n, seed=seed + 101 * k, **kw))
+        rate = float(np.mean([p == cat for p in preds]))
+        rates.append(rate)
+        readings += preds
+        out[text] = {"category": cat, "clips": counts[(text, cat)], "match": rate,
+                     "judged": dict(Counter(preds).most_common(2))}
+    return np.array(rates), readings, out
 
 
 def main(argv=None):
@@ -88,6 +124,12 @@ def main(argv=None):
     p.add_argument("--max-clips", type=int, default=0, help="at most this many single-category clips (0 = all)")
     p.add_argument("--split-clips", type=int, default=0, help="use only the first N clips of the split (0 = all)")
     p.add_argument("--no-corpus-texts", action="store_true", help="skip the comparison with the clips' corpus texts")
+    p.add_argument("--per-text-seeds", type=int, default=0,
+                   help="N > 0: generate N motions per distinct paraphrase, weight each text by its clips (faster; "
+                        "reports every text; no corpus-text comparison)")
+    p.add_argument("--sentence-only", action="store_true",
+                   help="diagnostic: the text reaches the LM through MiniLM's sentence embedding alone (every text "
+                        "position embeds as zero)")
     p.add_argument("--encoder-nn", action="store_true",
                    help="also report what the frozen MiniLM alone knows (no motion involved): the category that a "
                         "nearest-neighbour, a nearest-centroid and a linear-probe reader of its features, fitted on "
@@ -117,21 +159,34 @@ def main(argv=None):
             preds += judge.predict(gen.generate_batch(batch_texts[s:s + args.batch_size], seed=args.seed + s, **kw))
         return np.array([a == b for a, b in zip(preds, labels)]), preds
 
+    wte = gen.model.get_input_embeddings()
+    if args.sentence_only:
+        if not hasattr(wte, "blank_all"):
+            raise MotionGenError("--sentence-only needs a minilm LM (a sentence embedding to read)")
+        wte.blank_all = True
     t_gen = time.time()
-    hits, preds = run(texts, "paraphrases")
+    per_text = None
     corpus_hits = None
-    if not args.no_corpus_texts:
-        corpus_hits, _ = run([split.texts[i][0] for i in clips], "corpus texts")
+    if args.per_text_seeds > 0:
+        hits, preds, per_text = run_per_text(gen, judge, texts, labels, args.per_text_seeds, args.seed, kw)
+    else:
+        hits, preds = run(texts, "paraphrases")
+        if not args.no_corpus_texts:
+            corpus_hits, _ = run([split.texts[i][0] for i in clips], "corpus texts")
+    wte.blank_all = False
     encoder_nn = encoder_nn_match(args.corpus, texts, labels) if args.encoder_nn else None
+    weights = np.ones(len(hits)) if per_text is None else np.array([r["clips"] for r in per_text.values()], float)
     unknown = sorted({w for t in texts for w in gen.unknown_words(t)})
     result = {
         "model": str(args.model), "split": args.split, "clips": len(clips),
-        "paraphrase_category_match": float(hits.mean()) if len(hits) else 0.0,
+        "paraphrase_category_match": float(np.average(hits, weights=weights)) if len(hits) else 0.0,
         "judge_ceiling_on_real_vq_motions": ceiling_acc,
-        "match_over_ceiling": float(hits.mean() / ceiling_acc) if ceiling_acc and len(hits) else 0.0,
+        "match_over_ceiling": float(np.average(hits, weights=weights) / ceiling_acc) if ceiling_acc and len(hits) else 0.0,
         "corpus_text_category_match": None if corpus_hits is None else float(corpus_hits.mean()),
         "encoder_sentence_nn_category_match": encoder_nn,
-        **match_breakdown(hits, preds, labels),
+        **({"per_text_seeds": args.per_text_seeds, "per_text": per_text} if per_text is not None
+           else match_breakdown(hits, preds, labels)),
+        "sentence_only": bool(args.sentence_only),
         "held_out_templates": HELD_OUT,
         "words_the_model_cannot_read": unknown,
         "sampling": {**used, "seed": args.seed},

@@ -194,6 +194,9 @@ def test_side_guidance_only_touches_texts_that_name_a_side(gen, tiny, tmp_path):
     alone = gen.generate_batch(["squat"], side_guidance=6.0, **kw)[1]
     assert np.array_equal(alone[0], gen.generate_batch(["squat"], **kw)[1][0])
     assert gen.resolve_sampling(side_guidance=1.5)["side_guidance"] == 1.5
+    assert gen.sampling_defaults()["blank_unseen"] is False
+    with pytest.raises(MotionGenError, match="blank_unseen needs a minilm LM"):  # a word-level LM: no pieces
+        gen.generate("squat", blank_unseen=True)
     with pytest.raises(MotionGenError, match="side guidance must be >= 0"):
         gen.generate("turn left", side_guidance=-1)
     assert main(["generate", "turn left then wave your right hand", "--model", str(tiny[1]), "--out",
@@ -297,6 +300,15 @@ def test_paraphrase_check_runs(tiny_minilm, tiny_corpus, tmp_path):
                   "--split", "train", "--max-clips", "4", "--threads", "1", "--no-corpus-texts",
                   "--guidance", "2", "--guidance-start", "3"])
     assert late["sampling"]["guidance_start"] == 3 and late["sampling"]["guidance"] == 2.0
+    # per distinct text: the clip-weighted mean of its rates
+    fast = check(["--model", str(tiny_minilm[1]), "--corpus", str(tiny_corpus), "--cache-dir", str(tmp_path / "c"),
+                  "--split", "train", "--max-clips", "12", "--threads", "1", "--per-text-seeds", "2",
+                  "--sentence-only", "--blank-unseen"])
+    rows = fast["per_text"].values()
+    assert sum(r["clips"] for r in rows) == 12 and fast["sentence_only"] and fast["sampling"]["blank_unseen"]
+    assert fast["paraphrase_category_match"] == pytest.approx(
+        sum(r["clips"] * r["match"] for r in rows) / 12)
+    assert all(sum(r["judged"].values()) <= 2 for r in rows)
 
 
 def test_encoder_nn_reads_a_training_text_as_its_own_category(tiny_corpus):
@@ -309,6 +321,9 @@ def test_encoder_nn_reads_a_training_text_as_its_own_category(tiny_corpus):
     assert res["category_match"] == 1.0 and set(res["per_category"]) == {c for _, c in single}
     # the category-mean and linear-probe readers, fitted on the same training texts, mostly read them back too
     assert res["centroid_category_match"] >= 0.5 and res["linear_probe_category_match"] >= 0.5
+    # a training text is its own nearest training text (cosine 1); distinct texts lie below 1 from each other
+    assert all(abs(c - 1.0) < 1e-3 for c in res["paraphrase_nearest_training_cosine"].values())
+    assert res["training_text_nearest_other_cosine"]["median"] < 1.0 - 1e-4
     wrong = encoder_nn_match(tiny_corpus, [single[0][0]], ["no_such_category"])
     assert wrong["category_match"] == 0.0
     assert wrong["centroid_category_match"] == 0.0 and wrong["linear_probe_category_match"] == 0.0

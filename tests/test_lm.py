@@ -511,6 +511,31 @@ def test_minilm_conditioning_reads_the_frozen_encoder(mtok, mvocab, mini_model):
         blanked = wte(torch.tensor([p]))[0]
     assert torch.equal(blanked[:n], torch.zeros_like(blanked[:n])) and torch.equal(blanked[n:], emb[n:])
     assert wte.blank_rows is None and torch.equal(wte(torch.tensor([p]))[0], emb)
+    # a blanked piece (train.piece_drop, blank_unseen): MiniLM still reads the word, its own position embeds as zero
+    from motiongen.lm.textlm import blank_piece_ids
+    from motiongen.lm.train import text_augmentation
+
+    ids = torch.tensor([p])
+    hide = torch.zeros_like(ids, dtype=torch.bool)
+    hide[0, 1] = True  # "your"
+    with torch.no_grad():
+        one = wte(blank_piece_ids(ids, hide, mvocab.text_offset, wte.text_vocab_size))[0]
+    assert torch.equal(one[1], torch.zeros_like(one[1])) and torch.equal(one[0], emb[0])
+    # the sentence embedding and the other pieces' states are still the whole text's
+    assert torch.allclose(one[n], emb[n], atol=1e-6) and torch.allclose(one[2:n], emb[2:n], atol=1e-6)
+    # sentence noise moves the <|pose|> marker's embedding only
+    with torch.no_grad(), blanked_text(mini_model, None, np.full((1, 384), 0.5)):
+        noisy = wte(ids)[0]
+    assert torch.equal(noisy[:n], emb[:n]) and not torch.allclose(noisy[n], emb[n])
+    assert wte.sentence_noise is None
+    # the batch augmentation: a side-contrast pair (row 0 and its swapped copy, row 2) keeps every piece and
+    # shares its noise; the other row loses some pieces and gets noise of its own
+    batch = torch.tensor([p, p, p])
+    out, noise = text_augmentation(batch, 2, [0], mvocab, 384, 0.5, 1.5, np.random.default_rng(0))
+    blanked_mask = out >= mvocab.text_offset + wte.text_vocab_size
+    assert not blanked_mask[[0, 2]].any() and blanked_mask[1].any() and not blanked_mask[1, n:].any()
+    assert noise.shape == (3, 384) and np.array_equal(noise[0], noise[2]) and not np.array_equal(noise[0], noise[1])
+    assert torch.equal(out[blanked_mask] - wte.text_vocab_size, batch[blanked_mask])
     # the text changes the prediction; the content-free prompt is the pose slot alone
     with torch.no_grad():
         a = mini_model(torch.tensor([enc.prompt_ids("squat", [1, 2, 3, 4, 5])])).logits[0, -1]
@@ -654,7 +679,7 @@ def test_train_minilm_base_then_any_frame_pose_sft(tiny_corpus, tmp_path):
     from lm_testing import train_tiny
 
     vq_dir, base = train_tiny(tmp_path / "base", tiny_corpus, lm_steps=6, text_encoder="minilm", cond_drop=0.2,
-                              text_piece_drop=0.3)
+                              text_piece_drop=0.3, piece_drop=0.2, sentence_noise=1.0)
     meta = json.loads((base / "motiongen.json").read_text())
     assert meta["text_encoder"] == "minilm" and "squat" in meta["train_words"] and meta["vocab"]["text_offset"]
     assert (base / "model.safetensors").stat().st_size < 1_000_000
@@ -668,10 +693,25 @@ def test_train_minilm_base_then_any_frame_pose_sft(tiny_corpus, tmp_path):
         motions = gen.generate_batch(["amble forward", "squat"], max_steps=3, guidance=2.0)
         assert [m.shape[1:] for m in motions] == [(15, 3), (15, 3)]
         assert gen.unseen_words("amble forward") == ["amble"]
+    # blank_unseen: the pieces of "amble" (never in the training texts) are marked blank in the prompt, nothing
+    # else; a text of seen words samples exactly as without it
+    pc = [0] * 5
+    marked = gen._prompt("amble forward", pc, True)
+    plain = gen.encoder.prompt_ids("amble forward", pc)
+    n_amble = len(gen.encoder.text_ids("amble"))
+    hi = gen.vocab.vocab_size
+    assert [i >= hi for i in marked[:len(plain)]] == [True] * n_amble + [False] * (len(plain) - n_amble)
+    assert [i - (gen.vocab.vocab_size - gen.vocab.text_offset) if i >= hi else i for i in marked] == plain
+    kw = dict(max_steps=3, seed=1, return_tokens=True)
+    assert np.array_equal(gen.generate_batch(["squat"], blank_unseen=True, **kw)[1][0],
+                          gen.generate_batch(["squat"], **kw)[1][0])
+    assert gen.generate("amble forward then squat", blank_unseen=True, max_steps=3).keypoints.shape[1:] == (15, 3)
     with pytest.raises(MotionGenError, match="pose_conditioning"):
         train_tiny(tmp_path / "bad", tiny_corpus, lm_steps=1, vq_dir=vq_dir, start_pose="any_frame")
     with pytest.raises(MotionGenError, match="text_piece_drop needs model.text_encoder: minilm"):
         train_tiny(tmp_path / "bad2", tiny_corpus, lm_steps=1, vq_dir=vq_dir, text_piece_drop=0.3)
+    with pytest.raises(MotionGenError, match="piece_drop and train.sentence_noise need"):
+        train_tiny(tmp_path / "bad3", tiny_corpus, lm_steps=1, vq_dir=vq_dir, sentence_noise=1.0)
 
 
 def test_any_frame_start_transitions(tiny_corpus, tmp_path):

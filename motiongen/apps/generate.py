@@ -12,6 +12,8 @@ the start pose's position and heading. Sampling is constrained so every completi
 """
 from __future__ import annotations
 
+import argparse
+
 import json
 import sys
 import zipfile
@@ -33,7 +35,7 @@ DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[2] / "checkpoints" / "lm-r0
 MAX_COMMAND_STEPS = 8
 MAX_COMMAND_CHARS = 1000
 # The sampling arguments of sample_codes / generate_batch / generate (and the flags of add_sampling_arguments).
-SAMPLING_FLAGS = ("temperature", "top_k", "top_p", "guidance", "guidance_start", "side_guidance")
+SAMPLING_FLAGS = ("temperature", "top_k", "top_p", "guidance", "guidance_start", "side_guidance", "blank_unseen")
 
 
 @dataclass
@@ -182,9 +184,11 @@ class MotionGenerator:
         """The checkpoint's recommended sampling (motiongen.json "generation"): used for every argument left
         at None. Plain sampling is temperature=1, top_k=None, top_p=None, guidance=1. guidance_start: the motion
         steps sampled before guidance starts (0 = guide from the first step). side_guidance: the weight of the
-        side-swapped text as a second negative prompt (0 = off; only texts that name a side)."""
+        side-swapped text as a second negative prompt (0 = off; only texts that name a side). blank_unseen: the
+        word pieces of words the LM never saw in training embed as blanks (MiniLM still reads them into the
+        sentence embedding and the other pieces' states; minilm LMs that recorded their training words)."""
         d = {"temperature": 1.0, "top_k": None, "top_p": None, "guidance": 1.0, "guidance_start": 0,
-             "side_guidance": 0.0}
+             "side_guidance": 0.0, "blank_unseen": False}
         d.update({k: v for k, v in (self.meta.get("generation") or {}).items() if k in d})
         return d
 
@@ -196,7 +200,8 @@ class MotionGenerator:
         if unknown:
             raise MotionGenError(f"unknown sampling arguments {', '.join(sorted(unknown))}")
         dflt = self.sampling_defaults()
-        temperature, top_k, top_p, guidance, guidance_start, side_guidance = (given.get(k) for k in SAMPLING_FLAGS)
+        temperature, top_k, top_p, guidance, guidance_start, side_guidance, blank_unseen = (
+            given.get(k) for k in SAMPLING_FLAGS)
         temperature = dflt["temperature"] if temperature is None else temperature
         top_k = dflt["top_k"] if top_k is None else (None if int(top_k) == 0 else top_k)
         top_p = dflt["top_p"] if top_p is None else (None if float(top_p) == 1.0 else top_p)
@@ -210,20 +215,44 @@ class MotionGenerator:
         side_guidance = float(dflt["side_guidance"] or 0.0) if side_guidance is None else float(side_guidance)
         if not np.isfinite(side_guidance) or side_guidance < 0:
             raise MotionGenError(f"side guidance must be >= 0, got {side_guidance}")
+        blank_unseen = bool(dflt["blank_unseen"]) if blank_unseen is None else bool(blank_unseen)
+        if blank_unseen and (self.vocab.text_offset is None or not self.meta.get("train_words")):
+            raise MotionGenError("blank_unseen needs a minilm LM that recorded its training words (motiongen.json "
+                                 "\"train_words\")")
         return {"temperature": temperature, "top_k": top_k, "top_p": top_p, "guidance": guidance,
-                "guidance_start": guidance_start, "side_guidance": side_guidance}
+                "guidance_start": guidance_start, "side_guidance": side_guidance, "blank_unseen": blank_unseen}
+
+    def _prompt(self, text: str, pose_codes, blank_unseen: bool) -> list[int]:
+        """The prompt ids of `text`; with blank_unseen, the pieces of words outside the training texts marked as
+        blanks (motiongen.lm.textlm.blank_piece_ids)."""
+        ids = self.encoder.prompt_ids(text, pose_codes)
+        if not blank_unseen:
+            return ids
+        import torch
+
+        from motiongen.lm.textlm import blank_piece_ids
+        from motiongen.lm.vocab import unseen_piece_mask
+
+        mask = unseen_piece_mask(self.tokenizer, text, self.meta["train_words"])
+        if not any(mask):
+            return ids
+        mask = torch.tensor(mask + [False] * (len(ids) - len(mask)))
+        v = self.vocab
+        return blank_piece_ids(torch.tensor(ids), mask, v.text_offset, v.vocab_size - v.text_offset).tolist()
 
     def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                      top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
                      guidance: float | None = None, guidance_start: int | None = None,
-                     side_guidance: float | None = None) -> list[np.ndarray]:
+                     side_guidance: float | None = None, blank_unseen: bool | None = None) -> list[np.ndarray]:
         """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
         guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
         same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample.
         side_guidance > 0 also contrasts each text that names a side with the same text, sides swapped."""
         used = self.resolve_sampling(temperature=temperature, top_k=top_k, top_p=top_p, guidance=guidance,
-                                     guidance_start=guidance_start, side_guidance=side_guidance)
-        temperature, top_k, top_p, guidance, guidance_start, side_guidance = (used[k] for k in SAMPLING_FLAGS)
+                                     guidance_start=guidance_start, side_guidance=side_guidance,
+                                     blank_unseen=blank_unseen)
+        temperature, top_k, top_p, guidance, guidance_start, side_guidance, blank_unseen = (
+            used[k] for k in SAMPLING_FLAGS)
         max_steps, min_steps = self._limits(max_steps, min_steps)
         if isinstance(texts, str):
             texts = [texts]
@@ -237,7 +266,7 @@ class MotionGenerator:
         pose_codes = self._pose_codes(poses)
         from motiongen.lm.prompt import check_text
 
-        prompts = [self.encoder.prompt_ids(check_text(t), pc) for t, pc in zip(texts, pose_codes)]
+        prompts = [self._prompt(check_text(t), pc, blank_unseen) for t, pc in zip(texts, pose_codes)]
         uncond = None
         if guidance != 1.0:  # the same pose slot, content-free text (<|unk|>, or no text for the minilm LM)
             uncond = [self.encoder.uncond_prompt_ids(pc) for pc in pose_codes]
@@ -248,7 +277,7 @@ class MotionGenerator:
             swapped = [mirror_text(t) for t in texts]
             if any(s != t for s, t in zip(swapped, texts)):  # a batch with no side word costs nothing more
                 # a text without a side is its own negative: its side contrast is zero
-                side = [self.encoder.prompt_ids(s, pc) if s != t else p
+                side = [self._prompt(s, pc, blank_unseen) if s != t else p
                         for s, t, pc, p in zip(swapped, texts, pose_codes, prompts)]
         return self.sampler.sample(prompts, max_steps=max_steps, min_steps=min_steps, temperature=temperature,
                                    top_k=top_k, top_p=top_p, greedy=greedy, seed=seed, uncond_prompts=uncond,
@@ -258,7 +287,8 @@ class MotionGenerator:
     def generate_batch(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                        top_k=None, top_p=None, greedy: bool = False, return_tokens: bool = False,
                        max_steps=None, min_steps=None, guidance: float | None = None,
-                       guidance_start: int | None = None, side_guidance: float | None = None):
+                       guidance_start: int | None = None, side_guidance: float | None = None,
+                       blank_unseen: bool | None = None):
         """Single-step texts (no splitting) -> list of (4 L_i, 15, 3) float32 motions.
 
         Frame: the VQ-VAE's canonical frame, i.e. frame 0's pelvis at x = y = 0 facing +x -- which is also the
@@ -266,14 +296,14 @@ class MotionGenerator:
         each motion is placed where its start pose stands and then expressed relative to it. Start poses
         default to the stand pose. With return_tokens, returns (motions, list of (L_i, 5) codes)."""
         codes = self.sample_codes(texts, start_poses, seed, temperature, top_k, top_p, greedy, max_steps, min_steps,
-                                  guidance, guidance_start, side_guidance)
+                                  guidance, guidance_start, side_guidance, blank_unseen)
         motions = self.vq.decode_batch(codes) if codes else []
         return (motions, codes) if return_tokens else motions
 
     def generate(self, text: str, start_pose=None, seed: int = 0, temperature: float | None = None, top_k=None,
                  top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
                  guidance: float | None = None, guidance_start: int | None = None,
-                 side_guidance: float | None = None) -> GenerationResult:
+                 side_guidance: float | None = None, blank_unseen: bool | None = None) -> GenerationResult:
         """A possibly multi-step command -> one world-frame motion (see the module docstring)."""
         from motiongen.lm.prompt import check_text, split_command
 
@@ -295,7 +325,8 @@ class MotionGenerator:
             codes = self.sample_codes([step_text], [pose], seed=seed + 1000003 * k, temperature=temperature,
                                       top_k=top_k, top_p=top_p, greedy=greedy, max_steps=max_steps,
                                       min_steps=min_steps, guidance=guidance,
-                                      guidance_start=guidance_start, side_guidance=side_guidance)[0]
+                                      guidance_start=guidance_start, side_guidance=side_guidance,
+                                      blank_unseen=blank_unseen)[0]
             canon = self.vq.decode(codes)
             world = apply_placement(canon, placement_of(pose[None]))
             pieces.append(world)
@@ -323,6 +354,9 @@ def add_sampling_arguments(parser):
                    "follows the given pose")
     g.add_argument("--side-guidance", type=float, help="contrast a text that names a side with the same text, sides "
                    "swapped: + w (logits_c - logits_swapped); 0 = off")
+    g.add_argument("--blank-unseen", action=argparse.BooleanOptionalAction, default=None,
+                   help="words the LM never saw in training reach it through the sentence embedding only (their "
+                        "own pieces embed as blanks; minilm LMs)")
     g.add_argument("--greedy", action="store_true", help="always take the most likely token")
     g.add_argument("--plain", action="store_true", help="plain sampling instead of the checkpoint's: temperature 1, "
                    "no top-k or top-p, no guidance (the flags above still apply)")

@@ -199,9 +199,21 @@ class TextConditionedEmbedding(nn.Embedding):
     `blank_rows` (set by the trainer around one forward, None otherwise): rows whose text positions get a zero
     embedding, so that only the sentence embedding at `<|pose|>` tells the model what the text says; trained on
     part of the batches (`train.text_piece_drop`), the model learns to act on the sentence embedding alone, which
-    an unseen phrasing still fills in (issue 27: paraphrases)."""
+    an unseen phrasing still fills in (issue 27: paraphrases).
+
+    A *blanked piece*: a text id shifted up by `text_vocab_size` (`blank_piece_ids`) is the same word piece for
+    MiniLM (the sentence embedding and the other pieces' states still see it), but its own position embeds as
+    zero. The trainer blanks random pieces (`train.piece_drop`); the generator can blank the pieces of words the
+    LM never saw in training, whose states it has no reading for (`blank_unseen`).
+
+    `sentence_noise` (set by the trainer, None otherwise): a (rows, text_dim) perturbation added to each row's
+    sentence embedding before it is re-normalised (`train.sentence_noise`). The training texts sit in tight
+    clusters (nearest other training text: cosine 0.98) while a paraphrase lies 0.3-0.8 from the nearest one,
+    where an unperturbed model was never asked to act; the noise asks it to act on the neighbourhood."""
 
     blank_rows: torch.Tensor | None = None
+    sentence_noise: torch.Tensor | None = None
+    blank_all = False  # a diagnostic (eval.paraphrase_check --sentence-only): every text position embeds as zero
 
     def __init__(self, config: MotionLMConfig):
         super().__init__(config.vocab_size, config.n_embd)
@@ -228,7 +240,9 @@ class TextConditionedEmbedding(nn.Embedding):
             return emb
         check_encoder(self.encoder_sha256)
         encoder = text_encoder(self.encoder_name)
-        texts = [tuple((input_ids[r][is_text[r]] - self.text_offset).tolist()) for r in rows]
+        blanked = input_ids >= self.text_offset + self.text_vocab_size
+        piece_ids = torch.where(blanked, input_ids - self.text_vocab_size, input_ids)
+        texts = [tuple((piece_ids[r][is_text[r]] - self.text_offset).tolist()) for r in rows]
         encoded = encoder.encode_ids(texts)
         dtype = self.text_proj.weight.dtype
         emb = emb.clone()
@@ -238,20 +252,33 @@ class TextConditionedEmbedding(nn.Embedding):
             sel[rows] = is_text[rows]
             text_emb = self.text_proj(self.text_norm(states))
             if hasattr(self, "word_proj"):
-                pieces = input_ids[sel] - self.text_offset
+                pieces = piece_ids[sel] - self.text_offset
                 static = encoder.word_embeddings[pieces.cpu()].to(emb.device, dtype)
                 text_emb = text_emb + self.word_proj(self.word_norm(static))
             emb[sel] = text_emb.to(emb.dtype)
             if self.blank_rows is not None:
                 emb[sel & self.blank_rows.to(emb.device)[:, None]] = 0.0
+            if bool(blanked.any()):
+                emb[sel & blanked] = 0.0
+            if self.blank_all:
+                emb[sel] = 0.0
         rows_t = torch.tensor(rows, device=emb.device)
         marked = is_pose[rows_t].any(-1)  # rows with a <|pose|> marker: it carries the sentence embedding
         if bool(marked.any()):
             sent = torch.stack([e for (_, e), m in zip(encoded, marked.tolist()) if m]).to(emb.device, dtype)
             r = rows_t[marked]
+            if self.sentence_noise is not None:
+                sent = F.normalize(sent + self.sentence_noise.to(emb.device, dtype)[r], dim=-1)
             c = is_pose[r].int().argmax(-1)  # the first marker of the row (a prompt has one)
             emb = emb.index_put((r, c), self.sent_proj(sent * self.sent_scale).to(emb.dtype), accumulate=True)
         return emb
+
+
+def blank_piece_ids(ids: torch.Tensor, mask: torch.Tensor, text_offset: int, text_vocab_size: int) -> torch.Tensor:
+    """`ids` with the text ids where `mask` holds marked as blanked pieces (see TextConditionedEmbedding); other
+    ids, and text ids already blanked, are left as they are."""
+    mask = mask & (ids >= text_offset) & (ids < text_offset + text_vocab_size)
+    return torch.where(mask, ids + text_vocab_size, ids)
 
 
 class MotionLMForCausalLM(GPT2LMHeadModel):

@@ -110,6 +110,12 @@ class LMTrainConfig(with_defaults(
     cond_drop: float = option(0.0, "fraction of training texts replaced by the content-free text (for guidance)")
     text_piece_drop: float = option(0.0, "minilm: fraction of training examples whose text pieces are blanked, "
                                          "leaving the sentence embedding alone (textlm.TextConditionedEmbedding)")
+    # Paraphrases (issue 27): an unseen phrasing's sentence embedding lies far from every training text's, and its
+    # unseen words' pieces carry states the LM never learnt to read (textlm.TextConditionedEmbedding).
+    piece_drop: float = option(0.0, "minilm: probability that each text piece of a training example is blanked "
+                                    "(its position embeds as zero; MiniLM still reads it)")
+    sentence_noise: float = option(0.0, "minilm: the sentence embedding of each training example gets Gaussian "
+                                        "noise of norm ~U(0, this) before re-normalising (0: off; 1 = cosine ~0.7)")
     # Sides (issue 27): the same motion tokens are also scored under the text with left and right swapped, and a
     # hinge asks the true text to explain them by side_contrast_margin nats more (motiongen.lm.model).
     side_contrast: float = option(0.0, "weight of the side-contrast hinge (0: off); examples whose text names a "
@@ -171,18 +177,41 @@ def _tokenizer_and_model(cfg: dict, texts: list[str], code_num: int):
 
 
 @contextlib.contextmanager
-def blanked_text(model, rows):
+def blanked_text(model, rows, sentence_noise=None):
     """Within the block, the text positions of batch rows `rows` (bool per row, or None: none) embed as zeros
-    (TextConditionedEmbedding.blank_rows)."""
+    (TextConditionedEmbedding.blank_rows), and each row's sentence embedding gets `sentence_noise` (rows, dim)
+    added (None: none)."""
     wte = getattr(model, "module", model).get_input_embeddings()  # (a DDP-wrapped model holds it in .module)
-    if rows is None or not hasattr(wte, "blank_rows"):
+    if not hasattr(wte, "blank_rows"):
         yield
         return
-    wte.blank_rows = torch.as_tensor(np.asarray(rows, dtype=bool))
+    wte.blank_rows = None if rows is None else torch.as_tensor(np.asarray(rows, dtype=bool))
+    wte.sentence_noise = None if sentence_noise is None else torch.as_tensor(sentence_noise, dtype=torch.float32)
     try:
         yield
     finally:
-        wte.blank_rows = None
+        wte.blank_rows = wte.sentence_noise = None
+
+
+def text_augmentation(ids: torch.Tensor, n_plain: int, pair_rows: list[int], vocab, text_dim: int, piece_drop: float,
+                      sentence_noise: float, rng: np.random.Generator):
+    """The training batch's text augmentation (issue 27, paraphrases): (ids with random text pieces blanked, the
+    sentence-embedding noise per row or None). Rows >= n_plain are the side contrast's swapped copies of rows
+    `pair_rows`: neither they nor their originals lose pieces (the hinge needs both texts whole), and each gets
+    its original's noise, so the two differ by the side word only."""
+    from motiongen.lm.textlm import blank_piece_ids
+
+    noise = None
+    if sentence_noise > 0:
+        g = rng.standard_normal((n_plain, text_dim)) / np.sqrt(text_dim)
+        g *= rng.uniform(0.0, sentence_noise, size=(n_plain, 1))
+        noise = np.concatenate([g, g[pair_rows]]) if pair_rows else g
+    if piece_drop > 0:
+        mask = torch.from_numpy(rng.random(tuple(ids.shape)) < piece_drop)
+        mask[pair_rows] = False
+        mask[n_plain:] = False
+        ids = blank_piece_ids(ids, mask.to(ids.device), vocab.text_offset, vocab.vocab_size - vocab.text_offset)
+    return ids, noise
 
 
 def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
@@ -203,6 +232,11 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
         raise MotionGenError("train.side_contrast must be >= 0, side_contrast_margin > 0 and side_contrast_max >= 1")
     if float(t["text_piece_drop"]) > 0 and cfg["model"].get("text_encoder") != "minilm":
         raise MotionGenError("train.text_piece_drop needs model.text_encoder: minilm (a sentence embedding to keep)")
+    if not 0.0 <= float(t["piece_drop"]) < 1.0 or not 0.0 <= float(t["sentence_noise"]) <= 10.0:
+        raise MotionGenError(f"train.piece_drop must be in [0, 1) and train.sentence_noise in [0, 10], got "
+                             f"{t['piece_drop']} and {t['sentence_noise']}")
+    if (float(t["piece_drop"]) > 0 or float(t["sentence_noise"]) > 0) and cfg["model"].get("text_encoder") != "minilm":
+        raise MotionGenError("train.piece_drop and train.sentence_noise need model.text_encoder: minilm")
     if int(t["any_frame_variants"]) < 1:
         raise MotionGenError("train.any_frame_variants must be >= 1")
     torch.set_num_threads(int(t["num_threads"]))
@@ -373,6 +407,8 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
                            drop_text=bool(drop_text))
 
     side_w, side_log = float(t["side_contrast"]), (0.0, 0)
+    augment_text = float(t["piece_drop"]) > 0 or float(t["sentence_noise"]) > 0
+    text_dim = int(getattr(getattr(model, "config", None), "text_dim", 0) or 384)
 
     def side_pairs(idx, ex, picks):
         """(row, side-swapped example) for at most side_contrast_max rows of the batch whose text names a side and
@@ -415,8 +451,13 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
             lr = lr_at(step, lr=t["lr"], warmup_steps=t["warmup_steps"], total_steps=t["max_steps"],
                        min_lr_ratio=t["min_lr_ratio"], time_progress=time_progress())
             blank_rows = np.concatenate([blank[idx], blank[idx][rows]]) if blank.any() else None
+            noise = None
+            if augment_text:
+                ids, noise = text_augmentation(ids, len(ex), rows, vocab, text_dim, float(t["piece_drop"]),
+                                               float(t["sentence_noise"]),
+                                               np.random.default_rng([t["seed"], epoch, batch_in_epoch, 15485863]))
             with torch.autocast(accelerator.device.type, dtype=torch.bfloat16, enabled=use_bf16), \
-                    blanked_text(model, blank_rows):
+                    blanked_text(model, blank_rows, noise):
                 if not pairs:
                     loss, total, n = motion_loss(model, ids, labels)
                 else:

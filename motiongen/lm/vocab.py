@@ -236,6 +236,19 @@ def unknown_words(tok, text: str) -> list[str]:
     return out
 
 
+def unseen_piece_mask(tok, text: str, seen) -> list[bool]:
+    """One flag per text id of `text` (as PromptEncoder.text_ids writes them): True where the piece belongs to a word
+    that is not in `seen` (alphabetic words only, as `unseen_words`)."""
+    seen = set(seen)
+    enc = tok(normalize_text(text), add_special_tokens=False)
+    words = text_words(tok, normalize_text(text))
+    out = []
+    for w in enc.word_ids():
+        word = words[w] if w is not None and w < len(words) else ""
+        out.append(word.isalpha() and word not in seen)
+    return out
+
+
 def unseen_words(tok, text: str, seen) -> list[str]:
     """Words of `text` (as the tokenizer's pre-tokeniser splits them) that are not in `seen` (e.g. the words of
     the training texts, motiongen.json "train_words"), in order, unique; punctuation and digits are ignored."""
