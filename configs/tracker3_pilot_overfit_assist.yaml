@@ -6,7 +6,8 @@
 # compared at iteration 400 with the same evaluation (python -m eval.tracker_eval ... --split train --categories
 # bvh-walk --max-clips 8, no assist).
 # Result (seventh session): no better than without the assist at 400 (docs/RESULTS.md); continued to 1,800 without it
-# (--max-steps 2400 --max-minutes 95): 2/8 walks whole at 22.1M samples; run state in state/tracker3_overfit.
+# (--max-steps 2400 --max-minutes 95): 2/8 walks whole at 22.1M samples. Eighth session, resumed to 3,175: 6/8 whole
+# at 39.0M samples (5/20 held-out val walks); run state in state/tracker3_overfit.
 #   motiongen train-tracker --config configs/tracker3_pilot_overfit_assist.yaml
 #   motiongen train-tracker --config configs/tracker3_pilot_overfit_assist.yaml --max-steps 4000 --resume-from state/tracker3_overfit
 base: tracker3_pilot_overfit.yaml
