@@ -176,12 +176,13 @@ def main(argv=None):
     wte.blank_all = False
     encoder_nn = encoder_nn_match(args.corpus, texts, labels) if args.encoder_nn else None
     weights = np.ones(len(hits)) if per_text is None else np.array([r["clips"] for r in per_text.values()], float)
+    match = float(np.average(hits, weights=weights)) if len(hits) else 0.0
     unknown = sorted({w for t in texts for w in gen.unknown_words(t)})
     result = {
         "model": str(args.model), "split": args.split, "clips": len(clips),
-        "paraphrase_category_match": float(np.average(hits, weights=weights)) if len(hits) else 0.0,
+        "paraphrase_category_match": match,
         "judge_ceiling_on_real_vq_motions": ceiling_acc,
-        "match_over_ceiling": float(np.average(hits, weights=weights) / ceiling_acc) if ceiling_acc and len(hits) else 0.0,
+        "match_over_ceiling": match / ceiling_acc if ceiling_acc else 0.0,
         "corpus_text_category_match": None if corpus_hits is None else float(corpus_hits.mean()),
         "encoder_sentence_nn_category_match": encoder_nn,
         **({"per_text_seeds": args.per_text_seeds, "per_text": per_text} if per_text is not None

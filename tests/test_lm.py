@@ -519,7 +519,7 @@ def test_minilm_conditioning_reads_the_frozen_encoder(mtok, mvocab, mini_model):
     hide = torch.zeros_like(ids, dtype=torch.bool)
     hide[0, 1] = True  # "your"
     with torch.no_grad():
-        one = wte(blank_piece_ids(ids, hide, mvocab.text_offset, wte.text_vocab_size))[0]
+        one = wte(blank_piece_ids(ids, hide, mvocab))[0]
     assert torch.equal(one[1], torch.zeros_like(one[1])) and torch.equal(one[0], emb[0])
     # the sentence embedding and the other pieces' states are still the whole text's
     assert torch.allclose(one[n], emb[n], atol=1e-6) and torch.allclose(one[2:n], emb[2:n], atol=1e-6)
@@ -701,7 +701,7 @@ def test_train_minilm_base_then_any_frame_pose_sft(tiny_corpus, tmp_path):
     n_amble = len(gen.encoder.text_ids("amble"))
     hi = gen.vocab.vocab_size
     assert [i >= hi for i in marked[:len(plain)]] == [True] * n_amble + [False] * (len(plain) - n_amble)
-    assert [i - (gen.vocab.vocab_size - gen.vocab.text_offset) if i >= hi else i for i in marked] == plain
+    assert [i - gen.vocab.text_vocab_size if i >= hi else i for i in marked] == plain
     kw = dict(max_steps=3, seed=1, return_tokens=True)
     assert np.array_equal(gen.generate_batch(["squat"], blank_unseen=True, **kw)[1][0],
                           gen.generate_batch(["squat"], **kw)[1][0])

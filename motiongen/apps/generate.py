@@ -13,7 +13,6 @@ the start pose's position and heading. Sampling is constrained so every completi
 from __future__ import annotations
 
 import argparse
-
 import json
 import sys
 import zipfile
@@ -237,8 +236,7 @@ class MotionGenerator:
         if not any(mask):
             return ids
         mask = torch.tensor(mask + [False] * (len(ids) - len(mask)))
-        v = self.vocab
-        return blank_piece_ids(torch.tensor(ids), mask, v.text_offset, v.vocab_size - v.text_offset).tolist()
+        return blank_piece_ids(torch.tensor(ids), mask, self.vocab).tolist()
 
     def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                      top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,

@@ -274,11 +274,12 @@ class TextConditionedEmbedding(nn.Embedding):
         return emb
 
 
-def blank_piece_ids(ids: torch.Tensor, mask: torch.Tensor, text_offset: int, text_vocab_size: int) -> torch.Tensor:
-    """`ids` with the text ids where `mask` holds marked as blanked pieces (see TextConditionedEmbedding); other
-    ids, and text ids already blanked, are left as they are."""
-    mask = mask & (ids >= text_offset) & (ids < text_offset + text_vocab_size)
-    return torch.where(mask, ids + text_vocab_size, ids)
+def blank_piece_ids(ids: torch.Tensor, mask: torch.Tensor, vocab) -> torch.Tensor:
+    """`ids` with the text ids where `mask` holds marked as blanked pieces (see TextConditionedEmbedding; `vocab`
+    a MotionVocab); other ids, and text ids already blanked, are left as they are."""
+    start, n = vocab.text_offset, vocab.text_vocab_size
+    mask = mask & (ids >= start) & (ids < start + n)
+    return torch.where(mask, ids + n, ids)
 
 
 class MotionLMForCausalLM(GPT2LMHeadModel):

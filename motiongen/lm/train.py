@@ -210,7 +210,7 @@ def text_augmentation(ids: torch.Tensor, n_plain: int, pair_rows: list[int], voc
         mask = torch.from_numpy(rng.random(tuple(ids.shape)) < piece_drop)
         mask[pair_rows] = False
         mask[n_plain:] = False
-        ids = blank_piece_ids(ids, mask.to(ids.device), vocab.text_offset, vocab.vocab_size - vocab.text_offset)
+        ids = blank_piece_ids(ids, mask.to(ids.device), vocab)
     return ids, noise
 
 
@@ -408,7 +408,7 @@ def train(cfg: dict, command: str = "", progress: bool = True) -> dict:
 
     side_w, side_log = float(t["side_contrast"]), (0.0, 0)
     augment_text = float(t["piece_drop"]) > 0 or float(t["sentence_noise"]) > 0
-    text_dim = int(getattr(getattr(model, "config", None), "text_dim", 0) or 384)
+    text_dim = getattr(model, "module", model).config.text_dim if augment_text else 0  # (validated: minilm)
 
     def side_pairs(idx, ex, picks):
         """(row, side-swapped example) for at most side_contrast_max rows of the batch whose text names a side and

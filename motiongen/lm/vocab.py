@@ -74,6 +74,11 @@ class MotionVocab:
     def n_motion(self) -> int:
         return NUM_PARTS * self.code_num
 
+    @property
+    def text_vocab_size(self) -> int:
+        """Word pieces in the text id range of a `minilm` tokenizer (0 for a word-level one)."""
+        return 0 if self.text_offset is None else self.vocab_size - self.text_offset
+
     def token_id(self, part: int, code: int) -> int:
         return self.motion_offset + part * self.code_num + int(code)
 
