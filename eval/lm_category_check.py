@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motiongen.apps.generate import MotionGenerator, add_sampling_arguments, sampling_kwargs
+from motiongen.apps.generate import MotionGenerator, add_sampling_arguments, sampling_kwargs, use_text_bank
 from motiongen.core.errors import MotionGenError
 from motiongen.core.geometry import canonicalize, heading
 from motiongen.core.io import check_output_path, print_json
@@ -137,6 +137,7 @@ def main(argv=None):
     torch.set_num_threads(args.threads)
     t0 = time.time()
     gen, train, test, judge = _load(args.model, args.vqvae, args.corpus, args.cache_dir, args.split)
+    use_text_bank(gen, args)
     if args.split_clips:
         from motiongen.lm.data import TokenSplit
 

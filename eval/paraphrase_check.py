@@ -19,6 +19,10 @@ distinct paraphrase generates N motions and its match rate is weighted by the nu
 result lists every text's rate and the judge's two commonest readings of its motions. `--sentence-only` (a
 diagnostic): every text position embeds as zero, so the LM reads the text through MiniLM's sentence embedding
 alone.
+
+`--dev --split val`: the choosing set `HELD_OUT_DEV` (other unseen words, none shared with `HELD_OUT`) on the val
+clips, where inference options such as `--text-snap` / `--snap-k` (motiongen.lm.textbank; `--text-bank` names the
+bank, e.g. the LM's training corpus) are chosen; the test clips keep `HELD_OUT`.
 """
 from __future__ import annotations
 
@@ -29,19 +33,19 @@ from pathlib import Path
 import numpy as np
 
 from eval.lm_category_check import _load, add_check_arguments, match_breakdown, parse_check_arguments
-from motiongen.apps.generate import sampling_kwargs
+from motiongen.apps.generate import sampling_kwargs, use_text_bank
 from motiongen.core.errors import MotionGenError
 from motiongen.core.io import print_json
 from motiongen.data.schema import load_corpus
-from motiongen.data.texts import HELD_OUT, held_out_texts
+from motiongen.data.texts import HELD_OUT, HELD_OUT_DEV, held_out_texts
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def paraphrase_texts(categories: list[str], seed: int) -> list[str]:
-    """The held-out paraphrase of each category, its side (where free) drawn from `seed`."""
+def paraphrase_texts(categories: list[str], seed: int, dev: bool = False) -> list[str]:
+    """The held-out paraphrase of each category (dev: of the choosing set), its side (where free) drawn from `seed`."""
     rng = np.random.default_rng([seed, 31])
-    return [held_out_texts(c, rng) for c in categories]
+    return [held_out_texts(c, rng, dev=dev) for c in categories]
 
 
 def encoder_nn_match(corpus, texts: list[str], labels: list[str]) -> dict:
@@ -127,6 +131,9 @@ def main(argv=None):
     p.add_argument("--per-text-seeds", type=int, default=0,
                    help="N > 0: generate N motions per distinct paraphrase, weight each text by its clips (faster; "
                         "reports every text; no corpus-text comparison)")
+    p.add_argument("--dev", action="store_true",
+                   help="the choosing set motiongen.data.texts.HELD_OUT_DEV instead of the test set HELD_OUT, on the val "
+                        "clips (--split val): inference options such as --text-snap are chosen here, never on test")
     p.add_argument("--sentence-only", action="store_true",
                    help="diagnostic: the text reaches the LM through MiniLM's sentence embedding alone (every text "
                         "position embeds as zero)")
@@ -135,6 +142,8 @@ def main(argv=None):
                         "nearest-neighbour, a nearest-centroid and a linear-probe reader of its features, fitted on "
                         "the single-category training texts, give each paraphrase")
     args = parse_check_arguments(p, argv)
+    if args.dev and args.split == "test":
+        raise MotionGenError("--dev chooses options on the val clips: use --split val (the test clips keep HELD_OUT)")
 
     import torch
     from tqdm.auto import tqdm
@@ -142,12 +151,13 @@ def main(argv=None):
     torch.set_num_threads(args.threads)
     t0 = time.time()
     gen, _, split, judge = _load(args.model, args.vqvae, args.corpus, args.cache_dir, args.split)
+    use_text_bank(gen, args)
     n = args.split_clips or len(split)
     clips = [i for i in range(min(n, len(split))) if "+" not in split.categories[i] and split.categories[i] in HELD_OUT]
     if args.max_clips:
         clips = clips[:args.max_clips]
     labels = [split.categories[i] for i in clips]
-    texts = paraphrase_texts(labels, args.seed)
+    texts = paraphrase_texts(labels, args.seed, args.dev)
     ceiling = judge.predict(gen.vq.decode_batch([split.tokens[i] for i in clips]))
     ceiling_acc = float(np.mean([a == b for a, b in zip(ceiling, labels)]))
     kw = sampling_kwargs(args)
@@ -188,7 +198,9 @@ def main(argv=None):
         **({"per_text_seeds": args.per_text_seeds, "per_text": per_text} if per_text is not None
            else match_breakdown(hits, preds, labels)),
         "sentence_only": bool(args.sentence_only),
-        "held_out_templates": HELD_OUT,
+        "held_out_set": "HELD_OUT_DEV" if args.dev else "HELD_OUT",
+        "held_out_templates": HELD_OUT_DEV if args.dev else HELD_OUT,
+        "text_bank": None if gen.text_bank is None else gen.text_bank.describe(),
         "words_the_model_cannot_read": unknown,
         "sampling": {**used, "seed": args.seed},
         "judge": "1-NN over VQ-decoded single-category train motions (eval/lm_category_check.py)",

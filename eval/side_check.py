@@ -335,7 +335,7 @@ def select_side_guidance(gen, args, cmds, kw) -> dict:
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.side_check", description=__doc__.split("\n")[0])
-    from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs
+    from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs, use_text_bank
 
     p.add_argument("--lm", help="LM checkpoint folder (e.g. checkpoints/lm2-r0)")
     p.add_argument("--vqvae", help="default: the VQ-VAE the LM names; with --validate-corpus: judge the clips after "
@@ -375,6 +375,7 @@ def main(argv=None):
 
         torch.set_num_threads(args.threads)
         gen = MotionGenerator.from_pretrained(args.lm, args.vqvae)
+        use_text_bank(gen, args)
         kw = sampling_kwargs(args)
         used = gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"})
         cmds = (corpus_commands(args.texts_from, args.split, args.families, args.max_per_category)

@@ -170,7 +170,7 @@ def score(real: dict, model: dict | None, min_effect: float, min_model_effect: f
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.style_check", description=__doc__.split("\n")[0])
-    from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs
+    from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs, use_text_bank
 
     p.add_argument("--lm", help="LM checkpoint folder (without: the real data's effects alone)")
     p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
@@ -207,6 +207,7 @@ def main(argv=None):
 
         torch.set_num_threads(args.threads)
         gen = MotionGenerator.from_pretrained(args.lm, args.vqvae)
+        use_text_bank(gen, args)
         kw = sampling_kwargs(args)
         model = model_effects(gen, real, args.seeds, args.seed, args.batch_size, **kw)
         res.update({"model": str(args.lm), "seeds": args.seeds,

@@ -179,7 +179,7 @@ def score(gen, judge, captions, seeds: int = 2, seed0: int = 0, batch_size: int 
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m eval.written_captions", description=__doc__.split("\n")[0])
-    from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs
+    from motiongen.apps.generate import add_sampling_arguments, sampling_kwargs, use_text_bank
 
     p.add_argument("--lm", help="LM checkpoint folder (e.g. checkpoints/lm2-r0)")
     p.add_argument("--vqvae", help="default: the VQ-VAE the LM names")
@@ -215,6 +215,7 @@ def main(argv=None):
 
         torch.set_num_threads(args.threads)
         gen, _, _, judge = _load(args.lm, args.vqvae, args.corpus, args.cache_dir, "test")
+        use_text_bank(gen, args)
         kw = sampling_kwargs(args)
         used = gen.resolve_sampling(**{k: v for k, v in kw.items() if k != "greedy"})
         res = {"model": str(args.lm), "seeds": args.seeds, **res,

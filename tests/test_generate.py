@@ -309,6 +309,51 @@ def test_paraphrase_check_runs(tiny_minilm, tiny_corpus, tmp_path):
     assert fast["paraphrase_category_match"] == pytest.approx(
         sum(r["clips"] * r["match"] for r in rows) / 12)
     assert all(sum(r["judged"].values()) <= 2 for r in rows)
+    # the choosing set: HELD_OUT_DEV's texts, never on the test split; with a text bank named, it is reported
+    dev = check(["--model", str(tiny_minilm[1]), "--corpus", str(tiny_corpus), "--cache-dir", str(tmp_path / "c"),
+                 "--split", "train", "--max-clips", "6", "--threads", "1", "--per-text-seeds", "1", "--dev",
+                 "--text-bank", str(tiny_corpus), "--text-snap", "1"])
+    assert dev["held_out_set"] == "HELD_OUT_DEV" and dev["text_bank"]["texts"] > 0
+    assert dev["held_out_templates"]["walk_forward"] == "saunter frontally" and dev["sampling"]["text_snap"] == 1.0
+    with pytest.raises(MotionGenError, match="use --split val"):
+        check(["--model", str(tiny_minilm[1]), "--corpus", str(tiny_corpus), "--dev"])
+
+
+def test_text_snap_moves_only_texts_with_unseen_words(tiny_minilm, tiny_corpus, tmp_path):
+    """text_snap needs a bank; with one (built from the corpus's training texts, cached), a prompt holding a word the
+    LM never saw gets its sentence embedding moved, a prompt of seen words samples exactly as without it."""
+    import argparse
+
+    import torch
+
+    from motiongen.apps.generate import MotionGenerator, use_text_bank
+
+    gen = MotionGenerator.from_pretrained(tiny_minilm[1])
+    with pytest.raises(MotionGenError, match="text_snap needs a text bank"):
+        gen.sample_codes(["squat"], text_snap=0.5)
+    use_text_bank(gen, argparse.Namespace(text_bank=str(tiny_corpus)), cache_dir=tmp_path)
+    assert len(gen.text_bank) > 0 and len(list(tmp_path.glob("text_bank_*/text_bank.safetensors"))) == 1
+    wte = gen.model.get_input_embeddings()
+    pose = [0] * 5
+
+    def pose_marker(text):
+        ids = gen.encoder.prompt_ids(text, pose)
+        with torch.no_grad():
+            return wte(torch.tensor([ids]))[0, len(gen.encoder.text_ids(text))]
+
+    plain = {t: pose_marker(t) for t in ("amble forward", "squat")}
+    with gen._snapping(1.0, 3, list(plain)):
+        snapped = {t: pose_marker(t) for t in plain}
+    assert wte.sentence_snap is None  # only for the duration
+    assert torch.equal(snapped["squat"], plain["squat"])
+    assert not torch.allclose(snapped["amble forward"], plain["amble forward"])
+    kw = dict(max_steps=3, seed=1)
+    assert np.array_equal(gen.sample_codes(["squat"], text_snap=1.0, snap_k=3, **kw)[0], gen.sample_codes(["squat"], **kw)[0])
+    assert gen.generate("amble forward then squat", text_snap=0.75, snap_k=5, max_steps=3).keypoints.shape[1:] == (15, 3)
+    with pytest.raises(MotionGenError, match="neither a text bank"):
+        use_text_bank(gen, argparse.Namespace(text_bank=str(tmp_path / "none")))
+    with pytest.raises(MotionGenError, match="text snap weight"):
+        gen.sample_codes(["squat"], text_snap=2.0)
 
 
 def test_encoder_nn_reads_a_training_text_as_its_own_category(tiny_corpus):

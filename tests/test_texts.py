@@ -6,7 +6,7 @@ import numpy as np
 
 from motiongen.data import motions as M
 from motiongen.data.texts import split_steps
-from motiongen.data.texts import (FUNCTION_WORDS, HELD_OUT, T, describe, describe_sequence, held_out_content_words,
+from motiongen.data.texts import (FUNCTION_WORDS, HELD_OUT, HELD_OUT_DEV, T, describe, describe_sequence, held_out_content_words,
                                   held_out_texts, stem, training_vocabulary, words_of)
 
 
@@ -31,12 +31,26 @@ def _sample_texts(n_single=300, n_comp=200, seed=0):
 
 
 def test_every_category_has_templates_and_a_held_out_paraphrase():
-    assert set(T) == set(M.CATEGORIES) == set(HELD_OUT)
+    assert set(T) == set(M.CATEGORIES) == set(HELD_OUT) == set(HELD_OUT_DEV)
     assert all(len(regs) == 4 and all(regs) for regs in T.values())
     rng = np.random.default_rng(0)
     for c in HELD_OUT:
-        text = held_out_texts(c, rng)
-        assert "{" not in text and text == text.strip()
+        for dev in (False, True):
+            text = held_out_texts(c, rng, dev=dev)
+            assert "{" not in text and text == text.strip()
+    assert held_out_texts("kick", side="left", dev=True) == "soccer-whack with your left toe"
+
+
+def test_dev_paraphrases_share_no_content_word_with_training_or_the_test_set():
+    """HELD_OUT_DEV chooses inference options: it must be as unseen as the test set, and share nothing with it."""
+    from motiongen.data.real_texts import real_training_vocabulary
+
+    dev, test = held_out_content_words(dev=True), held_out_content_words()
+    assert len(dev) >= 40 and not dev & FUNCTION_WORDS
+    vocab = training_vocabulary() | real_training_vocabulary()
+    for other in (vocab, test):
+        assert not dev & other, sorted(dev & other)
+        assert not {stem(w) for w in dev} & {stem(w) for w in other}, sorted({stem(w) for w in dev} & {stem(w) for w in other})
 
 
 def test_held_out_words_never_occur_in_training_texts(tiny_corpus):

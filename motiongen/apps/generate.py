@@ -13,6 +13,7 @@ the start pose's position and heading. Sampling is constrained so every completi
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import zipfile
@@ -34,7 +35,8 @@ DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[2] / "checkpoints" / "lm-r0
 MAX_COMMAND_STEPS = 8
 MAX_COMMAND_CHARS = 1000
 # The sampling arguments of sample_codes / generate_batch / generate (and the flags of add_sampling_arguments).
-SAMPLING_FLAGS = ("temperature", "top_k", "top_p", "guidance", "guidance_start", "side_guidance", "blank_unseen")
+SAMPLING_FLAGS = ("temperature", "top_k", "top_p", "guidance", "guidance_start", "side_guidance", "blank_unseen",
+                  "text_snap", "snap_k")
 
 
 @dataclass
@@ -93,6 +95,18 @@ class MotionGenerator:
         self.encoder = PromptEncoder(tokenizer, vocab)
         self.stand_pose = np.asarray(meta["stand_pose"], dtype=np.float32) if "stand_pose" in meta else None
         self._torch = torch
+        self.text_bank = None  # motiongen.lm.textbank.TextBank: the checkpoint's text_bank.safetensors, or set_text_bank
+        if model_dir is not None and vocab.text_offset is not None:
+            from motiongen.lm.textbank import BANK_FILE, TextBank
+
+            if (Path(model_dir) / BANK_FILE).is_file():
+                self.text_bank = TextBank.load(model_dir)
+
+    def set_text_bank(self, bank) -> None:
+        """Use `bank` (a motiongen.lm.textbank.TextBank, e.g. of the LM's training corpus) for text_snap."""
+        if self.vocab.text_offset is None:
+            raise MotionGenError("a text bank needs a minilm LM (a sentence embedding to snap)")
+        self.text_bank = bank
 
     @classmethod
     def from_pretrained(cls, model_dir=None, vqvae_dir=None, threads: int | None = None,
@@ -185,9 +199,12 @@ class MotionGenerator:
         steps sampled before guidance starts (0 = guide from the first step). side_guidance: the weight of the
         side-swapped text as a second negative prompt (0 = off; only texts that name a side). blank_unseen: the
         word pieces of words the LM never saw in training embed as blanks (MiniLM still reads them into the
-        sentence embedding and the other pieces' states; minilm LMs that recorded their training words)."""
+        sentence embedding and the other pieces' states; minilm LMs that recorded their training words). text_snap:
+        the weight (0 = off, 1 = all the way) by which the sentence embedding of a prompt holding a word the LM never
+        saw in training moves toward the mean of the snap_k nearest training texts that name the same sides
+        (motiongen.lm.textbank; needs a text bank)."""
         d = {"temperature": 1.0, "top_k": None, "top_p": None, "guidance": 1.0, "guidance_start": 0,
-             "side_guidance": 0.0, "blank_unseen": False}
+             "side_guidance": 0.0, "blank_unseen": False, "text_snap": 0.0, "snap_k": 1}
         d.update({k: v for k, v in (self.meta.get("generation") or {}).items() if k in d})
         return d
 
@@ -199,7 +216,7 @@ class MotionGenerator:
         if unknown:
             raise MotionGenError(f"unknown sampling arguments {', '.join(sorted(unknown))}")
         dflt = self.sampling_defaults()
-        temperature, top_k, top_p, guidance, guidance_start, side_guidance, blank_unseen = (
+        temperature, top_k, top_p, guidance, guidance_start, side_guidance, blank_unseen, text_snap, snap_k = (
             given.get(k) for k in SAMPLING_FLAGS)
         temperature = dflt["temperature"] if temperature is None else temperature
         top_k = dflt["top_k"] if top_k is None else (None if int(top_k) == 0 else top_k)
@@ -218,8 +235,16 @@ class MotionGenerator:
         if blank_unseen and (self.vocab.text_offset is None or not self.meta.get("train_words")):
             raise MotionGenError("blank_unseen needs a minilm LM that recorded its training words (motiongen.json "
                                  "\"train_words\")")
+        from motiongen.lm.textbank import check_snap
+
+        text_snap, snap_k = check_snap(dflt["text_snap"] if text_snap is None else text_snap,
+                                       dflt["snap_k"] if snap_k is None else snap_k)
+        if text_snap > 0 and (self.text_bank is None or not self.meta.get("train_words")):
+            raise MotionGenError("text_snap needs a text bank (text_bank.safetensors in the LM folder, or --text-bank) "
+                                 "and a minilm LM that recorded its training words (motiongen.json \"train_words\")")
         return {"temperature": temperature, "top_k": top_k, "top_p": top_p, "guidance": guidance,
-                "guidance_start": guidance_start, "side_guidance": side_guidance, "blank_unseen": blank_unseen}
+                "guidance_start": guidance_start, "side_guidance": side_guidance, "blank_unseen": blank_unseen,
+                "text_snap": text_snap, "snap_k": snap_k}
 
     def _prompt(self, text: str, pose_codes, blank_unseen: bool) -> list[int]:
         """The prompt ids of `text`; with blank_unseen, the pieces of words outside the training texts marked as
@@ -241,15 +266,17 @@ class MotionGenerator:
     def sample_codes(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                      top_k=None, top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
                      guidance: float | None = None, guidance_start: int | None = None,
-                     side_guidance: float | None = None, blank_unseen: bool | None = None) -> list[np.ndarray]:
+                     side_guidance: float | None = None, blank_unseen: bool | None = None,
+                     text_snap: float | None = None, snap_k: int | None = None) -> list[np.ndarray]:
         """Batched constrained sampling: one (L_i, 5) code array per text (single steps, no splitting).
         guidance (default: the checkpoint's motiongen.json, else 1 = none) > 1 contrasts each prompt with the
         same pose slot under a content-free text (`<|unk|>`; no text for the minilm LM), see MotionSampler.sample.
-        side_guidance > 0 also contrasts each text that names a side with the same text, sides swapped."""
+        side_guidance > 0 also contrasts each text that names a side with the same text, sides swapped. text_snap > 0
+        moves the sentence embeddings of texts with unseen words toward the text bank (see sampling_defaults)."""
         used = self.resolve_sampling(temperature=temperature, top_k=top_k, top_p=top_p, guidance=guidance,
                                      guidance_start=guidance_start, side_guidance=side_guidance,
-                                     blank_unseen=blank_unseen)
-        temperature, top_k, top_p, guidance, guidance_start, side_guidance, blank_unseen = (
+                                     blank_unseen=blank_unseen, text_snap=text_snap, snap_k=snap_k)
+        temperature, top_k, top_p, guidance, guidance_start, side_guidance, blank_unseen, text_snap, snap_k = (
             used[k] for k in SAMPLING_FLAGS)
         max_steps, min_steps = self._limits(max_steps, min_steps)
         if isinstance(texts, str):
@@ -277,16 +304,38 @@ class MotionGenerator:
                 # a text without a side is its own negative: its side contrast is zero
                 side = [self._prompt(s, pc, blank_unseen) if s != t else p
                         for s, t, pc, p in zip(swapped, texts, pose_codes, prompts)]
-        return self.sampler.sample(prompts, max_steps=max_steps, min_steps=min_steps, temperature=temperature,
-                                   top_k=top_k, top_p=top_p, greedy=greedy, seed=seed, uncond_prompts=uncond,
-                                   guidance=guidance, guidance_start=guidance_start, side_prompts=side,
-                                   side_guidance=side_guidance)
+        snap_texts = [check_text(t) for t in texts] + ([check_text(t) for t in swapped] if side is not None else [])
+        with self._snapping(text_snap, snap_k, snap_texts):
+            return self.sampler.sample(prompts, max_steps=max_steps, min_steps=min_steps, temperature=temperature,
+                                       top_k=top_k, top_p=top_p, greedy=greedy, seed=seed, uncond_prompts=uncond,
+                                       guidance=guidance, guidance_start=guidance_start, side_prompts=side,
+                                       side_guidance=side_guidance)
+
+    @contextlib.contextmanager
+    def _snapping(self, weight: float, k: int, texts: list[str]):
+        """For the duration, the LM's text embedding snaps the sentence embeddings of those of `texts` that hold a word
+        outside its training texts toward the text bank (weight 0, or no such text: nothing changes)."""
+        wte = self.model.get_input_embeddings()
+        offset = self.vocab.text_offset
+        only = {tuple(i - offset for i in self.encoder.text_ids(t)) for t in texts if self.unseen_words(t)}
+        if weight <= 0 or not hasattr(wte, "sentence_snap") or not only:
+            yield
+            return
+        from motiongen.lm.textbank import snapper
+        from motiongen.lm.textlm import text_encoder
+
+        tok = text_encoder(wte.encoder_name).st.tokenizer
+        wte.sentence_snap = snapper(self.text_bank, k, weight, tok.decode, only)
+        try:
+            yield
+        finally:
+            wte.sentence_snap = None
 
     def generate_batch(self, texts: list[str], start_poses=None, seed: int = 0, temperature: float | None = None,
                        top_k=None, top_p=None, greedy: bool = False, return_tokens: bool = False,
                        max_steps=None, min_steps=None, guidance: float | None = None,
                        guidance_start: int | None = None, side_guidance: float | None = None,
-                       blank_unseen: bool | None = None):
+                       blank_unseen: bool | None = None, text_snap: float | None = None, snap_k: int | None = None):
         """Single-step texts (no splitting) -> list of (4 L_i, 15, 3) float32 motions.
 
         Frame: the VQ-VAE's canonical frame, i.e. frame 0's pelvis at x = y = 0 facing +x -- which is also the
@@ -294,14 +343,15 @@ class MotionGenerator:
         each motion is placed where its start pose stands and then expressed relative to it. Start poses
         default to the stand pose. With return_tokens, returns (motions, list of (L_i, 5) codes)."""
         codes = self.sample_codes(texts, start_poses, seed, temperature, top_k, top_p, greedy, max_steps, min_steps,
-                                  guidance, guidance_start, side_guidance, blank_unseen)
+                                  guidance, guidance_start, side_guidance, blank_unseen, text_snap, snap_k)
         motions = self.vq.decode_batch(codes) if codes else []
         return (motions, codes) if return_tokens else motions
 
     def generate(self, text: str, start_pose=None, seed: int = 0, temperature: float | None = None, top_k=None,
                  top_p=None, greedy: bool = False, max_steps=None, min_steps=None,
                  guidance: float | None = None, guidance_start: int | None = None,
-                 side_guidance: float | None = None, blank_unseen: bool | None = None) -> GenerationResult:
+                 side_guidance: float | None = None, blank_unseen: bool | None = None,
+                 text_snap: float | None = None, snap_k: int | None = None) -> GenerationResult:
         """A possibly multi-step command -> one world-frame motion (see the module docstring)."""
         from motiongen.lm.prompt import check_text, split_command
 
@@ -324,7 +374,7 @@ class MotionGenerator:
                                       top_k=top_k, top_p=top_p, greedy=greedy, max_steps=max_steps,
                                       min_steps=min_steps, guidance=guidance,
                                       guidance_start=guidance_start, side_guidance=side_guidance,
-                                      blank_unseen=blank_unseen)[0]
+                                      blank_unseen=blank_unseen, text_snap=text_snap, snap_k=snap_k)[0]
             canon = self.vq.decode(codes)
             world = apply_placement(canon, placement_of(pose[None]))
             pieces.append(world)
@@ -355,10 +405,38 @@ def add_sampling_arguments(parser):
     g.add_argument("--blank-unseen", action=argparse.BooleanOptionalAction, default=None,
                    help="words the LM never saw in training reach it through the sentence embedding only (their "
                         "own pieces embed as blanks; minilm LMs)")
+    g.add_argument("--text-snap", type=float, help="a prompt with words the LM never saw in training: move its sentence "
+                   "embedding this far (0 = off, 1 = all the way) toward its --snap-k nearest training texts naming the "
+                   "same sides (needs a text bank)")
+    g.add_argument("--snap-k", type=int, help="training texts a text snap averages")
+    g.add_argument("--text-bank", metavar="PATH", help="the text bank of --text-snap: a text_bank.safetensors (or a "
+                   "folder with one), or a corpus folder whose training texts make it (default: the LM folder's)")
     g.add_argument("--greedy", action="store_true", help="always take the most likely token")
     g.add_argument("--plain", action="store_true", help="plain sampling instead of the checkpoint's: temperature 1, "
                    "no top-k or top-p, no guidance (the flags above still apply)")
     return g
+
+
+def use_text_bank(gen, args, cache_dir=None) -> None:
+    """Give `gen` the text bank that `--text-bank` names (add_sampling_arguments), if any: a bank file or folder, or a
+    corpus folder whose training texts make one (built once, cached under `cache_dir`, default runs/lm_cache)."""
+    path = getattr(args, "text_bank", None)
+    if not path:
+        return
+    from motiongen.lm.textbank import BANK_FILE, TextBank, bank_for
+
+    path = Path(path)
+    if path.is_file() or (path / BANK_FILE).is_file():
+        gen.set_text_bank(TextBank.load(path))
+    elif (path / "dataset_dict.json").is_file():
+        from motiongen.lm.textlm import text_encoder
+
+        if gen.vocab.text_offset is None:
+            raise MotionGenError("a text bank needs a minilm LM (a sentence embedding to snap)")
+        cache_dir = cache_dir or getattr(args, "cache_dir", None) or Path(__file__).resolve().parents[2] / "runs" / "lm_cache"
+        gen.set_text_bank(bank_for(path, gen.tokenizer, text_encoder(), cache_dir))
+    else:
+        raise MotionGenError(f"--text-bank {path}: neither a text bank (text_bank.safetensors) nor a corpus folder")
 
 
 def sampling_kwargs(args) -> dict:
@@ -412,6 +490,7 @@ def run(args):
     if args.json:
         check_output_path(args.json, (".json",), "result")
     gen = MotionGenerator.from_pretrained(args.model, args.vqvae, threads=args.threads, sampler_threads=args.threads)
+    use_text_bank(gen, args)
     _text_notes(gen, args.text)
     start = load_start_pose(args.start_pose) if args.start_pose else None
     if args.simulate:

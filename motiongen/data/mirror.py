@@ -35,6 +35,18 @@ def mirror_text(text: str) -> str:
     return _SIDE_WORDS.sub(swap, text)
 
 
+_SIDE_OF = {"left": "left", "right": "right", "counterclockwise": "left", "counter-clockwise": "left",
+            "anticlockwise": "left", "clockwise": "right"}
+
+
+def text_sides(text: str) -> frozenset[str]:
+    """The sides `text` names ("left", "right"; a counterclockwise turn is a left one), as `mirror_text` reads them
+    ("all right" and the like are not a side)."""
+    protected = [(m.start(), m.end()) for p in _NOT_A_SIDE for m in re.finditer(rf"\b{p}\b", text, re.IGNORECASE)]
+    return frozenset(_SIDE_OF[m.group(0).lower()] for m in _SIDE_WORDS.finditer(text)
+                     if not any(a <= m.start() < b for a, b in protected))
+
+
 class Mirror:
     """Mirrors corpus rows (dicts of the corpus columns) for the G1 the corpus's joint angles belong to."""
 

@@ -15,7 +15,8 @@ phrase such as "raise your hand and wave" is never produced at a part boundary).
 
 `HELD_OUT` is a set of paraphrase templates that is never used for training: it is written with words that no
 training template uses (`training_vocabulary`, tested), and `eval/paraphrase_check.py` measures how well a model
-follows them on the test clips.
+follows them on the test clips. `HELD_OUT_DEV` is a second such set, disjoint from it in content words, on which
+inference options are chosen (val clips), so that the test set is never tuned on.
 """
 from __future__ import annotations
 
@@ -424,6 +425,46 @@ HELD_OUT: dict[str, str] = {
     "walk_turn_left": "veer left mid-promenade",
     "walk_turn_right": "veer right mid-promenade",
 }
+# A second held-out set, for choosing inference options (e.g. the text-bank snap of the LM's sampling) on val
+# clips without touching the test set: the same rules, and no content word shared with HELD_OUT either.
+HELD_OUT_DEV: dict[str, str] = {
+    "stand": "rooted and unmoving, a statue",
+    "wave_right": "salute farewell via your right mitt",
+    "wave_left": "salute farewell via your left mitt",
+    "wave_both": "salute farewell via both mitts",
+    "raise_right_arm": "heave your right appendage heavenward",
+    "raise_left_arm": "heave your left appendage heavenward",
+    "raise_both_arms": "heave both appendages heavenward",
+    "clap": "smack your mitts jointly for an ovation",
+    "point": "designate yonder signpost",
+    "reach_forward": "grope frontally for a cupboard",
+    "reach_up": "clutch at the rafters",
+    "reach_down": "skim your kneecaps and ankles",
+    "pick_up": "gather a fallen satchel",
+    "squat": "hunker and resurface",
+    "bow": "genuflect with a salaam",
+    "bend_sideways": "incline your flank toward the {side}",
+    "twist_torso": "corkscrew your hips",
+    "punch": "wallop an assailant",
+    "walk_forward": "saunter frontally",
+    "walk_backward": "backtrack rearward",
+    "side_step_left": "scuttle crabwise to the left",
+    "side_step_right": "scuttle crabwise to the right",
+    "turn_left": "pirouette anticlockwise",
+    "turn_right": "pirouette deasil",
+    "march_in_place": "tramp and stamp sans budging",
+    "lunge": "plunge into a thrusting stride",
+    "kick": "soccer-whack with your {side} toe",
+    "balance_one_leg": "perch akin to a heron",
+    "jump_in_place": "pogo incessantly",
+    "jump_forward": "hurdle a creek",
+    "walk_curve_left": "trek a crescent curling left",
+    "walk_curve_right": "trek a crescent curling right",
+    "walk_circle_left": "trek a roundabout circuit fully to the left",
+    "walk_circle_right": "trek a roundabout circuit fully to the right",
+    "walk_turn_left": "swerve left amid a trek",
+    "walk_turn_right": "swerve right amid a trek",
+}
 # Words the held-out set may share with training texts: articles, pronouns, prepositions, conjunctions and the side
 # words (which side is a parameter of the motion, not a paraphrase).
 FUNCTION_WORDS = frozenset("""a an the your their its his her my our at to toward towards onto into in on with by of
@@ -611,15 +652,17 @@ def training_vocabulary() -> set[str]:
     return vocab | set(CONNECTOR_WORDS)
 
 
-def held_out_texts(category: str, rng: np.random.Generator | None = None, side: str | None = None) -> str:
-    """The held-out paraphrase of `category` (its {side}, if any, from `side` or drawn with `rng`)."""
+def held_out_texts(category: str, rng: np.random.Generator | None = None, side: str | None = None,
+                   dev: bool = False) -> str:
+    """The held-out paraphrase of `category` (its {side}, if any, from `side` or drawn with `rng`); dev: from the
+    choosing set HELD_OUT_DEV instead of the test set HELD_OUT."""
     side = side or (str(rng.choice(["left", "right"])) if rng is not None else "right")
-    return _fill(HELD_OUT[category], {"side": side})
+    return _fill((HELD_OUT_DEV if dev else HELD_OUT)[category], {"side": side})
 
 
-def held_out_content_words() -> set[str]:
-    """The held-out set's words that must not occur in training texts (all but FUNCTION_WORDS)."""
-    return {w for t in HELD_OUT.values() for w in _template_words(t)} - FUNCTION_WORDS
+def held_out_content_words(dev: bool = False) -> set[str]:
+    """The held-out set's words that must not occur in training texts (all but FUNCTION_WORDS); dev: HELD_OUT_DEV's."""
+    return {w for t in (HELD_OUT_DEV if dev else HELD_OUT).values() for w in _template_words(t)} - FUNCTION_WORDS
 
 
 # ----------------------------------------------------------------------------------------- command splitting

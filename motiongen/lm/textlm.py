@@ -214,6 +214,9 @@ class TextConditionedEmbedding(nn.Embedding):
     blank_rows: torch.Tensor | None = None
     sentence_noise: torch.Tensor | None = None
     blank_all = False  # a diagnostic (eval.paraphrase_check --sentence-only): every text position embeds as zero
+    # set by the generator around a call (motiongen.lm.textbank.snapper): (sentence embeddings (R, dim), the rows'
+    # MiniLM piece ids) -> the embeddings snapped toward the training texts; None: off
+    sentence_snap = None
 
     def __init__(self, config: MotionLMConfig):
         super().__init__(config.vocab_size, config.n_embd)
@@ -267,6 +270,8 @@ class TextConditionedEmbedding(nn.Embedding):
         if bool(marked.any()):
             sent = torch.stack([e for (_, e), m in zip(encoded, marked.tolist()) if m]).to(emb.device, dtype)
             r = rows_t[marked]
+            if self.sentence_snap is not None:
+                sent = self.sentence_snap(sent, [t for t, m in zip(texts, marked.tolist()) if m])
             if self.sentence_noise is not None:
                 sent = F.normalize(sent + self.sentence_noise.to(emb.device, dtype)[r], dim=-1)
             c = is_pose[r].int().argmax(-1)  # the first marker of the row (a prompt has one)
