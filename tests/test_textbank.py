@@ -38,7 +38,7 @@ def test_snap_keeps_sides_and_members():
 
 def test_snapper_leaves_text_free_and_unchosen_rows():
     bank = _bank()
-    snap = snapper(bank, 1, 1.0, lambda ids: "turn left" if ids == [7] else "wave", only={(7,)})
+    snap = snapper(bank, 1, 1.0, {(7,): side_code("turn left")})
     q = F.normalize(torch.tensor([[0.0, 0.8, 0.6], [0.0, 0.8, 0.6], [0.0, 0.8, 0.6]]), dim=-1)
     out = snap(q, [(7,), (), (8,)])  # chosen and left; the content-free prompt; a text not chosen
     assert torch.allclose(out[0], bank.embeddings[2], atol=1e-6) and torch.equal(out[1:], q[1:])

@@ -316,16 +316,17 @@ class MotionGenerator:
         """For the duration, the LM's text embedding snaps the sentence embeddings of those of `texts` that hold a word
         outside its training texts toward the text bank (weight 0, or no such text: nothing changes)."""
         wte = self.model.get_input_embeddings()
-        offset = self.vocab.text_offset
-        only = {tuple(i - offset for i in self.encoder.text_ids(t)) for t in texts if self.unseen_words(t)}
-        if weight <= 0 or not hasattr(wte, "sentence_snap") or not only:
+        if weight <= 0 or not hasattr(wte, "sentence_snap"):
             yield
             return
-        from motiongen.lm.textbank import snapper
-        from motiongen.lm.textlm import text_encoder
+        from motiongen.lm.textbank import side_code, snapper
 
-        tok = text_encoder(wte.encoder_name).st.tokenizer
-        wte.sentence_snap = snapper(self.text_bank, k, weight, tok.decode, only)
+        offset = self.vocab.text_offset
+        sides = {tuple(i - offset for i in self.encoder.text_ids(t)): side_code(t) for t in texts if self.unseen_words(t)}
+        if not sides:
+            yield
+            return
+        wte.sentence_snap = snapper(self.text_bank, k, weight, sides)
         try:
             yield
         finally:

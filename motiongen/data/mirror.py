@@ -21,12 +21,18 @@ _SWAP = {"left": "right", "right": "left", "clockwise": "counterclockwise", "cou
          "counter-clockwise": "clockwise", "anticlockwise": "clockwise"}
 
 
+def _not_a_side(text: str):
+    """-> is_protected(match): whether a side-word match lies in a phrase where it is not a side ("all right")."""
+    protected = [(m.start(), m.end()) for p in _NOT_A_SIDE for m in re.finditer(rf"\b{p}\b", text, re.IGNORECASE)]
+    return lambda m: any(a <= m.start() < b for a, b in protected)
+
+
 def mirror_text(text: str) -> str:
     """`text` with its sides swapped: left <-> right, clockwise <-> counterclockwise, the case kept."""
-    protected = [(m.start(), m.end()) for p in _NOT_A_SIDE for m in re.finditer(rf"\b{p}\b", text, re.IGNORECASE)]
+    is_protected = _not_a_side(text)
 
     def swap(m: re.Match) -> str:
-        if any(a <= m.start() < b for a, b in protected):
+        if is_protected(m):
             return m.group(0)
         word = m.group(0)
         new = _SWAP[word.lower()]
@@ -42,9 +48,8 @@ _SIDE_OF = {"left": "left", "right": "right", "counterclockwise": "left", "count
 def text_sides(text: str) -> frozenset[str]:
     """The sides `text` names ("left", "right"; a counterclockwise turn is a left one), as `mirror_text` reads them
     ("all right" and the like are not a side)."""
-    protected = [(m.start(), m.end()) for p in _NOT_A_SIDE for m in re.finditer(rf"\b{p}\b", text, re.IGNORECASE)]
-    return frozenset(_SIDE_OF[m.group(0).lower()] for m in _SIDE_WORDS.finditer(text)
-                     if not any(a <= m.start() < b for a, b in protected))
+    is_protected = _not_a_side(text)
+    return frozenset(_SIDE_OF[m.group(0).lower()] for m in _SIDE_WORDS.finditer(text) if not is_protected(m))
 
 
 class Mirror:

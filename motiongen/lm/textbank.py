@@ -15,7 +15,7 @@ nearest bank text is itself, so with k = 1 a snap leaves every training text as 
 texts with a word outside the LM's training texts (a text of known words is what the LM was trained to read; snapping
 it only perturbs the sampling).
 
-Built from a corpus's training split (`TextBank.from_corpus`), saved as `text_bank.safetensors` (embeddings in
+Built from a corpus's training split (`bank_for`), saved as `text_bank.safetensors` (embeddings in
 float16, side codes) beside the texts' SHA-256, and used through the sampling flags `text_snap` (w) and `snap_k` (k).
 """
 from __future__ import annotations
@@ -75,13 +75,8 @@ class TextBank:
                    for t in texts[s:s + step]]
             embs += [e for _, e in encoder.encode_ids(ids)]
             encoder.cache.clear()  # the bank is encoded once; keep the prompt cache small
-        digest = hashlib.sha256("\n".join(texts).encode()).hexdigest()
-        return cls(F.normalize(torch.stack(embs).float(), dim=-1), torch.tensor([side_code(t) for t in texts]), digest)
-
-    @classmethod
-    def from_corpus(cls, corpus, tokenizer, encoder, split: str = "train", progress: bool = False) -> "TextBank":
-        """The bank of a corpus split's single-step texts (compositions are split into steps before sampling)."""
-        return cls.from_texts(corpus_texts(corpus, split), tokenizer, encoder, progress)
+        return cls(F.normalize(torch.stack(embs).float(), dim=-1), torch.tensor([side_code(t) for t in texts]),
+                   texts_digest(texts))
 
     def save(self, folder) -> Path:
         """`folder/text_bank.safetensors`, written atomically."""
@@ -133,6 +128,11 @@ class TextBank:
                             (("none", 0), ("left", 1), ("right", 2), ("both", 3))}}
 
 
+def texts_digest(texts: list[str]) -> str:
+    """SHA-256 of normalised, unique, sorted texts, one per line: what identifies a bank (and its cache folder)."""
+    return hashlib.sha256("\n".join(texts).encode()).hexdigest()
+
+
 def corpus_texts(corpus, split: str = "train") -> list[str]:
     """A corpus split's single-step texts, normalised, unique, sorted: what a bank of it holds."""
     from motiongen.data.schema import load_corpus
@@ -146,12 +146,12 @@ def corpus_texts(corpus, split: str = "train") -> list[str]:
 
 
 def bank_for(corpus, tokenizer, encoder, cache_dir=None, progress: bool = True) -> TextBank:
-    """`TextBank.from_corpus` for the training split, cached as `cache_dir/text_bank_<texts digest>/` (evals build it
+    """The bank of a corpus's training texts (`corpus_texts`), cached as `cache_dir/text_bank_<texts digest>/` (evals build it
     once per corpus)."""
     texts = corpus_texts(corpus)
     if cache_dir is None:
         return TextBank.from_texts(texts, tokenizer, encoder, progress)
-    digest = hashlib.sha256("\n".join(texts).encode()).hexdigest()
+    digest = texts_digest(texts)
     folder = Path(cache_dir) / f"text_bank_{digest[:16]}"
     if (folder / BANK_FILE).is_file():
         bank = TextBank.load(folder)
@@ -163,17 +163,15 @@ def bank_for(corpus, tokenizer, encoder, cache_dir=None, progress: bool = True) 
     return bank
 
 
-def snapper(bank: TextBank, k: int, weight: float, piece_decoder, only=None):
+def snapper(bank: TextBank, k: int, weight: float, sides: dict[tuple[int, ...], int]):
     """The callable `TextConditionedEmbedding.sentence_snap` takes: (sentence embeddings (R, dim), the rows' MiniLM
-    piece-id tuples) -> snapped embeddings. `piece_decoder`: piece ids -> text (MiniLM's tokenizer), for the sides;
-    `only`: the piece-id tuples to snap (None: every row with text). A row without text (the content-free prompt of
-    guidance) is never snapped."""
+    piece-id tuples) -> snapped embeddings. `sides`: the piece-id tuples to snap -> the side code of their text
+    (side_code); every other row, and a row without text (the content-free prompt of guidance), stays as it is."""
     def snap(sent: torch.Tensor, pieces: list[tuple[int, ...]]) -> torch.Tensor:
-        chosen = [len(p) > 0 and (only is None or p in only) for p in pieces]
+        chosen = [len(p) > 0 and p in sides for p in pieces]
         if not any(chosen):
             return sent
-        snapped = bank.snap(sent, [side_code(piece_decoder(list(p))) if c else 0 for p, c in zip(pieces, chosen)],
-                            k, weight)
+        snapped = bank.snap(sent, [sides[p] if c else 0 for p, c in zip(pieces, chosen)], k, weight)
         return torch.where(torch.tensor(chosen, device=sent.device)[:, None], snapped, sent)
 
     return snap
