@@ -11,6 +11,7 @@ from motiongen.core.errors import MotionGenError
 from motiongen.core.training import option
 
 SMOOTH_VARIANTS = ("plain", "normalized")
+SMOOTH_TARGETS = ("corpus", "ground_truth")
 
 # Paper appendix D, Table 3: mu is a chosen target smoothness, sigma the std measured on AMASS.
 DEFAULT_MU = 0.08
@@ -34,6 +35,11 @@ class GRPORewardConfig:
                                           "(eq. 6)")
     mu: float = option(DEFAULT_MU, "target smoothness s of R+ (normalized variant), metres per frame")
     sigma: float = option(DEFAULT_SIGMA, "width of R+ (normalized variant), > 0")
+    # One mu for a corpus that mixes sources and styles pulls every motion to the corpus mean: on data/combined3
+    # (scripted s ~ 0.05, real s ~ 0.14 m/frame) R0 with mu = 0.083 slowed the real test motions 0.117 -> 0.103
+    # against the Real row's 0.142 (issue 27). ground_truth: each prompt's mu is its own ground-truth clip's s.
+    smooth_target: str = option("corpus", "mu of R+ (normalized variant): corpus (the one mu above) or "
+                                          "ground_truth (the smoothness s of each prompt's ground-truth clip)")
     skeleton_profile: str = option("g1", "bone-length band of R_skeleton: g1 or humanml3d")
     k: float = option(DEFAULT_SKELETON_K, "decay of R_skeleton outside the band, per metre (>= 0)")
     w_smooth: float = option(1.0, "weight of the smoothness reward")
@@ -46,6 +52,10 @@ class GRPORewardConfig:
             raise MotionGenError(
                 f"reward config: smooth_variant must be one of {', '.join(SMOOTH_VARIANTS)}, "
                 f"got {self.smooth_variant!r}"
+            )
+        if self.smooth_target not in SMOOTH_TARGETS:
+            raise MotionGenError(
+                f"reward config: smooth_target must be one of {', '.join(SMOOTH_TARGETS)}, got {self.smooth_target!r}"
             )
         if not self.sigma > 0:
             raise MotionGenError(f"reward config: sigma must be > 0, got {self.sigma}")

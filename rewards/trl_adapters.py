@@ -53,6 +53,7 @@ class MotionRewardSuite:
         self._cache: list[np.ndarray | None] = []
         self.n_seen = 0
         self.n_invalid = 0
+        self._gt_s: dict[int, float] = {}  # smoothness of the ground-truth clips (smooth_target ground_truth)
 
     # -- decoding -------------------------------------------------------------------------------------------
     def decode(self, completion_ids, log_metric=None) -> list[np.ndarray | None]:
@@ -96,13 +97,25 @@ class MotionRewardSuite:
         return scores
 
     # -- TRL reward callables (names appear in TRL's logs as rewards/<name>/mean) ---------------------------
-    def smooth(self, prompts=None, completions=None, completion_ids=None, log_metric=None, **kwargs):
-        """R_smooth = -s (eq. 5), or R+ = exp(-|s - mu| / sigma) when smooth_variant == "normalized" (eq. 6)."""
+    def smooth(self, prompts=None, completions=None, completion_ids=None, gt_index=None, log_metric=None, **kwargs):
+        """R_smooth = -s (eq. 5), or R+ = exp(-|s - mu| / sigma) when smooth_variant == "normalized" (eq. 6); with
+        smooth_target == "ground_truth", mu is the smoothness of each prompt's ground-truth clip."""
         cfg = self.config
         if cfg.smooth_variant == "normalized":
+            if cfg.smooth_target == "ground_truth":
+                if gt_index is None:
+                    raise MotionGenError("smooth_target ground_truth needs the dataset column 'gt_index'")
+                mus = [self._gt_smoothness(int(g)) for g in gt_index]
+                return self._score("normalized_smooth", lambda i, P: F.normalized_smoothness(P, mus[i], cfg.sigma),
+                                   completion_ids, log_metric)
             return self._score("normalized_smooth", lambda i, P: F.normalized_smoothness(P, cfg.mu, cfg.sigma),
                                completion_ids, log_metric)
         return self._score("smooth", lambda i, P: F.smooth_reward(P), completion_ids, log_metric)
+
+    def _gt_smoothness(self, index: int) -> float:
+        if index not in self._gt_s:
+            self._gt_s[index] = F.smoothness(self.gt[index])
+        return self._gt_s[index]
 
     def skeleton(self, prompts=None, completions=None, completion_ids=None, log_metric=None, **kwargs):
         cfg = self.config

@@ -3,6 +3,7 @@ advantages TRL's GRPOTrainer makes of them; sampling within the motion grammar t
 import numpy as np
 import pytest
 
+from motiongen.core.errors import MotionGenError
 from motiongen.lm.prompt import completion_ids
 from motiongen.lm.vocab import MotionVocab, train_text_tokenizer
 from motiongen.core.robot import stand_keypoints
@@ -91,6 +92,28 @@ def test_normalized_variant(suite):
     r = norm.smooth(completion_ids=[completion_ids(codes, vocab)])[0]
     assert r == pytest.approx(F.normalized_smoothness(motion, 0.08, 0.104177))
     assert 0 < r <= 1
+
+
+def test_ground_truth_smooth_target_peaks_at_each_prompts_own_clip(suite):
+    s, vocab = suite
+    slow = np.repeat(stand_keypoints()[None], 12, 0)
+    fast = slow.copy()
+    fast[:, :, 0] += 0.05 * np.arange(12)[:, None]  # 5 cm per frame forward
+    cfg = GRPORewardConfig(smooth_variant="normalized", smooth_target="ground_truth", sigma=0.05)
+    per_gt = MotionRewardSuite(s.vq, vocab, [slow, fast], cfg)
+    codes = np.array([[0, 1, 2, 3, 4], [5, 1, 2, 3, 4]])
+    motion = FakeVQ().decode_batch([codes])[0]
+    ids = [completion_ids(codes, vocab)] * 2
+    r = per_gt.smooth(completion_ids=ids, gt_index=[0, 1])
+    assert r == pytest.approx([F.normalized_smoothness(motion, F.smoothness(slow), 0.05),
+                               F.normalized_smoothness(motion, F.smoothness(fast), 0.05)])
+    assert r[0] != pytest.approx(r[1])  # the same motion scores differently against a slow and a fast clip
+    assert per_gt.smooth(completion_ids=[completion_ids(np.zeros((3, 5), int), vocab)], gt_index=[0])[0] \
+        == pytest.approx(1.0)  # motionless against a motionless clip: R+ at its peak
+    with pytest.raises(MotionGenError, match="gt_index"):
+        per_gt.smooth(completion_ids=ids)
+    with pytest.raises(MotionGenError, match="smooth_target"):
+        GRPORewardConfig(smooth_target="style")
 
 
 PROMPT = "wave your hand <|pose|> <to_1> <ll_2> <rl_3> <la_4> <ra_5> <|motion|>"

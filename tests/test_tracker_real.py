@@ -316,6 +316,40 @@ def test_source_floor_keeps_every_corpus_in_the_sampling_mix(tiny_cfg, tiny_corp
         TrackingEnv({**cfg["env"], "sampling": {**sampling, "source_floor": 0.6}}, ml, num_envs=2, seed=0)
 
 
+def test_category_floor_keeps_every_category_near_its_uniform_share(tiny_cfg):
+    from tracker.env import TrackingEnv, floor_group_shares
+    from tracker.train import build_motions
+
+    ml = build_motions(tiny_cfg)
+    cats = np.asarray(ml.categories)
+    names, idx = np.unique(cats, return_inverse=True)
+    assert len(names) >= 3
+    sampling = {**tiny_cfg["env"]["sampling"], "category_floor": 0.8}
+    env = TrackingEnv({**tiny_cfg["env"], "sampling": sampling}, ml, num_envs=2, seed=0)
+    # one category failing on every episode, the others solved: without the floor it takes nearly all the mass
+    hard = idx == 0
+    env.rho[:] = np.where(hard, 90.0, 0.0)
+    env.rho[~hard] += 0.01 * np.arange((~hard).sum())
+    w = env.sampling_weights()
+    uniform = np.bincount(idx) / len(idx)
+    share = np.bincount(idx, weights=w)
+    assert w.sum() == pytest.approx(1.0) and (share >= 0.8 * uniform - 1e-12).all()
+    raw = (env.rho + sampling["eps"]) ** sampling["alpha"]
+    assert np.bincount(idx, weights=raw / raw.sum())[1:].max() < 0.5 * uniform[1:].min()  # the floor is what holds them
+    assert share[0] > uniform[0] + 0.15 * (1 - uniform[0])  # the failing category keeps the mass the floors leave
+    for c in range(1, len(names)):  # ratios kept within a category
+        m = idx == c
+        assert np.allclose(w[m] / w[m].sum(), raw[m] / raw[m].sum())
+    # off (0) leaves the failure weights as they are; per-group floors as an array
+    env0 = TrackingEnv(tiny_cfg["env"], ml, num_envs=2, seed=0)
+    env0.rho[:] = env.rho
+    assert np.allclose(env0.sampling_weights(), raw / raw.sum())
+    out = floor_group_shares(np.array([0.01, 0.01, 0.9, 0.08]), np.array([0, 0, 1, 2]), np.array([0.3, 0.0, 0.2]))
+    assert np.allclose(np.bincount([0, 0, 1, 2], weights=out), [0.3, 0.5, 0.2])
+    with pytest.raises(MotionGenError, match="category_floor"):
+        TrackingEnv({**tiny_cfg["env"], "sampling": {**sampling, "category_floor": 1.5}}, ml, num_envs=2, seed=0)
+
+
 def test_keypoint_velocity_reward_follows_the_reference_and_turns_with_the_heading(tiny_cfg):
     from tracker import rewards as R
     from tracker.env import TrackingEnv, merge_config

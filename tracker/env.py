@@ -92,6 +92,12 @@ class SamplingConfig:
     # Across sources (corpora: scripted, IK references, real), failure-based weights drift to whichever source
     # fails most and the others are forgotten: each source keeps at least this share of the sampling mass.
     source_floor: float = option(0.0, "least share of clip-sampling mass per source corpus (0 = off)")
+    # Within a corpus the same drift happens between categories: on the real corpus the failing runs took 46% of
+    # the samples and the walks fell to 3% (uniform: 6%), and the held-out walks went 4/6 -> 0/6 (issue 25). So a
+    # category keeps at least category_floor x its uniform share (its share of the clips): failure-based weights
+    # may add mass to a category, never starve it below that (1 would leave nothing to add: uniform categories).
+    category_floor: float = option(0.0, "least share of clip-sampling mass per category, as a multiple of its share "
+                                        "of the clips (0 = off; 0.8: 20% of the mass follows the failures freely)")
 
 
 @dataclass
@@ -311,14 +317,16 @@ OBSERVATION_TERMS: tuple[ObservationTerm, ...] = (
 )
 
 
-def floor_group_shares(w: np.ndarray, group: np.ndarray, floor: float) -> np.ndarray:
-    """Probabilities `w` (sum 1) rescaled within groups so that every group's share is at least `floor`; groups
-    above it keep their relative shares. Within a group the weights keep their ratios."""
+def floor_group_shares(w: np.ndarray, group: np.ndarray, floor) -> np.ndarray:
+    """Probabilities `w` (sum 1) rescaled within groups so that every group's share is at least `floor` (one
+    number, or one per group; their sum at most 1); groups above it keep their relative shares. Within a group the
+    weights keep their ratios."""
     share = np.bincount(group, weights=w)
+    floor = np.broadcast_to(np.asarray(floor, dtype=np.float64), share.shape)
     low = share < floor
     for _ in range(len(share)):  # raising some groups lowers the others, which may then fall below the floor
         rest = share[~low].sum()
-        target = np.where(low, floor, share * (1.0 - floor * low.sum()) / rest if rest > 0 else floor)
+        target = np.where(low, floor, share * (1.0 - floor[low].sum()) / rest if rest > 0 else floor)
         if ((low | (target < floor)) == low).all():
             break
         low |= target < floor
@@ -407,6 +415,13 @@ class TrackingEnv:
         floor = float(c["sampling"].get("source_floor", 0.0))
         if floor * len(self.source_names) > 1.0 + 1e-9:
             raise MotionGenError(f"sampling.source_floor {floor} x {len(self.source_names)} sources exceeds 1")
+        cat_floor = float(c["sampling"].get("category_floor", 0.0))
+        if not 0.0 <= cat_floor <= 1.0:
+            raise MotionGenError(f"sampling.category_floor must be within [0, 1] (a multiple of each category's "
+                                 f"share of the clips), got {cat_floor}")
+        cats = motions.categories if len(motions.categories) == motions.num_clips else [""] * motions.num_clips
+        _, self._category_index = np.unique(np.asarray(cats, dtype=str), return_inverse=True)
+        self._category_floor = cat_floor * np.bincount(self._category_index) / motions.num_clips
         self._round_fail = np.zeros(motions.num_clips)
         self._round_tries = np.zeros(motions.num_clips)
         # Failure-based start sampling over time bins within each clip (flat over all clips).
@@ -496,6 +511,8 @@ class TrackingEnv:
         s = self.cfg["sampling"]
         w = (self.rho + s["eps"]) ** s["alpha"]
         w = w / w.sum()
+        if self._category_floor.sum() > 0 and len(self._category_floor) > 1:
+            w = floor_group_shares(w, self._category_index, self._category_floor)
         floor = float(s.get("source_floor", 0.0))
         return floor_group_shares(w, self._source_index, floor) if floor > 0 and len(self.source_names) > 1 else w
 
