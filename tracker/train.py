@@ -266,8 +266,15 @@ class TrackerRunner(OnPolicyRunner):
         self._std_hi = float(self.alg.actor.distribution.std_range[1])
         self.set_std_bound(0)
         self.set_assist(0)
+        self.set_alg_iteration(0)
         self.iteration_callbacks.append(lambda runner, it, *_: runner.set_std_bound(it + 1))
         self.iteration_callbacks.append(lambda runner, it, *_: runner.set_assist(it + 1))
+        self.iteration_callbacks.append(lambda runner, it, *_: runner.set_alg_iteration(it + 1))
+
+    def set_alg_iteration(self, iteration: int) -> None:
+        """An algorithm with a schedule of its own (tracker.distill.KickstartPPO) learns the iteration it is at."""
+        if hasattr(self.alg, "set_iteration"):
+            self.alg.set_iteration(iteration)
 
     def set_assist(self, iteration: int) -> float:
         """The assistive force's scale for the rollouts of `iteration` (assist_schedule; 0 without one)."""
@@ -447,6 +454,7 @@ class TrackerRunner(OnPolicyRunner):
         self.current_learning_iteration = int(st["iteration"])
         self.set_std_bound(self.current_learning_iteration + 1)
         self.set_assist(self.current_learning_iteration + 1)
+        self.set_alg_iteration(self.current_learning_iteration + 1)
         # The progress log keeps only what the resumed state has seen.
         if self.gpu_global_rank == 0:
             trim_jsonl(self.run_dir / "progress.jsonl", lambda rec: rec.get("iteration", -1) <= st["iteration"])
