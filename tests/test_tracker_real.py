@@ -456,3 +456,27 @@ def test_category_filter_for_training_and_validation(tiny_cfg):
         assert lib.categories == [cat, cat]
     with pytest.raises(MotionGenError, match="no clips of the categories"):
         build_motions({**tiny_cfg, "categories": ["no_such_motion"]})
+
+
+def test_category_min_share_holds_named_categories_above_their_clip_share(tiny_cfg):
+    from tracker.env import TrackingEnv
+    from tracker.train import build_motions
+
+    ml = build_motions(tiny_cfg)
+    names, idx = np.unique(np.asarray(ml.categories), return_inverse=True)
+    uniform = np.bincount(idx) / len(idx)
+    target = names[-1]  # a category held at 40% of the samples, far above its share of the clips
+    assert uniform[-1] < 0.4
+    sampling = {**tiny_cfg["env"]["sampling"], "category_floor": 0.5, "category_min_share": {str(target): 0.4}}
+    env = TrackingEnv({**tiny_cfg["env"], "sampling": sampling}, ml, num_envs=2, seed=0)
+    env.rho[:] = np.where(idx == 0, 90.0, 0.0)  # another category fails on every episode and pulls the mass
+    share = np.bincount(idx, weights=env.sampling_weights())
+    assert share[-1] == pytest.approx(0.4, abs=1e-9)
+    assert (share[1:-1] >= 0.5 * uniform[1:-1] - 1e-12).all()  # the others keep category_floor x their share
+    assert share[0] > uniform[0]  # and the failing one keeps what the floors leave
+    with pytest.raises(MotionGenError, match="no training clips of categories"):
+        TrackingEnv({**tiny_cfg["env"], "sampling": {**sampling, "category_min_share": {"wlak": 0.2}}}, ml,
+                    num_envs=2, seed=0)
+    with pytest.raises(MotionGenError, match="sum to"):
+        TrackingEnv({**tiny_cfg["env"], "sampling": {**sampling, "category_min_share": {str(n): 0.5 for n in names}}},
+                    ml, num_envs=2, seed=0)

@@ -98,6 +98,11 @@ class SamplingConfig:
     # may add mass to a category, never starve it below that (1 would leave nothing to add: uniform categories).
     category_floor: float = option(0.0, "least share of clip-sampling mass per category, as a multiple of its share "
                                         "of the clips (0 = off; 0.8: 20% of the mass follows the failures freely)")
+    # The acceptance weighs some categories above their clip counts (walks and walking turns >= 90%, issue 25),
+    # and they are a twentieth of the clips: these categories keep at least the named share of the mass (replacing
+    # category_floor for them).
+    category_min_share: dict | None = option(None, "least share of clip-sampling mass for named categories, "
+                                            "{category: share} (absolute; overrides category_floor for them)")
 
 
 @dataclass
@@ -420,8 +425,20 @@ class TrackingEnv:
             raise MotionGenError(f"sampling.category_floor must be within [0, 1] (a multiple of each category's "
                                  f"share of the clips), got {cat_floor}")
         cats = motions.categories if len(motions.categories) == motions.num_clips else [""] * motions.num_clips
-        _, self._category_index = np.unique(np.asarray(cats, dtype=str), return_inverse=True)
+        cat_names, self._category_index = np.unique(np.asarray(cats, dtype=str), return_inverse=True)
         self._category_floor = cat_floor * np.bincount(self._category_index) / motions.num_clips
+        min_share = dict(c["sampling"].get("category_min_share") or {})
+        unknown = sorted(set(min_share) - set(cat_names.tolist()))
+        if unknown:
+            raise MotionGenError(f"sampling.category_min_share: no training clips of categories {unknown} "
+                                 f"(known: {cat_names.tolist()})")
+        for name, share in min_share.items():
+            if not 0.0 <= float(share) <= 1.0:
+                raise MotionGenError(f"sampling.category_min_share[{name}] must be within [0, 1], got {share}")
+            self._category_floor[cat_names.tolist().index(name)] = float(share)
+        if self._category_floor.sum() > 1.0 + 1e-9:
+            raise MotionGenError(f"sampling: the category floors sum to {self._category_floor.sum():.3f} > 1 "
+                                 f"(category_floor x clip shares plus category_min_share)")
         self._round_fail = np.zeros(motions.num_clips)
         self._round_tries = np.zeros(motions.num_clips)
         # Failure-based start sampling over time bins within each clip (flat over all clips).
