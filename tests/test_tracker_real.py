@@ -480,3 +480,11 @@ def test_category_min_share_holds_named_categories_above_their_clip_share(tiny_c
     with pytest.raises(MotionGenError, match="sum to"):
         TrackingEnv({**tiny_cfg["env"], "sampling": {**sampling, "category_min_share": {str(n): 0.5 for n in names}}},
                     ml, num_envs=2, seed=0)
+    # evaluation fixes its clips: a subset without the named categories still builds its env
+    from tracker.rollouts import eval_env_config
+
+    sub = build_motions({**tiny_cfg, "categories": [str(names[0])]})
+    train_env_cfg = {**tiny_cfg["env"], "sampling": sampling}
+    with pytest.raises(MotionGenError, match="no training clips of categories"):
+        TrackingEnv(train_env_cfg, sub, num_envs=1, seed=0)
+    assert TrackingEnv(eval_env_config(train_env_cfg, sub), sub, num_envs=1, seed=0).motions.num_clips == sub.num_clips

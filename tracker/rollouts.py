@@ -27,7 +27,9 @@ def eval_env_config(env_cfg: dict, motions: MotionLibrary, threads: int | None =
     longest = float(motions.length.max()) / motions.rate + 1.0
     over = {"termination": {"max_keypoint_error": 0.0, "max_anchor_height_error": 0.0, "max_anchor_gravity_error": 0.0,
                             "max_end_effector_height_error": 0.0},
-            "random_start": False, "max_episode_s": longest}
+            "random_start": False, "max_episode_s": longest,
+            # the clips are fixed (set_fixed_clips): training's sampling floors name categories a subset may lack
+            "sampling": {"category_floor": 0.0, "category_min_share": None, "source_floor": 0.0}}
     if stepper is not None:
         over["stepper"] = stepper
     elif env_cfg.get("stepper") == "warp":
