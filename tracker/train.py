@@ -506,8 +506,12 @@ def train(cfg: dict, run_dir=None, resume: bool | None = None, max_minutes: floa
     try:
         if remaining > 0:
             runner.learn(remaining)
-    except (_StopTraining, KeyboardInterrupt):
+    except _StopTraining:  # raised by save(), right after the checkpoint was written
         print(f"stopped at iteration {runner.current_learning_iteration}; checkpoint saved", flush=True)
+    except KeyboardInterrupt:  # between checkpoints: the iterations since the last one are not kept
+        last = list_checkpoints(run_dir)
+        print(f"interrupted at iteration {runner.current_learning_iteration}; a resume continues from "
+              f"{last[-1].name if last else 'the start'}", flush=True)
     finally:
         env.close()
     return run_dir
