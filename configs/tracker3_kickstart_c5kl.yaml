@@ -5,7 +5,8 @@
 # last one gained. This pilot asks whether smaller steps keep the best checkpoint's level and build on it.
 # Result (docs/RESULTS.md, eleventh session; 725 iterations, 8.9M samples, 3,177 s): in-training val60 0.71 (c5: 0.67);
 # at 300 val60 44/60, walks 14/20, turns 36/46, the best on val; on the real test split 72.9% success, 27% falls,
-# walks 17/20, turns 22/46; but scripted test 30.7% non-jump, 0% jump (trained on real clips only). The control from 725 (configs/tracker3_kickstart_c5kl725.yaml) stays at c5's 0.66: the
+# walks 17/20, turns 22/46; but scripted test 30.7% non-jump, 0% jump (trained on real clips only). The control
+# from 725 (configs/tracker3_kickstart_c5kl725.yaml) stays at c5's 0.66: the
 # level is the start's, and the start was chosen on the same val clips.
 #   motiongen train-tracker --config configs/tracker3_kickstart_c5kl.yaml --max-minutes 60 env.threads=1 torch_threads=1
 #   (re-run to resume)
